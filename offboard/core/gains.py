@@ -1,0 +1,105 @@
+"""Gains of the controllers and observers (Table 3.2; Table 4.1 as corrected in DESIGN 4).
+
+One frozen value per family; ``offboard tune`` writes them, every other part reads them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+from offboard.core.types import Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class PositionGains:
+    """Backstepping/SMC position law gains (Table 3.2: K1 - K2 = 2, critically damped in the
+    chapter-3 form). ``form`` picks the chapter-3 law (DESIGN 4, default) or eq. 5.79."""
+
+    k1: Vec3 = (2.0313, 2.0313, 2.216)
+    k2: Vec3 = (0.0313, 0.0313, 0.216)
+    form: Literal["ch3", "ch5"] = "ch3"
+    max_tilt_rad: float = math.radians(35.0)
+    u_zd_min_m_s2: float = 0.5  # Remark 4.6: U_zd must stay > 0; below this it is clamped
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeGains:
+    """Attitude SMC gains (Table 3.2: K1 = 12.861, K2 = 10.861, A = 0.7) and the boundary
+    layer varsigma of eq. 3.75; the command filter (DESIGN 4) gives Theta_r' and Theta_r''."""
+
+    k1: Vec3 = (12.861, 12.861, 12.861)
+    k2: Vec3 = (10.861, 10.861, 10.861)
+    a: Vec3 = (0.7, 0.7, 0.7)
+    varsigma: float = 0.05
+    filter_rad_s: float = 40.0
+
+
+@dataclass(frozen=True, slots=True)
+class PIDGains:
+    """PX4-style cascade: P position, PID velocity, P attitude, PID rates (PX4 defaults scaled
+    to SI: accelerations in m/s^2 per m/s, angular accelerations in rad/s^2 per rad/s)."""
+
+    pos_p: Vec3 = (0.95, 0.95, 1.0)
+    vel_p: Vec3 = (1.8, 1.8, 4.0)
+    vel_i: Vec3 = (0.4, 0.4, 2.0)
+    vel_d: Vec3 = (0.2, 0.2, 0.0)
+    att_p: Vec3 = (6.5, 6.5, 2.8)
+    rate_p: Vec3 = (40.0, 40.0, 20.0)
+    rate_i: Vec3 = (20.0, 20.0, 10.0)
+    rate_d: Vec3 = (0.5, 0.5, 0.0)
+    vel_i_limit_m_s2: float = 3.0
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerGains:
+    position: PositionGains = field(default_factory=PositionGains)
+    attitude: AttitudeGains = field(default_factory=AttitudeGains)
+    pid: PIDGains = field(default_factory=PIDGains)
+
+
+@dataclass(frozen=True, slots=True)
+class NDOGains:
+    """Eq. 3.6 / 5.19: L_p = 15, L_Theta = 20 (Table 3.2)."""
+
+    l_p: float = 15.0
+    l_theta: float = 20.0
+
+
+@dataclass(frozen=True, slots=True)
+class STOGains:
+    """Eq. 4.11-4.14 / 5.20-5.23 (Table 4.1 as corrected: lambda_p = 15, lambda_Theta = 20,
+    alpha = 15)."""
+
+    lambda_p: float = 15.0
+    lambda_theta: float = 20.0
+    alpha_p: float = 15.0
+    alpha_theta: float = 15.0
+
+
+@dataclass(frozen=True, slots=True)
+class KDOGains:
+    """Kernel observer (KDO.md): window, knots, regularisation towards alpha = 0, evaluation
+    point in the window (1.0 = causal end point), fall-back threshold on cond(P)."""
+
+    window_s: float = 0.1
+    n_knots: int = 20
+    rho: float = 1e-3
+    eval_point: float = 1.0
+    cond_max: float = 1e10
+
+
+@dataclass(frozen=True, slots=True)
+class ObserverGains:
+    ndo: NDOGains = field(default_factory=NDOGains)
+    sto: STOGains = field(default_factory=STOGains)
+    kdo: KDOGains = field(default_factory=KDOGains)
+    d0: float = 0.0  # initial estimate in every component (the tables use 0.45)
+    saturation_m_s2: float = 20.0  # observer-estimate saturation (DESIGN 7)
+
+
+@dataclass(frozen=True, slots=True)
+class Gains:
+    controller: ControllerGains = field(default_factory=ControllerGains)
+    observer: ObserverGains = field(default_factory=ObserverGains)

@@ -1,0 +1,131 @@
+"""The simulated airframe: RK4 on the full rigid body (DESIGN 3.7) with motor lag, rotor
+saturation and ground contact. Shared by ``offboard sim`` and the simulated PX4 vehicle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from offboard.core import model
+from offboard.core.types import ZERO3, State, Vec3, Vec4, VehicleParams
+from offboard.core.model import State12
+
+
+def state12(s: State) -> State12:
+    return (*s.p_L, *s.v_L, *s.euler, *s.euler_rate)
+
+
+def state_of(x: State12) -> State:
+    return State((x[0], x[1], x[2]), (x[3], x[4], x[5]), (x[6], x[7], x[8]), (x[9], x[10], x[11]))
+
+
+@dataclass(slots=True)
+class Plant:
+    """One airframe. ``step`` advances by dt with rotor-force commands held (zero-order hold).
+
+    Rotor forces follow their commands through a first-order lag (exact exponential per step,
+    evaluated at the RK4 stages), clamped to [0, f_max]. The floor is z = 0: a vehicle resting
+    on it cannot sink and takes off once its thrust exceeds its weight.
+    """
+
+    params: VehicleParams
+    x: State12 = (0.0,) * 12
+    forces: Vec4 = (0.0, 0.0, 0.0, 0.0)
+    t: float = 0.0
+    motor_lag: bool = True
+    ground: bool = True
+    efficiency: Vec4 = (1.0, 1.0, 1.0, 1.0)  # fault injection: per-motor efficiency
+    f_max: float = field(init=False)
+    _decay_cache: tuple[float, float, float] = (0.0, 1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        self.f_max = model.max_rotor_force(self.params)
+
+    def reset(self, state: State, t: float = 0.0, hover: bool = False) -> None:
+        self.x = state12(state)
+        self.t = t
+        f = self.params.hover_thrust_n / 4.0 if hover else 0.0
+        self.forces = (f, f, f, f)
+
+    @property
+    def state(self) -> State:
+        return state_of(self.x)
+
+    def wrench(self, forces: Vec4 | None = None) -> tuple[float, Vec3, float]:
+        """(U1, torque_b, omega_r) produced by the current (or given) rotor forces."""
+        f = self.forces if forces is None else forces
+        e = self.efficiency
+        fe = (f[0] * e[0], f[1] * e[1], f[2] * e[2], f[3] * e[3])
+        u1, tau = model.wrench_from_forces(self.params, fe)
+        return u1, tau, model.rotor_speed_sum(self.params, f)
+
+    def accel(self, d_p: Vec3 = ZERO3) -> Vec3:
+        """Current translational acceleration (L), for the IMU model."""
+        u1, tau, wr = self.wrench()
+        dx = model.derivative(self.params, self.x, u1, tau, wr, d_p, ZERO3)
+        if self.ground and self.x[2] <= 0.0 and dx[5] < 0.0:
+            return (0.0, 0.0, 0.0)
+        return (dx[3], dx[4], dx[5])
+
+    def _decays(self, dt: float) -> tuple[float, float]:
+        c = self._decay_cache
+        if c[0] != dt:
+            tau = self.params.motor_time_constant_s
+            if not self.motor_lag or tau <= 0.0:
+                self._decay_cache = (dt, 0.0, 0.0)
+            else:
+                self._decay_cache = (dt, math.exp(-0.5 * dt / tau), math.exp(-dt / tau))
+        return self._decay_cache[1], self._decay_cache[2]
+
+    def step(
+        self,
+        dt: float,
+        f_cmd: Vec4,
+        d_p: Vec3 = ZERO3,
+        d_euler: Vec3 = ZERO3,
+        d_p_mid: Vec3 | None = None,
+        d_euler_mid: Vec3 | None = None,
+        d_p_end: Vec3 | None = None,
+        d_euler_end: Vec3 | None = None,
+    ) -> None:
+        """Advance by dt. Disturbances at t, t + dt/2 and t + dt may be given for RK4 accuracy."""
+        fm = self.f_max
+        fc = (
+            min(max(f_cmd[0], 0.0), fm),
+            min(max(f_cmd[1], 0.0), fm),
+            min(max(f_cmd[2], 0.0), fm),
+            min(max(f_cmd[3], 0.0), fm),
+        )
+        dec_half, dec_full = self._decays(dt)
+        f0 = self.forces
+        f_half = model.motor_lag_step(f0, fc, dec_half)
+        f_end = model.motor_lag_step(f0, fc, dec_full)
+        dpm = d_p if d_p_mid is None else d_p_mid
+        dem = d_euler if d_euler_mid is None else d_euler_mid
+        dpe = dpm if d_p_end is None else d_p_end
+        dee = dem if d_euler_end is None else d_euler_end
+        p = self.params
+        x = self.x
+        u0, t0, w0 = self.wrench(f0)
+        uh, th, wh = self.wrench(f_half)
+        ue, te, we = self.wrench(f_end)
+        k1 = model.derivative(p, x, u0, t0, w0, d_p, d_euler)
+        x2 = tuple(xi + 0.5 * dt * ki for xi, ki in zip(x, k1))
+        k2 = model.derivative(p, x2, uh, th, wh, dpm, dem)
+        x3 = tuple(xi + 0.5 * dt * ki for xi, ki in zip(x, k2))
+        k3 = model.derivative(p, x3, uh, th, wh, dpm, dem)
+        x4 = tuple(xi + dt * ki for xi, ki in zip(x, k3))
+        k4 = model.derivative(p, x4, ue, te, we, dpe, dee)
+        h6 = dt / 6.0
+        xn = [xi + h6 * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
+        if self.ground and xn[2] <= 0.0:
+            # Floor contact: no penetration, no sliding, no tipping while resting.
+            xn[2] = 0.0
+            if xn[5] < 0.0:
+                xn[3] = xn[4] = xn[5] = 0.0
+                xn[6] = xn[7] = 0.0
+                xn[9] = xn[10] = xn[11] = 0.0
+        self.x = tuple(xn)
+        self.forces = f_end
+        self.t += dt
