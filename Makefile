@@ -14,7 +14,7 @@ $(BIN)/offboard: pyproject.toml
 venv: $(BIN)/offboard
 
 demo: venv
-	$(BIN)/offboard demo --plot out/demo
+	$(BIN)/offboard sim ch3-circle-gust --plot out/demo
 
 test: venv
 	$(BIN)/ruff check .

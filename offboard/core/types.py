@@ -153,3 +153,36 @@ class ControlOutput:
 
     command: AttitudeCommand
     torque_b: Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class SensingSpec:
+    """How the simulated controller sees the vehicle (``--sensing``).
+
+    ideal: the true state. noisy: camera position at ``camera_rate_hz`` with ``pos_sigma_m``
+    noise and ``latency_s``, attitude/rate noise, IMU specific force with noise and bias, fused by
+    the estimator named by ``estimator`` ("imu": IMU-aided Kalman filter; "cv": position-only
+    constant-velocity filter). kinect: the same through rendered frames and blob detection.
+    """
+
+    kind: Literal["ideal", "noisy", "kinect"] = "ideal"
+    camera_rate_hz: float = 30.0
+    pos_sigma_m: float = 0.01
+    latency_s: float = 0.03
+    att_sigma_rad: float = 0.002
+    rate_sigma_rad_s: float = 0.01
+    imu_rate_hz: float = 250.0
+    accel_sigma_m_s2: float = 0.05
+    accel_bias_m_s2: Vec3 = (0.02, -0.015, 0.03)
+    gyro_sigma_rad_s: float = 0.005
+    dropout_prob: float = 0.0
+    estimator: Literal["imu", "cv"] = "imu"
+
+
+@dataclass(frozen=True, slots=True)
+class ModelError:
+    """How the simulated airframe differs from the vehicle file the controller uses."""
+
+    mass_scale: float = 1.0
+    inertia_scale: float = 1.0
+    thrust_scale: float = 1.0  # actual rotor force per commanded force
