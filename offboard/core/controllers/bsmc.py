@@ -1,0 +1,51 @@
+"""Chapter 3: backstepping position law (eq. 3.52, corrected) + attitude SMC (eq. 3.74)."""
+
+from __future__ import annotations
+
+from offboard.core.controllers.common import CommandFilter, attitude_smc, make_command
+from offboard.core.gains import ControllerGains
+from offboard.core.types import AttitudeCommand, State, TrajectoryPoint, Vec3, VehicleParams
+
+
+class BSMC:
+    name = "bsmc"
+    #: thrust from the measured attitude (eq. 3.53) or from the reference (eq. 5.92)
+    thrust_measured = True
+    attitude_form = "ch3"
+    sliding = True
+
+    def __init__(self, params: VehicleParams, gains: ControllerGains) -> None:
+        self.params = params
+        self.gains = gains
+        self.filter = CommandFilter(gains.attitude.filter_rad_s)
+
+    def reset(self) -> None:
+        self.filter.reset()
+
+    def position(
+        self, dt: float, state: State, ref: TrajectoryPoint, d_hat_p: Vec3
+    ) -> AttitudeCommand:
+        return make_command(
+            self.gains.position, self.params, state, ref, d_hat_p, self.thrust_measured
+        )
+
+    def attitude(
+        self,
+        dt: float,
+        state: State,
+        cmd: AttitudeCommand,
+        d_hat_euler: Vec3,
+        rotor_speed_sum: float = 0.0,
+    ) -> Vec3:
+        (ph, dph, ddph), (th, dth, ddth) = self.filter.step(dt, cmd.euler_r[0], cmd.euler_r[1])
+        ref = ((ph, th, cmd.euler_r[2]), (dph, dth, cmd.yaw_rate_r), (ddph, ddth, cmd.yaw_acc_r))
+        return attitude_smc(
+            self.params,
+            self.gains.attitude,
+            self.attitude_form,
+            state,
+            ref,
+            d_hat_euler,
+            rotor_speed_sum,
+            self.sliding,
+        )
