@@ -106,8 +106,7 @@ def apply(A: Mat3, v: Vec3) -> Vec3:
 
 # --- lab (ENU/FLU) <-> PX4 (NED/FRD) -------------------------------------------------------------
 
-# Position/velocity permutation L -> NED: (x, y, z)_L -> (y, x, -z). It is its own inverse up to
-# the sign of z, and a proper rotation composed with a reflection-free swap: P = [[0,1,0],[1,0,0],[0,0,-1]].
+# Position/velocity permutation L -> NED: (x, y, z)_L -> (y, x, -z); a symmetric involution.
 P_NED_L: Mat3 = ((0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0))
 # Body FLU -> FRD: (x, y, z) -> (x, -y, -z).
 P_FRD_FLU: Mat3 = ((1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, -1.0))

@@ -28,7 +28,7 @@ def vec3(values: Iterable[float], name: str = "vector") -> Vec3:
         raise ValueError(f"{name}: expected 3 components, got {len(out)}")
     if not all(math.isfinite(v) for v in out):
         raise ValueError(f"{name}: non-finite component in {out}")
-    return out  # type: ignore[return-value]
+    return (out[0], out[1], out[2])
 
 
 def is_finite3(v: Vec3) -> bool:

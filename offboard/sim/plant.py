@@ -8,8 +8,8 @@ import math
 from dataclasses import dataclass, field
 
 from offboard.core import model
-from offboard.core.types import ZERO3, State, Vec3, Vec4, VehicleParams
 from offboard.core.model import State12
+from offboard.core.types import ZERO3, State, Vec3, Vec4, VehicleParams
 
 
 def state12(s: State) -> State12:

@@ -25,7 +25,8 @@ def make_observer(
     try:
         target = OBSERVERS[name]
     except KeyError:
-        raise ValueError(f"unknown observer {name!r} (choose from {', '.join(OBSERVERS)})") from None
+        choices = ", ".join(OBSERVERS)
+        raise ValueError(f"unknown observer {name!r} (choose from {choices})") from None
     module, cls = target.split(":")
     obs: Observer = getattr(importlib.import_module(module), cls)(params, gains, subsystem)
     return obs
