@@ -1,0 +1,587 @@
+"""The companion-side MAVLink link to PX4, on pymavlink alone (DESIGN 5).
+
+The flight-critical path (setpoint stream, vision forwarding, telemetry in) must run on every
+target board, including 32-bit ARM where mavsdk 4.x does not exist, and the setpoint stream must
+stop the instant the control loop stops (MAVSDK re-sends the last setpoint on its own). So this
+link sends a setpoint only when :meth:`MavlinkLink.send_attitude_target` is called: there is no
+background re-sender, and a dead control task means silence on the wire, which PX4 turns into
+its offboard-loss failsafe after COM_OF_LOSS_T.
+
+Link URLs are written as MAVSDK writes them:
+
+- ``udpin://0.0.0.0:14540``: listen; reply to whoever spoke last (PX4 SITL's offboard port);
+- ``udpout://127.0.0.1:14580``: send to a fixed address, receive the replies;
+- ``serial:///dev/ttyACM0:921600``: a serial port (USB or UART) at the given baud rate.
+
+Everything here is asyncio on the event loop thread: UDP through a datagram endpoint, serial
+through ``loop.add_reader`` on a raw tty file descriptor. pymavlink is used only as the codec.
+Frames: the caller passes NED/FRD values (convert in ``offboard.core.frames``); telemetry comes
+back in NED/FRD too, with the monotonic receive time ``t`` of this process.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Generic, TypeVar
+
+from pymavlink.dialects.v20 import common as mav
+
+from offboard.core.types import Vec3, Vec4
+
+T = TypeVar("T")
+
+MAV_COMP_ID_ONBOARD_COMPUTER = 191
+# SET_ATTITUDE_TARGET type_mask: ignore the three body rates, use attitude + thrust.
+ATT_IGNORE_BODY_RATES = 0b0000_0111
+MAV_RESULT_NAMES = {
+    0: "ACCEPTED",
+    1: "TEMPORARILY_REJECTED",
+    2: "DENIED",
+    3: "UNSUPPORTED",
+    4: "FAILED",
+    5: "IN_PROGRESS",
+    6: "CANCELLED",
+}
+
+
+class LinkError(RuntimeError):
+    """A link that cannot be opened or a URL that cannot be understood (names the URL)."""
+
+
+class CommandError(RuntimeError):
+    """A COMMAND_LONG that was refused or never acknowledged."""
+
+    def __init__(self, command: int, result: int | None, detail: str) -> None:
+        super().__init__(detail)
+        self.command = command
+        self.result = result
+
+
+@dataclass(frozen=True, slots=True)
+class LinkUrl:
+    kind: str  # "udpin" | "udpout" | "serial"
+    host: str = ""
+    port: int = 0
+    device: str = ""
+    baud: int = 0
+
+
+def parse_url(url: str) -> LinkUrl:
+    """Parse a MAVSDK-style link URL; raises LinkError naming the URL and the rule broken."""
+    scheme, sep, rest = url.partition("://")
+    if not sep:
+        raise LinkError(f"link url {url!r}: expected scheme://..., e.g. udpin://0.0.0.0:14540")
+    if scheme in ("udpin", "udpout", "udp"):
+        host, colon, port_s = rest.rpartition(":")
+        if not colon or not host:
+            raise LinkError(f"link url {url!r}: expected {scheme}://HOST:PORT")
+        try:
+            port = int(port_s)
+        except ValueError:
+            raise LinkError(f"link url {url!r}: port {port_s!r} is not a number") from None
+        if not 0 < port < 65536:
+            raise LinkError(f"link url {url!r}: port {port} out of range 1-65535")
+        return LinkUrl("udpin" if scheme in ("udpin", "udp") else "udpout", host=host, port=port)
+    if scheme == "serial":
+        device, colon, baud_s = rest.rpartition(":")
+        if not colon or not device.startswith("/"):
+            raise LinkError(f"link url {url!r}: expected serial:///dev/NAME:BAUD")
+        try:
+            baud = int(baud_s)
+        except ValueError:
+            raise LinkError(f"link url {url!r}: baud {baud_s!r} is not a number") from None
+        if baud not in _BAUDS:
+            raise LinkError(f"link url {url!r}: unsupported baud {baud} (one of {sorted(_BAUDS)})")
+        return LinkUrl("serial", device=device, baud=baud)
+    raise LinkError(f"link url {url!r}: unknown scheme {scheme!r} (udpin, udpout or serial)")
+
+
+def _baud_table() -> dict[int, int]:
+    import termios
+
+    out: dict[int, int] = {}
+    for b in (
+        9600,
+        19200,
+        38400,
+        57600,
+        115200,
+        230400,
+        460800,
+        500000,
+        921600,
+        1000000,
+        1500000,
+        2000000,
+        3000000,
+    ):
+        const = getattr(termios, f"B{b}", None)
+        if const is not None:
+            out[b] = const
+    return out
+
+
+_BAUDS = _baud_table()
+
+
+class Latest(Generic[T]):
+    """The newest value of a stream and its receive time (STYLE 7: no queue for state)."""
+
+    __slots__ = ("count", "t", "value")
+
+    def __init__(self) -> None:
+        self.value: T | None = None
+        self.t: float = -math.inf
+        self.count = 0
+
+    def set(self, value: T, t: float) -> None:
+        self.value, self.t = value, t
+        self.count += 1
+
+    def age(self, now: float) -> float:
+        return now - self.t
+
+
+@dataclass(frozen=True, slots=True)
+class Attitude:
+    q_ned_frd: Vec4
+    rates_frd: Vec3  # rad/s
+    t_boot_ms: int
+
+
+@dataclass(frozen=True, slots=True)
+class Imu:
+    accel_frd: Vec3  # specific force, m/s^2
+    gyro_frd: Vec3  # rad/s
+    t_usec: int
+
+
+@dataclass(frozen=True, slots=True)
+class Heartbeat:
+    base_mode: int
+    custom_mode: int
+    system_status: int
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+@dataclass(frozen=True, slots=True)
+class LocalPosition:
+    p_ned: Vec3
+    v_ned: Vec3
+    t_boot_ms: int
+
+
+# --- transports ----------------------------------------------------------------------------------
+
+
+class _UdpProtocol(asyncio.DatagramProtocol):
+    def __init__(
+        self, on_data: Callable[[bytes], None], fixed_peer: tuple[str, int] | None
+    ) -> None:
+        self.on_data = on_data
+        self.peer = fixed_peer
+        self.fixed = fixed_peer is not None
+        self.transport: asyncio.DatagramTransport | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+
+    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+        if not self.fixed:
+            self.peer = addr
+        self.on_data(data)
+
+    def error_received(self, exc: Exception) -> None:  # ICMP port unreachable etc.: keep going
+        pass
+
+    def send(self, data: bytes) -> bool:
+        if self.transport is None or self.peer is None:
+            return False
+        self.transport.sendto(data, self.peer)
+        return True
+
+
+class _Serial:
+    def __init__(self, device: str, baud: int, on_data: Callable[[bytes], None]) -> None:
+        import termios
+        import tty
+
+        try:
+            self.fd = os.open(device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        except OSError as exc:
+            raise LinkError(f"serial://{device}:{baud}: cannot open: {exc.strerror}") from exc
+        tty.setraw(self.fd)
+        attrs = termios.tcgetattr(self.fd)
+        attrs[4] = attrs[5] = _BAUDS[baud]
+        termios.tcsetattr(self.fd, termios.TCSANOW, attrs)
+        self.on_data = on_data
+        self.loop = asyncio.get_running_loop()
+        self.loop.add_reader(self.fd, self._readable)
+
+    def _readable(self) -> None:
+        try:
+            data = os.read(self.fd, 4096)
+        except BlockingIOError:
+            return
+        except OSError:
+            return
+        if data:
+            self.on_data(data)
+
+    def send(self, data: bytes) -> bool:
+        try:
+            os.write(self.fd, data)
+        except BlockingIOError:
+            return False  # the UART is full: drop rather than block the loop
+        return True
+
+    def close(self) -> None:
+        self.loop.remove_reader(self.fd)
+        os.close(self.fd)
+
+
+# --- the link ------------------------------------------------------------------------------------
+
+
+class MavlinkLink:
+    """MAVLink 2 to one PX4 over one URL. Open with ``await link.open()``; close with
+    ``link.close()``. ``clock`` is the service's monotonic clock (s)."""
+
+    def __init__(
+        self,
+        url: str,
+        *,
+        system_id: int = 1,
+        component_id: int = MAV_COMP_ID_ONBOARD_COMPUTER,
+        target_system: int = 1,
+        target_component: int = 1,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.url = parse_url(url)
+        self.url_text = url
+        self.clock = clock
+        self.t0 = clock()
+        self.target_system = target_system
+        self.target_component = target_component
+        self.mav = mav.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self.mav.robust_parsing = True
+        self._udp: _UdpProtocol | None = None
+        self._serial: _Serial | None = None
+        self.attitude: Latest[Attitude] = Latest()
+        self.imu: Latest[Imu] = Latest()
+        self.heartbeat: Latest[Heartbeat] = Latest()
+        self.landed_state: Latest[int] = Latest()
+        self.local_position: Latest[LocalPosition] = Latest()
+        self.attitude_target: Latest[Any] = Latest()
+        self.statustext: asyncio.Queue[str] = asyncio.Queue(maxsize=100)
+        self.setpoints_sent = 0
+        self.last_setpoint_t = -math.inf
+        self.vision_sent = 0
+        self.rx_count = 0
+        self.rx_errors = 0
+        self._acks: dict[int, asyncio.Future[tuple[int, int]]] = {}
+        self._listeners: list[Callable[[Any, float], None]] = []
+
+    # --- open / close ---------------------------------------------------------------------------
+
+    async def open(self) -> None:
+        loop = asyncio.get_running_loop()
+        u = self.url
+        try:
+            if u.kind == "udpin":
+                _, proto = await loop.create_datagram_endpoint(
+                    lambda: _UdpProtocol(self._on_data, None), local_addr=(u.host, u.port)
+                )
+            elif u.kind == "udpout":
+                _, proto = await loop.create_datagram_endpoint(
+                    lambda: _UdpProtocol(self._on_data, (u.host, u.port)),
+                    local_addr=("0.0.0.0", 0),
+                )
+            else:
+                self._serial = _Serial(u.device, u.baud, self._on_data)
+                return
+        except OSError as exc:
+            raise LinkError(f"link url {self.url_text!r}: cannot open: {exc.strerror}") from exc
+        self._udp = proto
+
+    def close(self) -> None:
+        if self._udp is not None and self._udp.transport is not None:
+            self._udp.transport.close()
+        self._udp = None
+        if self._serial is not None:
+            self._serial.close()
+            self._serial = None
+        for fut in self._acks.values():
+            if not fut.done():
+                fut.cancel()
+
+    @property
+    def connected(self) -> bool:
+        """A peer is known (UDP in: PX4 has spoken) and a heartbeat arrived."""
+        return self.heartbeat.count > 0
+
+    def add_listener(self, fn: Callable[[Any, float], None]) -> None:
+        """Call ``fn(msg, t)`` for every message received (on the event loop thread)."""
+        self._listeners.append(fn)
+
+    # --- sending --------------------------------------------------------------------------------
+
+    def _send(self, msg: Any) -> bool:
+        data = msg.pack(self.mav)
+        if self._udp is not None:
+            return self._udp.send(data)
+        if self._serial is not None:
+            return self._serial.send(data)
+        return False
+
+    def time_boot_ms(self) -> int:
+        return int((self.clock() - self.t0) * 1000.0) & 0xFFFFFFFF
+
+    def send_heartbeat(self) -> bool:
+        return self._send(
+            self.mav.heartbeat_encode(
+                mav.MAV_TYPE_ONBOARD_CONTROLLER,
+                mav.MAV_AUTOPILOT_INVALID,
+                0,
+                0,
+                mav.MAV_STATE_ACTIVE,
+            )
+        )
+
+    def send_attitude_target(self, q_ned_frd: Vec4, thrust_norm: float) -> bool:
+        """One SET_ATTITUDE_TARGET: attitude quaternion (NED <- FRD, w first) and normalised
+        thrust 0..1 (``offboard.core.model.thrust_norm_from_force``). Called once per control
+        tick and from nowhere else."""
+        ok = self._send(
+            self.mav.set_attitude_target_encode(
+                self.time_boot_ms(),
+                self.target_system,
+                self.target_component,
+                ATT_IGNORE_BODY_RATES,
+                list(q_ned_frd),
+                0.0,
+                0.0,
+                0.0,
+                min(max(thrust_norm, 0.0), 1.0),
+            )
+        )
+        if ok:
+            self.setpoints_sent += 1
+            self.last_setpoint_t = self.clock()
+        return ok
+
+    def send_vision_position(
+        self, t_capture_usec: int, p_ned: Vec3, rpy_ned: Vec3, pos_var_m2: Vec3, ang_var_rad2: float
+    ) -> bool:
+        """VISION_POSITION_ESTIMATE with its capture time and the upper-triangle covariance
+        (x, y, z, roll, pitch, yaw), so EKF2 can fuse it (EKF2_EV_CTRL, EKF2_EV_DELAY)."""
+        cov = upper_triangle_cov((*pos_var_m2, ang_var_rad2, ang_var_rad2, ang_var_rad2))
+        ok = self._send(
+            self.mav.vision_position_estimate_encode(
+                t_capture_usec,
+                p_ned[0],
+                p_ned[1],
+                p_ned[2],
+                rpy_ned[0],
+                rpy_ned[1],
+                rpy_ned[2],
+                cov,
+            )
+        )
+        self.vision_sent += ok
+        return ok
+
+    def send_odometry(
+        self,
+        t_capture_usec: int,
+        p_ned: Vec3,
+        q_ned_frd: Vec4,
+        v_ned: Vec3,
+        pos_var_m2: Vec3,
+        vel_var_m2_s2: Vec3,
+        ang_var_rad2: float = math.nan,
+    ) -> bool:
+        """ODOMETRY (pose and velocity in MAV_FRAME_LOCAL_NED) with covariances.
+        An unknown attitude covariance is NaN, which tells EKF2 to ignore the attitude."""
+        pose_cov = upper_triangle_cov((*pos_var_m2, ang_var_rad2, ang_var_rad2, ang_var_rad2))
+        vel_cov = upper_triangle_cov((*vel_var_m2_s2, math.nan, math.nan, math.nan))
+        ok = self._send(
+            self.mav.odometry_encode(
+                t_capture_usec,
+                mav.MAV_FRAME_LOCAL_NED,
+                mav.MAV_FRAME_LOCAL_NED,
+                p_ned[0],
+                p_ned[1],
+                p_ned[2],
+                list(q_ned_frd),
+                v_ned[0],
+                v_ned[1],
+                v_ned[2],
+                math.nan,
+                math.nan,
+                math.nan,
+                pose_cov,
+                vel_cov,
+                0,
+                mav.MAV_ESTIMATOR_TYPE_VISION,
+                0,
+            )
+        )
+        self.vision_sent += ok
+        return ok
+
+    async def command(
+        self, command: int, params: Sequence[float] = (), timeout_s: float = 1.0, retries: int = 3
+    ) -> int:
+        """COMMAND_LONG with retries (confirmation counts up); returns MAV_RESULT_ACCEPTED or
+        raises CommandError naming the command and the result."""
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        loop = asyncio.get_running_loop()
+        result: int | None = None
+        for attempt in range(retries):
+            fut: asyncio.Future[tuple[int, int]] = loop.create_future()
+            old = self._acks.get(command)
+            if old is not None and not old.done():
+                old.cancel()
+            self._acks[command] = fut
+            self._send(
+                self.mav.command_long_encode(
+                    self.target_system, self.target_component, command, attempt, *p
+                )
+            )
+            try:
+                result, _progress = await asyncio.wait_for(fut, timeout_s)
+            except TimeoutError:
+                continue
+            finally:
+                if self._acks.get(command) is fut:
+                    del self._acks[command]
+            if result == mav.MAV_RESULT_IN_PROGRESS:
+                continue
+            break
+        if result == mav.MAV_RESULT_ACCEPTED:
+            return int(mav.MAV_RESULT_ACCEPTED)
+        name = _command_name(command)
+        if result is None:
+            raise CommandError(command, None, f"{name}: no COMMAND_ACK after {retries} tries")
+        raise CommandError(command, result, f"{name}: {MAV_RESULT_NAMES.get(result, str(result))}")
+
+    async def arm(self, force: bool = False) -> int:
+        return await self.command(
+            mav.MAV_CMD_COMPONENT_ARM_DISARM, (1.0, 21196.0 if force else 0.0)
+        )
+
+    async def disarm(self, force: bool = False) -> int:
+        return await self.command(
+            mav.MAV_CMD_COMPONENT_ARM_DISARM, (0.0, 21196.0 if force else 0.0)
+        )
+
+    async def set_mode(self, main_mode: int, sub_mode: int = 0) -> int:
+        """DO_SET_MODE with PX4's custom main/sub mode (see ``offboard.io.px4``)."""
+        return await self.command(
+            mav.MAV_CMD_DO_SET_MODE,
+            (float(mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main_mode), float(sub_mode)),
+        )
+
+    async def land(self) -> int:
+        return await self.command(
+            mav.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, math.nan)
+        )
+
+    async def request_interval(self, msg_id: int, rate_hz: float) -> int:
+        return await self.command(
+            mav.MAV_CMD_SET_MESSAGE_INTERVAL, (float(msg_id), 1e6 / rate_hz), retries=2
+        )
+
+    # --- receiving ------------------------------------------------------------------------------
+
+    def _on_data(self, data: bytes) -> None:
+        t = self.clock()
+        try:
+            msgs = self.mav.parse_buffer(data) or []
+        except Exception:  # a corrupt frame never stops the link
+            self.rx_errors += 1
+            return
+        for msg in msgs:
+            self.rx_count += 1
+            try:
+                self._dispatch(msg, t)
+            except Exception:
+                self.rx_errors += 1
+
+    def _dispatch(self, msg: Any, t: float) -> None:
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            self.rx_errors += 1
+            return
+        if msg.get_srcSystem() != self.target_system and kind != "HEARTBEAT":
+            return
+        if kind == "ATTITUDE_QUATERNION":
+            self.attitude.set(
+                Attitude(
+                    (msg.q1, msg.q2, msg.q3, msg.q4),
+                    (msg.rollspeed, msg.pitchspeed, msg.yawspeed),
+                    msg.time_boot_ms,
+                ),
+                t,
+            )
+        elif kind == "HIGHRES_IMU":
+            self.imu.set(
+                Imu(
+                    (msg.xacc, msg.yacc, msg.zacc), (msg.xgyro, msg.ygyro, msg.zgyro), msg.time_usec
+                ),
+                t,
+            )
+        elif kind == "HEARTBEAT":
+            if (
+                msg.get_srcSystem() == self.target_system
+                and msg.autopilot != mav.MAV_AUTOPILOT_INVALID
+            ):
+                self.heartbeat.set(Heartbeat(msg.base_mode, msg.custom_mode, msg.system_status), t)
+        elif kind == "EXTENDED_SYS_STATE":
+            self.landed_state.set(int(msg.landed_state), t)
+        elif kind == "LOCAL_POSITION_NED":
+            self.local_position.set(
+                LocalPosition((msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz), msg.time_boot_ms), t
+            )
+        elif kind == "ATTITUDE_TARGET":
+            self.attitude_target.set(msg, t)
+        elif kind == "COMMAND_ACK":
+            fut = self._acks.get(msg.command)
+            if fut is not None and not fut.done():
+                fut.set_result((int(msg.result), int(getattr(msg, "progress", 0))))
+        elif kind == "STATUSTEXT":
+            text = (
+                msg.text if isinstance(msg.text, str) else bytes(msg.text).decode(errors="replace")
+            )
+            if self.statustext.full():
+                self.statustext.get_nowait()
+            self.statustext.put_nowait(text.rstrip("\x00"))
+        elif kind == "TIMESYNC" and msg.tc1 == 0:
+            # answer PX4's time-sync request so it can map our capture timestamps
+            self._send(self.mav.timesync_encode(time.monotonic_ns(), msg.ts1))
+        for fn in self._listeners:
+            fn(msg, t)
+
+
+def upper_triangle_cov(diag: Sequence[float]) -> list[float]:
+    """The 21-element upper triangle (row-major) of a diagonal 6x6 covariance."""
+    out: list[float] = []
+    for i in range(6):
+        for j in range(i, 6):
+            out.append(float(diag[i]) if i == j else 0.0)
+    return out
+
+
+def _command_name(command: int) -> str:
+    enum = mav.enums.get("MAV_CMD", {})
+    entry = enum.get(command)
+    return entry.name if entry is not None else f"MAV_CMD {command}"
