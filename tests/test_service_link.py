@@ -139,7 +139,7 @@ def test_link_receives_telemetry_and_sends_exactly_the_setpoints_it_is_asked_for
     assert len(sps) == 1  # no background re-sender: one call, one setpoint
     sp = sps[0]
     assert sp.target_system == 1 and sp.type_mask == 0b111
-    q_back = frames.quat_ned_to_lab(tuple(sp.q))  # type: ignore[arg-type]
+    q_back = frames.quat_ned_to_lab(tuple(sp.q))
     assert frames.euler_from_quat(q_back) == pytest.approx((0.1, -0.05, 0.3), abs=1e-6)
     assert sp.thrust == pytest.approx(thrust_norm_from_force(params, 13.28), abs=1e-6)
     assert 0.6 < sp.thrust < 0.7  # hover near 0.65 (DESIGN 5)
