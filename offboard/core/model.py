@@ -15,6 +15,7 @@ import math
 from offboard.core.types import MotorCurve, Vec3, Vec4, VehicleParams
 
 State12 = tuple[float, ...]  # (x, y, z, vx, vy, vz, phi, theta, psi, dphi, dtheta, dpsi)
+State12Like = tuple[float, ...] | list[float]
 
 
 # --- kinematics ----------------------------------------------------------------------------------
@@ -122,7 +123,7 @@ def thrust_direction(euler: Vec3) -> Vec3:
 
 def derivative(
     params: VehicleParams,
-    x: State12,
+    x: State12Like,
     thrust_n: float,
     torque_b: Vec3,
     omega_r: float,

@@ -38,9 +38,15 @@ class Plant:
     efficiency: Vec4 = (1.0, 1.0, 1.0, 1.0)  # fault injection: per-motor efficiency
     f_max: float = field(init=False)
     _decay_cache: tuple[float, float, float] = (0.0, 1.0, 1.0)
+    _wrench_cache: tuple[Vec4, tuple[float, Vec3, float]] | None = None
+
+    _mix: tuple[Vec4, Vec4, Vec4, Vec4] = field(init=False)
+    _inv_b: float = field(init=False)
 
     def __post_init__(self) -> None:
         self.f_max = model.max_rotor_force(self.params)
+        self._mix = model.mixer(self.params)
+        self._inv_b = 1.0 / self.params.thrust_factor
 
     def reset(self, state: State, t: float = 0.0, hover: bool = False) -> None:
         self.x = state12(state)
@@ -54,11 +60,30 @@ class Plant:
 
     def wrench(self, forces: Vec4 | None = None) -> tuple[float, Vec3, float]:
         """(U1, torque_b, omega_r) produced by the current (or given) rotor forces."""
+        if forces is None:
+            c = self._wrench_cache
+            if c is not None and c[0] is self.forces:
+                return c[1]
         f = self.forces if forces is None else forces
         e = self.efficiency
-        fe = (f[0] * e[0], f[1] * e[1], f[2] * e[2], f[3] * e[3])
-        u1, tau = model.wrench_from_forces(self.params, fe)
-        return u1, tau, model.rotor_speed_sum(self.params, f)
+        m = self._mix
+        f0, f1, f2, f3 = f[0] * e[0], f[1] * e[1], f[2] * e[2], f[3] * e[3]
+        inv_b = self._inv_b
+        wr = (
+            math.sqrt(max(f[0], 0.0) * inv_b)
+            - math.sqrt(max(f[1], 0.0) * inv_b)
+            + math.sqrt(max(f[2], 0.0) * inv_b)
+            - math.sqrt(max(f[3], 0.0) * inv_b)
+        )
+        return (
+            f0 + f1 + f2 + f3,
+            (
+                m[1][0] * f0 + m[1][1] * f1 + m[1][2] * f2 + m[1][3] * f3,
+                m[2][0] * f0 + m[2][1] * f1 + m[2][2] * f2 + m[2][3] * f3,
+                m[3][0] * f0 + m[3][1] * f1 + m[3][2] * f2 + m[3][3] * f3,
+            ),
+            wr,
+        )
 
     def accel(self, d_p: Vec3 = ZERO3) -> Vec3:
         """Current translational acceleration (L), for the IMU model."""
@@ -91,32 +116,32 @@ class Plant:
     ) -> None:
         """Advance by dt. Disturbances at t, t + dt/2 and t + dt may be given for RK4 accuracy."""
         fm = self.f_max
-        fc = (
-            min(max(f_cmd[0], 0.0), fm),
-            min(max(f_cmd[1], 0.0), fm),
-            min(max(f_cmd[2], 0.0), fm),
-            min(max(f_cmd[3], 0.0), fm),
-        )
+        fc = tuple(0.0 if f < 0.0 else fm if f > fm else f for f in f_cmd)
         dec_half, dec_full = self._decays(dt)
         f0 = self.forces
-        f_half = model.motor_lag_step(f0, fc, dec_half)
-        f_end = model.motor_lag_step(f0, fc, dec_full)
+        fc4: Vec4 = (fc[0], fc[1], fc[2], fc[3])
+        f_half = model.motor_lag_step(f0, fc4, dec_half)
+        f_end = model.motor_lag_step(f0, fc4, dec_full)
         dpm = d_p if d_p_mid is None else d_p_mid
         dem = d_euler if d_euler_mid is None else d_euler_mid
         dpe = dpm if d_p_end is None else d_p_end
         dee = dem if d_euler_end is None else d_euler_end
         p = self.params
         x = self.x
-        u0, t0, w0 = self.wrench(f0)
+        w_start = self._wrench_cache
+        if w_start is None or w_start[0] is not f0:
+            u0, t0, w0 = self.wrench(f0)
+        else:
+            u0, t0, w0 = w_start[1]
         uh, th, wh = self.wrench(f_half)
         ue, te, we = self.wrench(f_end)
-        k1 = model.derivative(p, x, u0, t0, w0, d_p, d_euler)
-        x2 = tuple(xi + 0.5 * dt * ki for xi, ki in zip(x, k1))
-        k2 = model.derivative(p, x2, uh, th, wh, dpm, dem)
-        x3 = tuple(xi + 0.5 * dt * ki for xi, ki in zip(x, k2))
-        k3 = model.derivative(p, x3, uh, th, wh, dpm, dem)
-        x4 = tuple(xi + dt * ki for xi, ki in zip(x, k3))
-        k4 = model.derivative(p, x4, ue, te, we, dpe, dee)
+        self._wrench_cache = (f_end, (ue, te, we))
+        hh = 0.5 * dt
+        deriv = model.derivative
+        k1 = deriv(p, x, u0, t0, w0, d_p, d_euler)
+        k2 = deriv(p, [xi + hh * ki for xi, ki in zip(x, k1)], uh, th, wh, dpm, dem)
+        k3 = deriv(p, [xi + hh * ki for xi, ki in zip(x, k2)], uh, th, wh, dpm, dem)
+        k4 = deriv(p, [xi + dt * ki for xi, ki in zip(x, k3)], ue, te, we, dpe, dee)
         h6 = dt / 6.0
         xn = [xi + h6 * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
         if self.ground and xn[2] <= 0.0:

@@ -31,8 +31,11 @@ def rate_of(subsystem: Subsystem, state: State) -> Vec3:
 
 def clamp3(v: Vec3, limit: float) -> Vec3:
     """Observer-estimate saturation (DESIGN 7)."""
+    a, b, c = v
+    if -limit <= a <= limit and -limit <= b <= limit and -limit <= c <= limit:
+        return v
     return (
-        min(max(v[0], -limit), limit),
-        min(max(v[1], -limit), limit),
-        min(max(v[2], -limit), limit),
+        min(max(a, -limit), limit),
+        min(max(b, -limit), limit),
+        min(max(c, -limit), limit),
     )

@@ -1,0 +1,477 @@
+"""The closed loop of ``offboard sim``: plant by RK4 at the plant rate, the position (outer) and
+attitude (inner) loops at their own rates with zero-order hold, observers on both subsystems,
+and the feasibility monitor of Remark 4.6.
+
+Timing: every loop ticks on absolute multiples of its period, mapped to plant steps. At a tick
+the loop sees the sensed state at that instant and the input in effect at that instant, and its
+output is held until its next tick.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from offboard.core import model
+from offboard.core.controllers import make_controller
+from offboard.core.gains import Gains
+from offboard.core.observers import make_observer
+from offboard.core.types import (
+    ZERO3,
+    AppliedInput,
+    AttitudeCommand,
+    Measurement,
+    ModelError,
+    SensingSpec,
+    State,
+    TrajectoryPoint,
+    Vec3,
+    VehicleParams,
+)
+from offboard.sim.metrics import observer_figures, tracking_figures
+from offboard.sim.plant import Plant, state12, state_of
+from offboard.sim.sensing import Sensing
+
+if TYPE_CHECKING:
+    from offboard.config.scenario import Scenario
+
+ProgressFn = Callable[[float], None]
+
+
+@dataclass
+class SimResult:
+    """``metrics``: the JSON object of ``offboard sim --json``; ``series``: numpy arrays.
+
+    series keys: t (plant steps), p (N,3 true position), v, euler (N,3), forces (N,4), thrust,
+    p_ref, v_ref (N,3), d_true (N,6 at plant steps), t_outer, euler_cmd (M,3), thrust_cmd (M,),
+    feasible (M,), t_obs_p, d_hat_p (K,3), t_obs_a, d_hat_a (J,3), and for convenience
+    d_hat (N,6): the held estimates at plant steps.
+    """
+
+    metrics: dict[str, Any]
+    series: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+class IdealSensing:
+    """The controller sees the true state."""
+
+    name = "ideal"
+
+    def __init__(self) -> None:
+        self._x: tuple[float, ...] = (0.0,) * 12
+
+    def reset(self, seed: int, t0: float, x0: tuple[float, ...]) -> None:
+        self._x = x0
+
+    def step(self, t: float, x: tuple[float, ...], accel_L: Vec3) -> None:
+        self._x = x
+
+    def state(self, t: float) -> State:
+        return state_of(self._x)
+
+    def metrics(self) -> dict[str, float]:
+        return {}
+
+
+def make_sensing(spec: SensingSpec, params: VehicleParams) -> Sensing:
+    """ideal here; noisy and kinect come from the vision pipeline (offboard.sim.sensing_vision)."""
+    if spec.kind == "ideal":
+        return IdealSensing()
+    try:  # imported on demand: OpenCV and the vision pipeline are heavy
+        sensing_vision = importlib.import_module("offboard.sim.sensing_vision")
+    except ModuleNotFoundError as exc:  # pragma: no cover - until the vision pipeline lands
+        raise RuntimeError(f"sensing {spec.kind!r} needs offboard.sim.sensing_vision") from exc
+    cls = sensing_vision.NoisySensing if spec.kind == "noisy" else sensing_vision.KinectSensing
+    sensing: Sensing = cls(spec, params)
+    return sensing
+
+
+def plant_params(params: VehicleParams, err: ModelError) -> VehicleParams:
+    """The simulated airframe: the vehicle file scaled by the model error."""
+    ix, iy, iz = params.inertia_kg_m2
+    s = err.inertia_scale
+    return replace(
+        params,
+        mass_kg=params.mass_kg * err.mass_scale,
+        inertia_kg_m2=(ix * s, iy * s, iz * s),
+    )
+
+
+def _tick_steps(duration_s: float, period_s: float, h: float, n: int) -> list[int]:
+    """Plant-step indices of a loop ticking at absolute multiples of its period."""
+    k = np.arange(0.0, duration_s, period_s)
+    idx = np.unique(np.round(k / h).astype(np.int64))
+    return [int(i) for i in idx if i < n]
+
+
+def _points(traj: Any, t: np.ndarray) -> list[TrajectoryPoint]:
+    s = traj.sample(t)
+    p, v, a = s.p.tolist(), s.v.tolist(), s.a.tolist()
+    yaw, yr, ya = s.yaw.tolist(), s.yaw_rate.tolist(), s.yaw_acc.tolist()
+    return [
+        TrajectoryPoint(tuple(p[i]), tuple(v[i]), tuple(a[i]), yaw[i], yr[i], ya[i])
+        for i in range(len(yaw))
+    ]
+
+
+def run(
+    scenario: Scenario,
+    controller: str | None = None,
+    observer: str | None = None,
+    rate_hz: float | None = None,
+    inner_rate_hz: float | None = None,
+    duration_s: float | None = None,
+    sensing: SensingSpec | None = None,
+    gains: Gains | None = None,
+    seed: int | None = None,
+    observer_d0: float | None = None,
+    model_error: ModelError | None = None,
+    progress: ProgressFn | None = None,
+    log_path: str | Path | None = None,
+    keep_series: bool = True,
+) -> SimResult:
+    """Simulate ``scenario`` in closed loop; arguments override the scenario's defaults."""
+    ctl_name = controller or scenario.controller
+    obs_name = observer or scenario.observer
+    outer_hz = float(rate_hz or scenario.rate_hz)
+    inner_hz = float(inner_rate_hz or scenario.inner_rate_hz)
+    if not (outer_hz > 0 and inner_hz > 0):
+        raise ValueError("rates must be > 0")
+    duration = float(duration_s or scenario.duration_s)
+    sense_spec = sensing or scenario.sensing
+    g = gains or scenario.gains
+    d0 = scenario.observer_d0 if observer_d0 is None else observer_d0
+    g = replace(g, observer=replace(g.observer, d0=d0))
+    seed_v = scenario.seed if seed is None else seed
+    err = model_error or scenario.model_error
+
+    params = scenario.vehicle
+    plant_rate = max(float(scenario.plant_rate_hz), inner_hz, 1000.0)
+    h = 1.0 / plant_rate
+    n = int(round(duration * plant_rate))
+
+    ctl = make_controller(ctl_name, params, g.controller)
+    obs_p = make_observer(obs_name, params, g.observer, "position")
+    obs_a = make_observer(obs_name, params, g.observer, "attitude")
+    sense = make_sensing(sense_spec, params)
+
+    plant = Plant(plant_params(params, err))
+    plant.reset(scenario.initial_state, 0.0, hover=scenario.start_hover)
+    thrust_scale = err.thrust_scale
+
+    # Disturbances at plant steps and half steps (RK4 stages), references at outer ticks.
+    dist = scenario.build_disturbance(seed_v)
+    d_fine = dist.sample(np.arange(2 * n + 1) * (0.5 * h))
+    dp_l: list[Vec3] = [(r[0], r[1], r[2]) for r in d_fine[:, :3].tolist()]
+    de_l: list[Vec3] = [(r[0], r[1], r[2]) for r in d_fine[:, 3:].tolist()]
+
+    outer_steps = _tick_steps(duration, 1.0 / outer_hz, h, n)
+    inner_steps = _tick_steps(duration, 1.0 / inner_hz, h, n)
+    refs = _points(scenario.trajectory, np.array(outer_steps, dtype=float) * h)
+    is_outer = np.zeros(n + 1, dtype=bool)
+    is_outer[outer_steps] = True
+    is_inner = np.zeros(n + 1, dtype=bool)
+    is_inner[inner_steps] = True
+    outer_flags = is_outer.tolist()
+    inner_flags = is_inner.tolist()
+    dt_o, dt_i = 1.0 / outer_hz, 1.0 / inner_hz
+
+    sense.reset(seed_v, 0.0, plant.x)
+    xs: list[tuple[float, ...]] = [plant.x]
+    fs: list[tuple[float, float, float, float]] = [plant.forces]
+    t_outer: list[float] = []
+    cmds: list[AttitudeCommand] = []
+    t_obs_p: list[float] = []
+    dh_p: list[Vec3] = []
+    t_obs_a: list[float] = []
+    dh_a: list[Vec3] = []
+    infeasible = 0
+    saturated = 0
+    f_max = plant.f_max
+    cmd = AttitudeCommand((0.0, 0.0, 0.0), params.hover_thrust_n, params.gravity_m_s2)
+    f_cmd = plant.forces
+    d_hat_p: Vec3 = ZERO3
+    d_hat_a: Vec3 = ZERO3
+    i_ref = 0
+    diverged = False
+    writer = _open_log(log_path, scenario, ctl_name, obs_name, outer_hz, inner_hz, g)
+    next_progress = 0.0
+    wall0 = time.perf_counter()
+    ctl.reset()
+    obs_p.reset(d0)
+    obs_a.reset(d0)
+
+    ideal = isinstance(sense, IdealSensing)
+    for k in range(n):
+        t = k * h
+        outer = outer_flags[k]
+        if outer or inner_flags[k]:
+            s = state_of(plant.x) if ideal else sense.state(t)
+            u1, tau, wr = plant.wrench()
+            applied = AppliedInput(u1, tau, wr)
+            meas = Measurement(t, s)
+            if outer:
+                d_hat_p = obs_p.update(dt_o, meas, applied)
+                cmd = ctl.position(dt_o, s, refs[i_ref], d_hat_p)
+                i_ref += 1
+                if not cmd.feasible:
+                    infeasible += 1
+                t_outer.append(t)
+                cmds.append(cmd)
+                t_obs_p.append(t)
+                dh_p.append(d_hat_p)
+                if writer is not None:
+                    ref_k = refs[i_ref - 1]
+                    _log_tick(writer, t, s, ref_k, cmd, d_hat_p, d_hat_a, plant, dp_l[2 * k])
+            if inner_flags[k]:
+                d_hat_a = obs_a.update(dt_i, meas, applied)
+                tau_cmd = ctl.attitude(dt_i, s, cmd, d_hat_a, wr)
+                f_cmd = model.allocate(params, cmd.thrust_n, tau_cmd)
+                if thrust_scale != 1.0:
+                    f_cmd = (
+                        f_cmd[0] * thrust_scale,
+                        f_cmd[1] * thrust_scale,
+                        f_cmd[2] * thrust_scale,
+                        f_cmd[3] * thrust_scale,
+                    )
+                if min(f_cmd) < 0.0 or max(f_cmd) > f_max:
+                    saturated += 1
+                t_obs_a.append(t)
+                dh_a.append(d_hat_a)
+        j = 2 * k
+        plant.step(h, f_cmd, dp_l[j], de_l[j], dp_l[j + 1], de_l[j + 1], dp_l[j + 2], de_l[j + 2])
+        x = plant.x
+        if not (abs(x[0]) < 1e3 and abs(x[1]) < 1e3 and abs(x[2]) < 1e3 and math.isfinite(x[8])):
+            diverged = True
+            xs.append(x)
+            fs.append(plant.forces)
+            break
+        if not ideal:
+            sense.step(t + h, x, plant.accel(dp_l[j + 2]))
+        xs.append(x)
+        fs.append(plant.forces)
+        if progress is not None and t >= next_progress:
+            progress(t / duration)
+            next_progress = t + duration / 100.0
+    wall = time.perf_counter() - wall0
+    if progress is not None:
+        progress(1.0)
+    if writer is not None:
+        writer.close()
+
+    return _result(
+        scenario, ctl_name, obs_name, outer_hz, inner_hz, duration, wall, h, xs, fs,
+        t_outer, cmds, t_obs_p, dh_p, t_obs_a, dh_a, infeasible, saturated, diverged,
+        sense.metrics(), d_fine, plant, keep_series,
+    )
+
+
+def _result(
+    scenario: Scenario,
+    ctl_name: str,
+    obs_name: str,
+    outer_hz: float,
+    inner_hz: float,
+    duration: float,
+    wall: float,
+    h: float,
+    xs: list[tuple[float, ...]],
+    fs: list[tuple[float, float, float, float]],
+    t_outer: list[float],
+    cmds: list[AttitudeCommand],
+    t_obs_p: list[float],
+    dh_p: list[Vec3],
+    t_obs_a: list[float],
+    dh_a: list[Vec3],
+    infeasible: int,
+    saturated: int,
+    diverged: bool,
+    sensing_metrics: dict[str, float],
+    d_fine: np.ndarray,
+    plant: Plant,
+    keep_series: bool,
+) -> SimResult:
+    X = np.asarray(xs)
+    F = np.asarray(fs)
+    m = len(X)
+    t = np.arange(m, dtype=np.float64) * h
+    samples = scenario.trajectory.sample(t)
+    err = np.asarray(X[:, :3] - samples.p, dtype=np.float64)
+    from_s = getattr(scenario, "metrics_from_s", 5.0)
+    metrics: dict[str, Any] = {
+        "scenario": scenario.name,
+        "controller": ctl_name,
+        "observer": obs_name,
+        "rate_hz": outer_hz,
+        "inner_rate_hz": inner_hz,
+        "plant_rate_hz": 1.0 / h,
+        "duration_s": duration,
+        "simulated_s": float(t[-1]),
+        "wall_s": wall,
+        "realtime_factor": float(t[-1]) / wall if wall > 0 else None,
+        "sensing": scenario.sensing.kind if not sensing_metrics else None,
+    }
+    metrics.update(tracking_figures(t, err, from_s))
+    # Attitude error against the (held) virtual attitude command.
+    T_o = np.asarray(t_outer)
+    E_cmd = np.asarray([c.euler_r for c in cmds]) if cmds else np.zeros((0, 3))
+    if len(T_o):
+        idx = np.clip(np.searchsorted(T_o, t, side="right") - 1, 0, len(T_o) - 1)
+        att_err = E_cmd[idx] - X[:, 6:9]
+        att_err[:, 2] = (att_err[:, 2] + np.pi) % (2 * np.pi) - np.pi
+        sel = t >= from_s
+        if not np.any(sel):
+            sel = np.ones_like(t, dtype=bool)
+        rms = np.sqrt(np.mean(att_err[sel] ** 2, axis=0))
+        metrics["att_rms_rad"] = dict(zip(("roll", "pitch", "yaw"), map(float, rms)))
+    else:
+        metrics["att_rms_rad"] = {"roll": None, "pitch": None, "yaw": None}
+    thrust = F.sum(axis=1)
+    metrics["thrust_max_n"] = float(np.max(thrust))
+    metrics["rotor_force_range_n"] = [float(np.min(F)), float(np.max(F))]
+    metrics["rotor_saturation_ticks"] = saturated
+    metrics["feasibility_violations"] = infeasible
+    metrics["diverged"] = diverged
+
+    # Observer errors against the injected disturbance at the observers' own ticks.
+    d_steps = d_fine[0 : 2 * m : 2]
+    if obs_name == "none" or not dh_p:
+        metrics["observer_error"] = None
+        d_hat_steps = np.zeros((m, 6))
+    else:
+        tp, ta = np.asarray(t_obs_p), np.asarray(t_obs_a)
+        Dp, Da = np.asarray(dh_p), np.asarray(dh_a)
+        ip = np.round(tp / h).astype(np.int64)
+        ia = np.round(ta / h).astype(np.int64)
+        # one common time base per subsystem: evaluate each on its own ticks
+        figs_p = observer_figures(tp, np.hstack([Dp, np.zeros((len(tp), 3))]),
+                                  np.hstack([d_steps[ip, :3], np.zeros((len(tp), 3))]))
+        figs_a = observer_figures(ta, np.hstack([np.zeros((len(ta), 3)), Da]),
+                                  np.hstack([np.zeros((len(ta), 3)), d_steps[ia, 3:]]))
+        metrics["observer_error"] = {
+            **{k: figs_p[k] for k in ("dx", "dy", "dz")},
+            **{k: figs_a[k] for k in ("droll", "dpitch", "dyaw")},
+        }
+        jp = np.clip(np.searchsorted(tp, t, side="right") - 1, 0, len(tp) - 1)
+        ja = np.clip(np.searchsorted(ta, t, side="right") - 1, 0, len(ta) - 1)
+        d_hat_steps = np.hstack([Dp[jp], Da[ja]])
+    metrics.update(sensing_metrics)
+    if sensing_metrics:
+        metrics["sensing"] = getattr(scenario.sensing, "kind", None)
+    series: dict[str, np.ndarray] = {}
+    if keep_series:
+        series = {
+            "t": t,
+            "p": X[:, :3],
+            "v": X[:, 3:6],
+            "euler": X[:, 6:9],
+            "euler_rate": X[:, 9:12],
+            "forces": F,
+            "thrust": thrust,
+            "p_ref": samples.p,
+            "v_ref": samples.v,
+            "d_true": d_steps,
+            "d_hat": d_hat_steps,
+            "t_outer": T_o,
+            "euler_cmd": E_cmd,
+            "thrust_cmd": np.asarray([c.thrust_n for c in cmds]),
+            "feasible": np.asarray([c.feasible for c in cmds]),
+        }
+    return SimResult(metrics, series)
+
+
+def _open_log(
+    path: str | Path | None,
+    scenario: Scenario,
+    ctl: str,
+    obs: str,
+    outer_hz: float,
+    inner_hz: float,
+    gains: Gains,
+) -> Any:
+    if path is None:
+        return None
+    from offboard.config.gains import gains_to_dict
+    from offboard.io.flightlog import FlightLogWriter
+
+    v = scenario.vehicle
+    meta = {
+        "source": "sim",
+        "scenario": scenario.name,
+        "controller": ctl,
+        "observer": obs,
+        "rate_hz": outer_hz,
+        "inner_rate_hz": inner_hz,
+        "vehicle": {
+            "name": v.name,
+            "mass_kg": v.mass_kg,
+            "inertia_kg_m2": list(v.inertia_kg_m2),
+            "arm_m": v.arm_m,
+            "layout": v.layout,
+        },
+        "model_error": {
+            "mass_scale": scenario.model_error.mass_scale,
+            "inertia_scale": scenario.model_error.inertia_scale,
+            "thrust_scale": scenario.model_error.thrust_scale,
+        },
+        "gains": gains_to_dict(gains),
+    }
+    return FlightLogWriter(path, meta)
+
+
+def _log_tick(
+    writer: Any,
+    t: float,
+    s: State,
+    ref: TrajectoryPoint,
+    cmd: AttitudeCommand,
+    d_hat_p: Vec3,
+    d_hat_a: Vec3,
+    plant: Plant,
+    d_p_true: Vec3,
+) -> None:
+    st = {"p_L": s.p_L, "v_L": s.v_L, "euler": s.euler, "euler_rate": s.euler_rate}
+    writer.write(
+        {
+            "type": "tick",
+            "t": t,
+            "state": st,
+            "ref": {"p": ref.p, "v": ref.v, "a": ref.a, "yaw": ref.yaw,
+                    "yaw_rate": ref.yaw_rate, "yaw_acc": ref.yaw_acc},
+            "cmd": {"euler_r": cmd.euler_r, "thrust_n": cmd.thrust_n, "u_zd": cmd.u_zd,
+                    "feasible": cmd.feasible},
+            "d_hat_p": d_hat_p,
+            "d_hat_euler": d_hat_a,
+        }
+    )
+    x = plant.x
+    u1, tau, _ = plant.wrench()
+    acc = plant.accel(d_p_true)
+    writer.write({"type": "actuators", "t": t, "forces_n": plant.forces, "thrust_n": u1,
+                  "torque_b": tau})
+    # IMU: specific force in body FLU, f_b = R^T (a + g e_z)
+    R = _rot(x[6], x[7], x[8])
+    gz = plant.params.gravity_m_s2
+    a = (acc[0], acc[1], acc[2] + gz)
+    f_b = tuple(R[0][i] * a[0] + R[1][i] * a[1] + R[2][i] * a[2] for i in range(3))
+    writer.write({"type": "imu", "t": t, "accel_b": f_b,
+                  "gyro_b": model.body_rates((x[6], x[7], x[8]), (x[9], x[10], x[11])),
+                  "euler": (x[6], x[7], x[8])})
+    writer.write({"type": "truth", "t": t, "state": {"p_L": x[0:3], "v_L": x[3:6],
+                  "euler": x[6:9], "euler_rate": x[9:12]}, "d_p": d_p_true})
+
+
+def _rot(ph: float, th: float, ps: float) -> tuple[Vec3, Vec3, Vec3]:
+    from offboard.core.frames import rotation_from_euler
+
+    return rotation_from_euler((ph, th, ps))
+
+
+__all__ = ["IdealSensing", "SimResult", "make_sensing", "plant_params", "run", "state12"]
