@@ -31,7 +31,10 @@ from typing import Any, Generic, TypeVar
 
 from pymavlink.dialects.v20 import common as mav
 
+from offboard.config.links import BAUDS, LinkError, LinkUrl, parse_url
 from offboard.core.types import Vec3, Vec4
+
+__all__ = ["LinkError", "LinkUrl", "MavlinkLink", "parse_url"]
 
 T = TypeVar("T")
 
@@ -49,10 +52,6 @@ MAV_RESULT_NAMES = {
 }
 
 
-class LinkError(RuntimeError):
-    """A link that cannot be opened or a URL that cannot be understood (names the URL)."""
-
-
 class CommandError(RuntimeError):
     """A COMMAND_LONG that was refused or never acknowledged."""
 
@@ -60,73 +59,6 @@ class CommandError(RuntimeError):
         super().__init__(detail)
         self.command = command
         self.result = result
-
-
-@dataclass(frozen=True, slots=True)
-class LinkUrl:
-    kind: str  # "udpin" | "udpout" | "serial"
-    host: str = ""
-    port: int = 0
-    device: str = ""
-    baud: int = 0
-
-
-def parse_url(url: str) -> LinkUrl:
-    """Parse a MAVSDK-style link URL; raises LinkError naming the URL and the rule broken."""
-    scheme, sep, rest = url.partition("://")
-    if not sep:
-        raise LinkError(f"link url {url!r}: expected scheme://..., e.g. udpin://0.0.0.0:14540")
-    if scheme in ("udpin", "udpout", "udp"):
-        host, colon, port_s = rest.rpartition(":")
-        if not colon or not host:
-            raise LinkError(f"link url {url!r}: expected {scheme}://HOST:PORT")
-        try:
-            port = int(port_s)
-        except ValueError:
-            raise LinkError(f"link url {url!r}: port {port_s!r} is not a number") from None
-        if not 0 < port < 65536:
-            raise LinkError(f"link url {url!r}: port {port} out of range 1-65535")
-        return LinkUrl("udpin" if scheme in ("udpin", "udp") else "udpout", host=host, port=port)
-    if scheme == "serial":
-        device, colon, baud_s = rest.rpartition(":")
-        if not colon or not device.startswith("/"):
-            raise LinkError(f"link url {url!r}: expected serial:///dev/NAME:BAUD")
-        try:
-            baud = int(baud_s)
-        except ValueError:
-            raise LinkError(f"link url {url!r}: baud {baud_s!r} is not a number") from None
-        if baud not in _BAUDS:
-            raise LinkError(f"link url {url!r}: unsupported baud {baud} (one of {sorted(_BAUDS)})")
-        return LinkUrl("serial", device=device, baud=baud)
-    raise LinkError(f"link url {url!r}: unknown scheme {scheme!r} (udpin, udpout or serial)")
-
-
-def _baud_table() -> dict[int, int]:
-    import termios
-
-    out: dict[int, int] = {}
-    for b in (
-        9600,
-        19200,
-        38400,
-        57600,
-        115200,
-        230400,
-        460800,
-        500000,
-        921600,
-        1000000,
-        1500000,
-        2000000,
-        3000000,
-    ):
-        const = getattr(termios, f"B{b}", None)
-        if const is not None:
-            out[b] = const
-    return out
-
-
-_BAUDS = _baud_table()
 
 
 class Latest(Generic[T]):
@@ -220,7 +152,7 @@ class _Serial:
             raise LinkError(f"serial://{device}:{baud}: cannot open: {exc.strerror}") from exc
         tty.setraw(self.fd)
         attrs = termios.tcgetattr(self.fd)
-        attrs[4] = attrs[5] = _BAUDS[baud]
+        attrs[4] = attrs[5] = BAUDS[baud]
         termios.tcsetattr(self.fd, termios.TCSANOW, attrs)
         self.on_data = on_data
         self.loop = asyncio.get_running_loop()

@@ -1,0 +1,291 @@
+"""Run config of ``offboard run`` (YAML -> frozen dataclasses), strict: every error names the file,
+the dotted key and the rule. Paths inside the file are relative to the file.
+
+::
+
+    schema: offboard.service/1
+    vehicle_id: s500-1
+    vehicle: ../vehicles/s500.yaml
+    link: {url: "udpin://0.0.0.0:14540", target_system: 1, vision_message: odometry,
+           vision_rate_hz: 30}
+    camera: {source: synthetic, rate_hz: 30}          # synthetic | kinect | none
+    estimator: {name: imu}                            # imu | cv
+    controller: {name: bsmc}                          # offboard.core.controllers
+    observer: {name: ndo}                             # offboard.core.observers
+    gains: null                                       # or a gains file
+    loop: {rate_hz: 100}                              # 50..250
+    mission: ../missions/ch3-circle.yaml
+    safety: {geofence_min_m: [-1, -1, -0.05], geofence_max_m: [1, 1, 2.5], max_tilt_deg: 35,
+             thrust_min_n: 0.5, thrust_max_n: 28, hold_after_s: 0.3, land_after_s: 2.0}
+    telemetry: {enabled: true, endpoint: "tcp/127.0.0.1:7447", rate_hz: 100}
+    commands: {enabled: false, credentials: null}     # authenticated ground commands
+    log: {dir: out/flights}
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from offboard.config.errors import ConfigError
+from offboard.config.links import LinkError, parse_url
+from offboard.config.mission import load_mission
+from offboard.config.schema import config_errors, read_yaml
+from offboard.core.controllers import CONTROLLERS
+from offboard.core.mission import Mission
+from offboard.core.observers import OBSERVERS
+from offboard.core.safety import SafetyLimits
+from offboard.core.spec import (
+    SpecError,
+    check_keys,
+    get_bool,
+    get_float,
+    get_int,
+    get_mapping,
+    get_str,
+    get_vec3,
+    join,
+)
+
+SCHEMA = "offboard.service/1"
+VISION_MESSAGES = ("odometry", "vision_position_estimate", "none")
+CAMERA_SOURCES = ("synthetic", "kinect", "none")
+ESTIMATORS = ("imu", "cv")
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    url: str = "udpin://0.0.0.0:14540"
+    system_id: int = 1
+    target_system: int = 1
+    vision_message: str = "odometry"
+    vision_rate_hz: float = 30.0
+    offboard_timeout_s: float = 5.0  # wait this long for PX4 to confirm OFFBOARD
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    source: str = "synthetic"
+    rate_hz: float = 30.0
+    calibration: Path | None = None
+    pos_sigma_m: float = 0.01
+
+
+@dataclass(frozen=True)
+class TelemetryConfig:
+    enabled: bool = True
+    endpoint: str = "tcp/127.0.0.1:7447"
+    rate_hz: float = 100.0
+
+
+@dataclass(frozen=True)
+class CommandsConfig:
+    enabled: bool = False
+    credentials: Path | None = None
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    path: Path
+    mission: Mission
+    mission_path: Path
+    vehicle_path: Path | None
+    gains_path: Path | None
+    vehicle_id: str = "s500-1"
+    link: LinkConfig = field(default_factory=LinkConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    estimator: str = "imu"
+    controller: str = "bsmc"
+    observer: str = "ndo"
+    rate_hz: float = 100.0
+    safety: SafetyLimits = field(default_factory=SafetyLimits)
+    telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
+    commands: CommandsConfig = field(default_factory=CommandsConfig)
+    log_dir: Path = Path("out/flights")
+
+
+def _path(
+    base: Path, m: Mapping[str, object], key: str, where: str, must_exist: bool
+) -> Path | None:
+    if key not in m or m[key] is None:
+        return None
+    raw = get_str(m, key, where)
+    p = Path(raw)
+    if not p.is_absolute():
+        p = base / p
+    if must_exist and not p.exists():
+        raise SpecError(join(where, key), f"file not found: {p}")
+    return p
+
+
+def _section(m: Mapping[str, object], key: str, allowed: tuple[str, ...]) -> Mapping[str, object]:
+    sec = get_mapping(m, key, "", default={})
+    check_keys(sec, allowed, key)
+    return sec
+
+
+def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
+    base = path.parent
+    check_keys(
+        m,
+        (
+            "schema",
+            "vehicle_id",
+            "vehicle",
+            "link",
+            "camera",
+            "estimator",
+            "controller",
+            "observer",
+            "gains",
+            "loop",
+            "mission",
+            "safety",
+            "telemetry",
+            "commands",
+            "log",
+            "description",
+        ),
+        "",
+        required=("schema", "mission"),
+    )
+    schema = get_str(m, "schema", "")
+    if schema != SCHEMA:
+        raise SpecError("schema", f"expected {SCHEMA!r}, got {schema!r}")
+    vehicle_id = get_str(m, "vehicle_id", "", default="s500-1")
+    if not vehicle_id or not all(c.isalnum() or c in "-_" for c in vehicle_id):
+        raise SpecError("vehicle_id", "letters, digits, '-' and '_' only (a Zenoh key chunk)")
+
+    lk = _section(
+        m,
+        "link",
+        (
+            "url",
+            "system_id",
+            "target_system",
+            "vision_message",
+            "vision_rate_hz",
+            "offboard_timeout_s",
+        ),
+    )
+    url = get_str(lk, "url", "link", default="udpin://0.0.0.0:14540")
+    try:
+        parse_url(url)
+    except LinkError as exc:
+        raise SpecError("link.url", str(exc)) from None
+    link = LinkConfig(
+        url=url,
+        system_id=int(get_int(lk, "system_id", "link", default=1, min=1, max=255) or 1),
+        target_system=int(get_int(lk, "target_system", "link", default=1, min=1, max=255) or 1),
+        vision_message=get_str(
+            lk, "vision_message", "link", default="odometry", choices=VISION_MESSAGES
+        ),
+        vision_rate_hz=get_float(lk, "vision_rate_hz", "link", default=30.0, min=30.0, max=50.0),
+        offboard_timeout_s=get_float(lk, "offboard_timeout_s", "link", default=5.0, gt=0.0),
+    )
+    cam = _section(m, "camera", ("source", "rate_hz", "calibration", "pos_sigma_m"))
+    camera = CameraConfig(
+        source=get_str(cam, "source", "camera", default="synthetic", choices=CAMERA_SOURCES),
+        rate_hz=get_float(cam, "rate_hz", "camera", default=30.0, gt=0.0, max=120.0),
+        calibration=_path(base, cam, "calibration", "camera", must_exist=True),
+        pos_sigma_m=get_float(cam, "pos_sigma_m", "camera", default=0.01, gt=0.0),
+    )
+    est = _section(m, "estimator", ("name",))
+    ctl = _section(m, "controller", ("name",))
+    obs = _section(m, "observer", ("name",))
+    loop = _section(m, "loop", ("rate_hz",))
+    sf = _section(
+        m,
+        "safety",
+        (
+            "geofence_min_m",
+            "geofence_max_m",
+            "max_tilt_deg",
+            "thrust_min_n",
+            "thrust_max_n",
+            "hold_after_s",
+            "land_after_s",
+            "landing_speed_m_s",
+            "max_overrun_fraction",
+        ),
+    )
+    d = SafetyLimits()
+    try:
+        safety = SafetyLimits(
+            geofence_min_L=get_vec3(sf, "geofence_min_m", "safety", default=d.geofence_min_L),
+            geofence_max_L=get_vec3(sf, "geofence_max_m", "safety", default=d.geofence_max_L),
+            max_tilt_rad=math.radians(
+                get_float(sf, "max_tilt_deg", "safety", default=35.0, gt=0.0, max=60.0)
+            ),
+            thrust_min_n=get_float(sf, "thrust_min_n", "safety", default=d.thrust_min_n, min=0.0),
+            thrust_max_n=get_float(sf, "thrust_max_n", "safety", default=d.thrust_max_n, gt=0.0),
+            hold_after_s=get_float(sf, "hold_after_s", "safety", default=d.hold_after_s, gt=0.0),
+            land_after_s=get_float(sf, "land_after_s", "safety", default=d.land_after_s, gt=0.0),
+            landing_speed_m_s=get_float(
+                sf, "landing_speed_m_s", "safety", default=d.landing_speed_m_s, gt=0.0, max=1.0
+            ),
+            max_overrun_fraction=get_float(
+                sf,
+                "max_overrun_fraction",
+                "safety",
+                default=d.max_overrun_fraction,
+                gt=0.0,
+                max=1.0,
+            ),
+        )
+    except SpecError:
+        raise
+    except ValueError as exc:
+        raise SpecError("safety", str(exc)) from None
+    tel = _section(m, "telemetry", ("enabled", "endpoint", "rate_hz"))
+    cmd = _section(m, "commands", ("enabled", "credentials"))
+    commands = CommandsConfig(
+        enabled=get_bool(cmd, "enabled", "commands", default=False),
+        credentials=_path(base, cmd, "credentials", "commands", must_exist=True),
+    )
+    if commands.enabled and commands.credentials is None:
+        raise SpecError(
+            "commands.credentials",
+            "required when commands are enabled (no command path is open without authentication)",
+        )
+    lg = _section(m, "log", ("dir",))
+    mission_path = _path(base, m, "mission", "", must_exist=True)
+    assert mission_path is not None
+    try:
+        mission = load_mission(mission_path)
+    except ConfigError as exc:
+        raise SpecError("mission", str(exc)) from None
+    log_dir = _path(base, lg, "dir", "log", must_exist=False) or Path("out/flights")
+    return ServiceConfig(
+        path=path,
+        mission=mission,
+        mission_path=mission_path,
+        vehicle_path=_path(base, m, "vehicle", "", must_exist=True),
+        gains_path=_path(base, m, "gains", "", must_exist=True),
+        vehicle_id=vehicle_id,
+        link=link,
+        camera=camera,
+        estimator=get_str(est, "name", "estimator", default="imu", choices=ESTIMATORS),
+        controller=get_str(ctl, "name", "controller", default="bsmc", choices=list(CONTROLLERS)),
+        observer=get_str(obs, "name", "observer", default="ndo", choices=list(OBSERVERS)),
+        rate_hz=get_float(loop, "rate_hz", "loop", default=100.0, min=50.0, max=250.0),
+        safety=safety,
+        telemetry=TelemetryConfig(
+            enabled=get_bool(tel, "enabled", "telemetry", default=True),
+            endpoint=get_str(tel, "endpoint", "telemetry", default="tcp/127.0.0.1:7447"),
+            rate_hz=get_float(tel, "rate_hz", "telemetry", default=100.0, gt=0.0, max=250.0),
+        ),
+        commands=commands,
+        log_dir=log_dir,
+    )
+
+
+def load_service_config(path: str | Path) -> ServiceConfig:
+    """Read and validate a run config; ConfigError names the file, the key and the rule."""
+    p = Path(path)
+    m = read_yaml(p)
+    with config_errors(p):
+        return service_from_mapping(m, p)
+    raise AssertionError("unreachable")  # pragma: no cover

@@ -1,0 +1,236 @@
+"""Mission sequencing, pure: take-off, trajectory segments, landing, with per-segment tolerances.
+
+A :class:`Mission` (from ``offboard.config.mission``) is planned against the vehicle's start
+position into :class:`Phase` s, each a trajectory in its own local time: the take-off climb
+(``Takeoff``), a minimum-jerk transfer wherever one segment does not start where the previous
+ended, the segments, and the landing descent (``Landing``). :class:`MissionRunner` steps through
+them with the estimate the controller uses:
+
+- the reference of the current phase at its local time (frozen while the safety supervisor
+  holds: a short vision dropout pauses the mission instead of skipping part of it);
+- a phase ends once its time is up *and* the vehicle is within ``end_tolerance_m`` of its end
+  point; it aborts when it cannot get there within ``settle_timeout_s`` or when the tracking
+  error exceeds ``tolerance_m`` during the phase.
+
+No clock: time advances by the ``dt`` the caller passes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from offboard.core.trajectory import Landing, MinJerk, Takeoff, Trajectory
+from offboard.core.types import TrajectoryPoint, Vec3
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One mission segment: a trajectory flown for ``duration_s`` (its own duration when None).
+
+    tolerance_m: largest tracking error allowed during the segment (beyond: abort and land);
+    end_tolerance_m: distance to the end point at which the next segment may start;
+    settle_timeout_s: how long after the segment's end the vehicle may take to get there;
+    scored: the segment counts for the flight's tracking figures (pos_rms_m, pos_max_m).
+    """
+
+    name: str
+    trajectory: Trajectory
+    duration_s: float | None = None
+    tolerance_m: float = 0.5
+    end_tolerance_m: float = 0.15
+    settle_timeout_s: float = 5.0
+    scored: bool = True
+
+    def __post_init__(self) -> None:
+        d = self.length_s
+        if not (math.isfinite(d) and d > 0.0):
+            raise ValueError(
+                f"segment {self.name!r}: its trajectory lasts forever; give duration_s"
+            )
+        if not (self.tolerance_m > 0.0 and self.end_tolerance_m > 0.0):
+            raise ValueError(f"segment {self.name!r}: tolerances must be > 0")
+        if not self.settle_timeout_s >= 0.0:
+            raise ValueError(f"segment {self.name!r}: settle_timeout_s must be >= 0")
+
+    @property
+    def length_s(self) -> float:
+        return float(self.duration_s if self.duration_s is not None else self.trajectory.duration_s)
+
+
+@dataclass(frozen=True)
+class Mission:
+    """Take-off to ``takeoff_altitude_m`` in ``takeoff_s``, the segments, landing in
+    ``landing_s``. ``transfer_speed_m_s`` sets the duration of the inserted transfers (at least
+    ``min_transfer_s``). ``yaw`` is the heading held during take-off, transfers and landing."""
+
+    name: str
+    segments: tuple[Segment, ...]
+    takeoff_altitude_m: float | None = 1.0  # None: the first segment takes off itself (ch5 path)
+    takeoff_s: float = 4.0
+    landing_s: float = 4.0
+    transfer_speed_m_s: float = 0.25
+    min_transfer_s: float = 2.0
+    yaw: float = 0.0
+    takeoff_tolerance_m: float = 0.5
+    end_tolerance_m: float = 0.15
+    settle_timeout_s: float = 5.0
+
+
+@dataclass(frozen=True)
+class Phase:
+    name: str
+    trajectory: Trajectory
+    duration_s: float
+    tolerance_m: float
+    end_tolerance_m: float
+    settle_timeout_s: float
+    kind: str  # "takeoff" | "transfer" | "segment" | "landing"
+    scored: bool = False
+
+
+def _transfer(name: str, p0: Vec3, p1: Vec3, mission: Mission, yaw0: float, yaw1: float) -> Phase:
+    d = math.dist(p0, p1)
+    dur = max(mission.min_transfer_s, 1.875 * d / mission.transfer_speed_m_s)  # peak v of MinJerk
+    return Phase(
+        name,
+        MinJerk(p0, p1, dur, yaw0, yaw1),
+        dur,
+        max(0.3, d + 0.2),
+        mission.end_tolerance_m,
+        mission.settle_timeout_s,
+        "transfer",
+    )
+
+
+def plan(mission: Mission, p_start_L: Vec3) -> tuple[Phase, ...]:
+    """The phases of ``mission`` flown from ``p_start_L`` (the vehicle on the floor)."""
+    x0, y0, z0 = p_start_L
+    alt = mission.takeoff_altitude_m
+    phases: list[Phase] = []
+    here: Vec3 = p_start_L
+    if alt is not None:
+        if not alt > z0 + 0.1:
+            raise ValueError(f"take-off altitude {alt:g} m must be above the start height {z0:g} m")
+        phases.append(
+            Phase(
+                "takeoff",
+                Takeoff((x0, y0, z0), alt, mission.takeoff_s, mission.yaw),
+                mission.takeoff_s,
+                mission.takeoff_tolerance_m,
+                mission.end_tolerance_m,
+                mission.settle_timeout_s,
+                "takeoff",
+            )
+        )
+        here = (x0, y0, alt)
+    yaw = mission.yaw
+    for seg in mission.segments:
+        start = seg.trajectory.at(0.0)
+        if math.dist(here, start.p) > 1e-3 or abs(yaw - start.yaw) > 1e-6:
+            phases.append(_transfer(f"to {seg.name}", here, start.p, mission, yaw, start.yaw))
+        phases.append(
+            Phase(
+                seg.name,
+                seg.trajectory,
+                seg.length_s,
+                seg.tolerance_m,
+                seg.end_tolerance_m,
+                seg.settle_timeout_s,
+                "segment",
+                seg.scored,
+            )
+        )
+        end = seg.trajectory.at(seg.length_s)
+        here, yaw = end.p, end.yaw
+    if here[2] <= 0.05:
+        raise ValueError(f"the last segment ends at z = {here[2]:g} m: nothing left to land")
+    phases.append(
+        Phase(
+            "landing",
+            Landing(here, mission.landing_s, yaw),
+            mission.landing_s,
+            mission.takeoff_tolerance_m,
+            1.0,
+            0.0,
+            "landing",
+        )
+    )
+    return tuple(phases)
+
+
+@dataclass(frozen=True, slots=True)
+class MissionStep:
+    """The reference for this tick and what happened: ``event`` names a phase change,
+    ``abort`` the broken tolerance (the service then lands), ``done`` once landing is flown."""
+
+    ref: TrajectoryPoint
+    phase: str
+    index: int
+    t_phase: float
+    done: bool = False
+    event: str | None = None
+    abort: str | None = None
+    scored: bool = False
+
+
+@dataclass
+class MissionRunner:
+    phases: tuple[Phase, ...]
+    index: int = 0
+    t_phase: float = 0.0
+    finished: bool = False
+    aborted: str | None = None
+    _started: bool = field(default=False, repr=False)
+
+    @property
+    def phase(self) -> Phase:
+        return self.phases[min(self.index, len(self.phases) - 1)]
+
+    def step(self, dt: float, p_L: Vec3, hold: bool = False) -> MissionStep:
+        """Advance by ``dt`` (not while holding) and judge the tolerances at ``p_L``."""
+        ph = self.phase
+        event = None
+        if not self._started:
+            self._started = True
+            event = f"start {ph.name}"
+        if self.finished or self.aborted:
+            ref = ph.trajectory.at(ph.duration_s)
+            return MissionStep(
+                ref, ph.name, self.index, self.t_phase, self.finished, None, None, False
+            )
+        if not hold:
+            self.t_phase += dt
+        t = min(self.t_phase, ph.duration_s)
+        ref = ph.trajectory.at(t)
+        if hold:
+            ref = TrajectoryPoint(p=ref.p, yaw=ref.yaw)
+        err = math.dist(p_L, ref.p) if all(math.isfinite(c) for c in p_L) else math.inf
+        if err > ph.tolerance_m and not hold:
+            self.aborted = f"{ph.name}: tracking error {err:.3f} m > tolerance {ph.tolerance_m} m"
+            return MissionStep(ref, ph.name, self.index, t, False, event, self.aborted, ph.scored)
+        if self.t_phase >= ph.duration_s:
+            late = self.t_phase - ph.duration_s
+            if ph.kind == "landing":
+                self.finished = True
+                return MissionStep(ref, ph.name, self.index, t, True, "landing flown", None, False)
+            if err <= ph.end_tolerance_m:
+                self.index += 1
+                self.t_phase = 0.0
+                event = f"{ph.name} done; start {self.phase.name}"
+            elif late > ph.settle_timeout_s:
+                self.aborted = (
+                    f"{ph.name}: {err:.3f} m from its end point after {late:.1f} s "
+                    f"(end tolerance {ph.end_tolerance_m} m)"
+                )
+                return MissionStep(ref, ph.name, self.index, t, False, event, self.aborted, False)
+        return MissionStep(
+            ref,
+            ph.name,
+            self.index,
+            t,
+            False,
+            event,
+            None,
+            ph.scored and self.t_phase <= ph.duration_s,
+        )

@@ -1,0 +1,208 @@
+"""Mission sequencing (offboard.core.mission) and the mission/run config files."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+
+import pytest
+
+from offboard.config.errors import ConfigError
+from offboard.config.mission import load_mission
+from offboard.config.service import load_service_config
+from offboard.core.mission import Mission, MissionRunner, Segment, plan
+from offboard.core.trajectory import Hover, Line
+
+ROOT = Path(__file__).resolve().parents[1]
+MISSIONS = sorted((ROOT / "mission_configs" / "missions").glob("*.yaml"))
+FLIGHTS = sorted((ROOT / "mission_configs" / "flight").glob("*.yaml"))
+
+
+def simple() -> Mission:
+    return Mission(
+        "t",
+        (Segment("hover", Hover((0.5, 0.0, 1.0), duration_s=2.0)),),
+        takeoff_altitude_m=1.0,
+        takeoff_s=2.0,
+        landing_s=2.0,
+        min_transfer_s=1.0,
+    )
+
+
+@pytest.mark.parametrize("path", MISSIONS, ids=lambda p: p.name)
+def test_every_mission_file_loads_and_plans_from_the_origin(path: Path) -> None:
+    phases = plan(load_mission(path), (0.0, 0.0, 0.0))
+    assert phases[-1].kind == "landing"
+    for a, b in itertools.pairwise(phases):  # phases meet end to start
+        assert math.dist(a.trajectory.at(a.duration_s).p, b.trajectory.at(0.0).p) < 1e-3
+
+
+@pytest.mark.parametrize("path", FLIGHTS, ids=lambda p: p.name)
+def test_every_run_config_loads(path: Path) -> None:
+    cfg = load_service_config(path)
+    assert 50.0 <= cfg.rate_hz <= 250.0
+
+
+def test_plan_inserts_a_transfer_where_a_segment_starts_elsewhere() -> None:
+    phases = plan(simple(), (0.0, 0.0, 0.0))
+    assert [p.kind for p in phases] == ["takeoff", "transfer", "segment", "landing"]
+    assert phases[1].trajectory.at(0.0).p == (0.0, 0.0, 1.0)
+    assert phases[1].trajectory.at(phases[1].duration_s).p == pytest.approx((0.5, 0.0, 1.0))
+    assert phases[-1].trajectory.at(phases[-1].duration_s).p == pytest.approx((0.5, 0.0, 0.0))
+
+
+def fly(runner: MissionRunner, dt: float, n: int, offset: float = 0.0) -> list[str]:
+    events: list[str] = []
+    for _ in range(n):
+        p = runner.phase.trajectory.at(min(runner.t_phase + dt, runner.phase.duration_s)).p
+        step = runner.step(dt, (p[0] + offset, p[1], p[2]))
+        if step.event:
+            events.append(step.event)
+        if step.done or step.abort:
+            break
+    return events
+
+
+def test_a_perfectly_tracked_mission_runs_every_phase_then_is_done() -> None:
+    runner = MissionRunner(plan(simple(), (0.0, 0.0, 0.0)))
+    events = fly(runner, 0.01, 10_000)
+    assert runner.finished and runner.aborted is None
+    assert events[0] == "start takeoff" and events[-1] == "landing flown"
+    assert "hover done; start landing" in events
+
+
+def test_tracking_error_beyond_the_tolerance_aborts_naming_the_phase() -> None:
+    runner = MissionRunner(plan(simple(), (0.0, 0.0, 0.0)))
+    fly(runner, 0.01, 10_000, offset=0.6)
+    assert runner.aborted is not None and runner.aborted.startswith("takeoff: tracking error")
+
+
+def test_a_phase_waits_for_its_end_tolerance_then_times_out() -> None:
+    m = Mission(
+        "t",
+        (
+            Segment(
+                "hover",
+                Hover((0.0, 0.0, 1.0), duration_s=1.0),
+                end_tolerance_m=0.05,
+                settle_timeout_s=0.5,
+            ),
+        ),
+        takeoff_altitude_m=1.0,
+        takeoff_s=1.0,
+    )
+    runner = MissionRunner(plan(m, (0.0, 0.0, 0.0)))
+    fly(runner, 0.01, 10_000, offset=0.0)  # takeoff ends within tolerance
+    runner = MissionRunner(plan(m, (0.0, 0.0, 0.0)))
+    runner.index = 1
+    for _ in range(149):
+        s = runner.step(0.01, (0.1, 0.0, 1.0))
+        assert s.abort is None and runner.index == 1
+    s = runner.step(0.02, (0.1, 0.0, 1.0))
+    assert s.abort is not None and "from its end point" in s.abort
+
+
+def test_hold_freezes_the_mission_clock_and_the_reference_at_rest() -> None:
+    m = Mission(
+        "t",
+        (Segment("line", Line((0.0, 0.0, 1.0), (1.0, 0.0, 1.0), 4.0, 0.5)),),
+        takeoff_altitude_m=1.0,
+    )
+    runner = MissionRunner(plan(m, (0.0, 0.0, 0.0)))
+    runner.index = 1
+    s1 = runner.step(1.0, (0.5, 0.0, 1.0))
+    s2 = runner.step(1.0, s1.ref.p, hold=True)
+    assert s2.t_phase == s1.t_phase and s2.ref.p == s1.ref.p and s2.ref.v == (0.0, 0.0, 0.0)
+
+
+def test_an_endless_segment_needs_a_duration() -> None:
+    with pytest.raises(ValueError, match="give duration_s"):
+        Segment("forever", Hover((0.0, 0.0, 1.0)))
+
+
+def write(tmp: Path, name: str, text: str) -> Path:
+    p = tmp / name
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize(
+    ("body", "key", "rule"),
+    [
+        ("name: x\nsegments: []\n", "schema", "required key missing"),
+        ("schema: offboard.mission/1\nname: x\nsegments: []\n", "segments", "at least 1"),
+        ("schema: offboard.mission/1\nname: x\nspeed: 3\nsegments: []\n", "speed", "unknown key"),
+        (
+            "schema: offboard.mission/1\nname: x\nsegments:\n  - trajectory: {type: ch3_circle}\n",
+            "segments[0].duration_s",
+            "lasts forever",
+        ),
+        (
+            "schema: offboard.mission/1\nname: x\nsegments:\n"
+            "  - trajectory: {type: circle, center: [0, 0, 1], radius_m: -1, period_s: 5}\n"
+            "    duration_s: 5\n",
+            "segments[0].trajectory.radius_m",
+            "> 0",
+        ),
+        (
+            "schema: offboard.mission/1\nname: x\ntakeoff: {altitude_m: 3}\nsegments:\n"
+            "  - trajectory: {type: hover, p: [0, 0, 1], duration_s: 1}\n",
+            "takeoff.altitude_m",
+            "<= 2.4",
+        ),
+    ],
+)
+def test_bad_mission_files_name_file_key_and_rule(
+    tmp_path: Path, body: str, key: str, rule: str
+) -> None:
+    p = write(tmp_path, "m.yaml", body)
+    with pytest.raises(ConfigError) as exc:
+        load_mission(p)
+    assert exc.value.file == str(p) and exc.value.key == key and rule in exc.value.rule
+
+
+RUN_OK = """schema: offboard.service/1
+mission: {mission}
+link: {{url: "udpin://127.0.0.1:14540"}}
+"""
+
+
+@pytest.mark.parametrize(
+    ("extra", "key", "rule"),
+    [
+        ("loop: {rate_hz: 400}\n", "loop.rate_hz", "<= 250"),
+        ("loop: {rate: 100}\n", "loop.rate", "unknown key"),
+        ("controller: {name: lqr}\n", "controller.name", "expected one of"),
+        ("safety: {max_tilt_deg: 80}\n", "safety.max_tilt_deg", "<= 60"),
+        ("safety: {hold_after_s: 3, land_after_s: 1}\n", "safety", "staleness"),
+        ("commands: {enabled: true}\n", "commands.credentials", "authentication"),
+        ("vehicle: nowhere.yaml\n", "vehicle", "file not found"),
+    ],
+)
+def test_bad_run_configs_name_file_key_and_rule(
+    tmp_path: Path, extra: str, key: str, rule: str
+) -> None:
+    mission = MISSIONS[0]
+    p = write(tmp_path, "run.yaml", RUN_OK.format(mission=mission) + extra)
+    with pytest.raises(ConfigError) as exc:
+        load_service_config(p)
+    assert exc.value.file == str(p) and exc.value.key == key and rule in exc.value.rule
+
+
+def test_a_bad_link_url_is_named_at_load(tmp_path: Path) -> None:
+    p = write(
+        tmp_path,
+        "run.yaml",
+        f"schema: offboard.service/1\nmission: {MISSIONS[0]}\nlink: {{url: 'tcp://x:1'}}\n",
+    )
+    with pytest.raises(ConfigError, match=r"link\.url: .*unknown scheme 'tcp'"):
+        load_service_config(p)
+
+
+def test_a_bad_mission_inside_a_run_config_names_both_files(tmp_path: Path) -> None:
+    m = write(tmp_path, "m.yaml", "schema: offboard.mission/1\nname: x\nsegments: 3\n")
+    p = write(tmp_path, "run.yaml", f"schema: offboard.service/1\nmission: {m}\n")
+    with pytest.raises(ConfigError) as exc:
+        load_service_config(p)
+    assert str(p) in str(exc.value) and str(m) in str(exc.value) and "segments" in str(exc.value)
