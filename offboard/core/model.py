@@ -285,7 +285,8 @@ def max_rotor_force(params: VehicleParams) -> float:
 def thrust_norm_from_force(params: VehicleParams, thrust_n: float) -> float:
     """U1 (N) -> PX4 normalised thrust: f = U1/4 -> PWM(f) -> (PWM - MIN)/(MAX - MIN), clamped."""
     curve = params.motor
-    f = max(thrust_n, 0.0) / 4.0
+    # clamp to the rising branch: beyond the PWM_MAX force the quadratic would turn back down
+    f = min(max(thrust_n, 0.0) / 4.0, force_from_pwm(curve, curve.pwm_max_us))
     pwm = pwm_from_force(curve, f) if f > 0.0 else curve.pwm_min_us
     u = (pwm - curve.pwm_min_us) / (curve.pwm_max_us - curve.pwm_min_us)
     return min(max(u, 0.0), 1.0)

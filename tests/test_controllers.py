@@ -1,0 +1,114 @@
+"""Control laws (DESIGN 4): analytic error response, sign checks, a contract over every law."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from offboard.core import model
+from offboard.core.controllers import CONTROLLERS, make_controller
+from offboard.core.controllers.common import CommandFilter, position_law
+from offboard.core.gains import ControllerGains, PositionGains
+from offboard.core.types import State, TrajectoryPoint, VehicleParams
+from offboard.sim.plant import Plant
+
+P = VehicleParams(layout="plus")
+G = PositionGains()
+
+
+def test_ch3_position_error_is_critically_damped_with_table_3_2_gains() -> None:
+    # With d known, e1'' + (K1 + K2) e1' + (1 + K1 K2) e1 = 0: double pole at -(K1 - 1).
+    d = (0.7, -0.4, 0.9)
+    p, v = [0.3, -0.2, 0.5], [0.0, 0.1, -0.05]
+    h, steps = 1e-3, 8000
+    e0 = [-p[i] for i in range(3)]
+    de0 = [-v[i] for i in range(3)]
+    for _ in range(steps):
+        s = State(tuple(p), tuple(v))  # type: ignore[arg-type]
+        u = position_law(G, 9.81, s, TrajectoryPoint(), d)
+        a = [u[0] + d[0], u[1] + d[1], u[2] - 9.81 + d[2]]
+        for i in range(3):  # semi-implicit Euler is enough at h = 1 ms over 8 s
+            v[i] += h * a[i]
+            p[i] += h * v[i]
+    t = h * steps
+    for i in range(3):
+        lam = G.k1[i] - 1.0
+        e_analytic = (e0[i] + (lam * e0[i] + de0[i]) * t) * math.exp(-lam * t)
+        assert math.isclose(-p[i], e_analytic, abs_tol=2e-4)
+
+
+def test_ch5_form_with_the_same_gains_has_a_slow_pole() -> None:
+    # DESIGN 4: eq. 5.79 with Table 3.2 gains leaves a ~32 s pole in x and y.
+    k1, k2 = G.k1[0], G.k2[0]
+    slow = ((k1 + k2) - math.sqrt((k1 + k2) ** 2 - 4 * k1 * k2)) / 2
+    assert 25.0 < 1.0 / slow < 40.0
+    g5 = PositionGains(form="ch5")
+    s = State((-0.1, 0.0, 1.0))
+    u3 = position_law(G, 9.81, s, TrajectoryPoint(p=(0.0, 0.0, 1.0)), (0.0, 0.0, 0.0))
+    u5 = position_law(g5, 9.81, s, TrajectoryPoint(p=(0.0, 0.0, 1.0)), (0.0, 0.0, 0.0))
+    assert u5[0] < u3[0]  # the chapter-5 law pushes far less on a pure position error
+
+
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+def test_a_position_error_to_plus_x_tilts_toward_plus_x(name: str) -> None:
+    ctl = make_controller(name, P, ControllerGains())
+    s = State((0.0, 0.0, 1.0))
+    cmd = ctl.position(0.01, s, TrajectoryPoint(p=(0.2, 0.0, 1.0)), (0.0, 0.0, 0.0))
+    assert cmd.euler_r[1] > 0.0  # positive pitch (FLU, z up)
+    assert model.thrust_direction(cmd.euler_r)[0] > 0.0
+    cmd = ctl.position(0.01, s, TrajectoryPoint(p=(0.0, 0.2, 1.0)), (0.0, 0.0, 0.0))
+    assert cmd.euler_r[0] < 0.0  # +y needs negative roll
+    assert model.thrust_direction(cmd.euler_r)[1] > 0.0
+
+
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+def test_every_controller_regulates_the_plant_to_a_set_point(name: str) -> None:
+    """Contract: every registered law, in closed loop with the RK4 plant, holds a set point."""
+    ctl = make_controller(name, P, ControllerGains())
+    plant = Plant(P)
+    plant.reset(State((0.3, -0.2, 0.8), euler=(0.05, -0.05, 0.2)), hover=True)
+    ref = TrajectoryPoint(p=(0.0, 0.0, 1.0))
+    dt = 1.0 / 250.0
+    cmd = ctl.position(dt, plant.state, ref, (0.0, 0.0, 0.0))
+    for k in range(int(15 / dt)):
+        s = plant.state
+        if k % 2 == 0:
+            cmd = ctl.position(2 * dt, s, ref, (0.0, 0.0, 0.0))
+        tau = ctl.attitude(dt, s, cmd, (0.0, 0.0, 0.0))
+        f = model.allocate(P, cmd.thrust_n, tau)
+        for _ in range(4):
+            plant.step(dt / 4, f)
+    s = plant.state
+    assert math.dist(s.p_L, ref.p) < 0.03
+    assert abs(s.euler[2]) < 0.02
+    assert all(math.isfinite(v) for v in s.euler_rate)
+
+
+def test_infeasible_vertical_demand_is_flagged_and_clamped() -> None:
+    ctl = make_controller("smc", P, ControllerGains())
+    s = State((0.0, 0.0, 2.0), v_L=(0.0, 0.0, 3.0))
+    cmd = ctl.position(0.01, s, TrajectoryPoint(p=(0.0, 0.0, 0.0)), (0.0, 0.0, 0.0))
+    assert not cmd.feasible
+    assert cmd.u_zd > 0.0 and cmd.thrust_n > 0.0
+
+
+def test_tilt_is_saturated() -> None:
+    ctl = make_controller("bsmc", P, ControllerGains())
+    cmd = ctl.position(0.01, State((0.0, 0.0, 1.0)), TrajectoryPoint(p=(50.0, 0.0, 1.0)),
+                       (0.0, 0.0, 0.0))
+    assert abs(cmd.euler_r[1]) <= G.max_tilt_rad + 1e-12
+    assert not cmd.feasible
+
+
+def test_command_filter_tracks_a_step_critically_damped() -> None:
+    f = CommandFilter(40.0)
+    f.step(0.001, 0.0, 0.0)
+    vals = [f.step(0.001, 0.1, -0.1) for _ in range(500)]
+    phis = [v[0][0] for v in vals]
+    assert max(phis) <= 0.1 + 1e-12  # no overshoot
+    assert math.isclose(phis[-1], 0.1, abs_tol=1e-6)
+    # the rate output is the derivative of the angle output
+    (p1, d1, _), _ = vals[100]
+    (p2, _, _), _ = vals[101]
+    assert math.isclose((p2 - p1) / 0.001, d1, rel_tol=0.05)
