@@ -1,0 +1,18 @@
+# Chapter 5 (section 5.8): the piecewise cubic path (with the continuity offsets of DESIGN 4)
+# under Chaotic 2 (phases in degrees: the thesis prints a copy of Chaotic 1); SMC + NDO, observers initialised at 0.45 (Tables 5.1-5.4).
+schema: offboard.scenario/1
+description: "Thesis ch. 5: piecewise path of section 5.8 under Chaotic 2 (phases in degrees: the thesis prints a copy of Chaotic 1) (smc + ndo)"
+vehicle: {file: s500, layout: plus}
+trajectory: {type: ch5_path}
+disturbance: {type: chaotic, variant: 2}     # Chaotic 2: the printed numbers, phases read in degrees
+duration_s: 80
+start_hover: false                    # at rest on the floor at the origin (the path starts there)
+rate_hz: 1000
+inner_rate_hz: 1000
+sensing: {kind: ideal}
+controller: smc
+observer: ndo
+gains: thesis
+observer_d0: 0.45
+seed: 1
+metrics_from_s: 5.0

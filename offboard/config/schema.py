@@ -1,0 +1,236 @@
+"""Reading typed fields from parsed YAML, strictly, for every config file.
+
+The field readers (``get_float(m, key, path, min=, max=)``, ``get_vec3``, ``get_str(choices=)``,
+``get_bool``, ``get_int``, ``get_mapping``, ``get_list``, ``check_keys(m, allowed, path)``) are
+those of :mod:`offboard.core.spec`: they raise ``SpecError(key, rule)`` with the dotted key.
+:func:`config_errors` turns those into :class:`ConfigError` naming the file. :func:`read_yaml`
+parses a file strictly (duplicate keys are errors; ``1e-3`` is a number as in YAML 1.2), and
+:func:`read_dataclass` fills any frozen dataclass of typed fields (floats, ints, bools, strs,
+Literals, 3-vectors, nested dataclasses) from a mapping on top of a base value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import types
+import typing
+from collections.abc import Collection, Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+from offboard.config.errors import ConfigError
+from offboard.core.spec import (
+    MISSING,
+    SpecError,
+    as_mapping,
+    check_keys,
+    describe,
+    get_bool,
+    get_float,
+    get_floats,
+    get_int,
+    get_list,
+    get_mapping,
+    get_str,
+    get_vec3,
+    join,
+    to_float,
+    to_floats,
+)
+
+__all__ = [
+    "MISSING",
+    "ConfigError",
+    "SpecError",
+    "as_mapping",
+    "check_keys",
+    "config_errors",
+    "get_bool",
+    "get_float",
+    "get_floats",
+    "get_int",
+    "get_list",
+    "get_mapping",
+    "get_str",
+    "get_vec3",
+    "join",
+    "read_dataclass",
+    "read_yaml",
+    "to_float",
+    "to_floats",
+]
+
+T = TypeVar("T")
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate keys and reads 1e-3 / 1e3 as floats (YAML 1.2)."""
+
+
+def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode) -> dict[Any, Any]:
+    seen: dict[Any, Any] = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                "while constructing a mapping",
+                node.start_mark,
+                f"duplicate key {key!r}",
+                key_node.start_mark,
+            )
+        seen[key] = loader.construct_object(value_node, deep=True)
+    return seen
+
+
+_StrictLoader.add_constructor(
+    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
+    _construct_mapping,
+)
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
+def read_yaml(path: str | Path) -> Mapping[str, object]:
+    """Parse a YAML file whose top level is a mapping; ConfigError (with the line for syntax
+    errors) otherwise."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(p, "", f"cannot read: {exc.strerror or exc}") from None
+    try:
+        data = yaml.load(text, Loader=_StrictLoader)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark is not None else None
+        col = mark.column + 1 if mark is not None else None
+        problem = exc.problem or exc.context or "syntax error"
+        where = f"line {line}" + (f", column {col}" if col is not None else "")
+        raise ConfigError(p, where, f"YAML syntax error: {problem}", line=line) from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(p, "", f"YAML error: {exc}") from None
+    if data is None:
+        raise ConfigError(p, "", "empty file; expected a mapping")
+    if not isinstance(data, Mapping):
+        raise ConfigError(p, "", f"expected a mapping at the top level, got {describe(data)}")
+    try:
+        return as_mapping(data, "")
+    except SpecError as exc:
+        raise ConfigError(p, exc.key, exc.rule) from None
+
+
+@contextmanager
+def config_errors(file: str | Path, prefix: str = "") -> Iterator[None]:
+    """Turn SpecError (and the ValueError of a core constructor) raised inside into a
+    ConfigError naming ``file``; ``prefix`` is prepended to the key."""
+    try:
+        yield
+    except ConfigError:
+        raise
+    except SpecError as exc:
+        key = join(prefix, exc.key) if prefix and exc.key else (prefix or exc.key)
+        raise ConfigError(file, key, exc.rule) from None
+    except ValueError as exc:
+        raise ConfigError(file, prefix, str(exc)) from None
+
+
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _read_value(tp: Any, value: object, where: str, base: object, nonneg: bool) -> object:
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin is typing.Literal:
+        choices = [str(a) for a in args]
+        if not isinstance(value, str) or value not in choices:
+            raise SpecError(where, f"expected one of: {', '.join(choices)}; got {value!r}")
+        return value
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        if len(inner) == 1:
+            return _read_value(inner[0], value, where, base, nonneg)
+        raise SpecError(where, f"unsupported field type {tp}")  # pragma: no cover
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            raise SpecError(where, f"unsupported field type {tp}")  # pragma: no cover
+        if all(a is float for a in args):
+            return to_floats(
+                value, where, len(args), min=0.0 if nonneg else None, allow_scalar=True
+            )
+        raise SpecError(where, f"unsupported field type {tp}")  # pragma: no cover
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise SpecError(where, f"expected true or false, got {describe(value)}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise SpecError(where, f"expected an integer, got {describe(value)}")
+        if nonneg and value < 0:
+            raise SpecError(where, f"must be >= 0, got {value}")
+        return value
+    if tp is float:
+        return to_float(value, where, min=0.0 if nonneg else None)
+    if tp is str:
+        if not isinstance(value, str):
+            raise SpecError(where, f"expected a string, got {describe(value)}")
+        return value
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+        return read_dataclass(tp, as_mapping(value, where), where, base=base)
+    raise SpecError(where, f"unsupported field type {tp}")  # pragma: no cover
+
+
+def read_dataclass(
+    cls: type[T],
+    m: Mapping[str, object],
+    path: str,
+    *,
+    base: object = None,
+    signed: Collection[str] = (),
+    nonneg: bool = False,
+    required: Collection[str] = (),
+    skip: Collection[str] = (),
+) -> T:
+    """``base`` (default ``cls()``) with the fields named in ``m`` replaced, each checked
+    against its annotation. Unknown keys are errors. A 3-vector field also takes one number
+    (broadcast). With ``nonneg`` every number must be >= 0 except the fields in ``signed``
+    (dotted paths below ``path`` are not needed: names are matched at any depth)."""
+    if not (isinstance(cls, type) and dataclasses.is_dataclass(cls)):
+        raise TypeError(f"{cls!r} is not a dataclass")
+    fields = [f for f in dataclasses.fields(cls) if f.init and not f.name.startswith("_")]
+    names = [f.name for f in fields if f.name not in skip]
+    check_keys(m, names, path, required=required)
+    hints = _hints(cls)
+    start: Any = cls() if base is None else base
+    changes: dict[str, object] = {}
+    for name in names:
+        if name not in m:
+            continue
+        where = join(path, name)
+        tp = hints[name]
+        sub_base = getattr(start, name)
+        tp_is_dc = isinstance(tp, type) and dataclasses.is_dataclass(tp)
+        if tp_is_dc:
+            changes[name] = read_dataclass(
+                tp,
+                as_mapping(m[name], where),
+                where,
+                base=sub_base,
+                signed=signed,
+                nonneg=nonneg,
+            )
+        else:
+            changes[name] = _read_value(tp, m[name], where, sub_base, nonneg and name not in signed)
+    try:
+        return dataclasses.replace(start, **changes)  # type: ignore[no-any-return]
+    except ValueError as exc:
+        raise SpecError(path, str(exc)) from None
