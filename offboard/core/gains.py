@@ -88,6 +88,13 @@ class KDOGains:
     rho: float = 1e-3
     eval_point: float = 1.0
     cond_max: float = 1e10
+    order: int = 4  # n of the surrogate y^(n) + ... + a_0 y = 0 (eq. 5.9)
+    min_samples: int = 21  # a window always holds at least this many samples (longer if needed)
+    noise_pos_m: float = 0.0  # position measurement noise sigma: ridge lam_i = sigma^2/prior_i^2
+    noise_att_rad: float = 0.0  # attitude measurement noise sigma (rad)
+    prior_rad_s: float = 20.0  # prior size of the surrogate's roots (alpha_i ~ (w T)^(n-i))
+    root_max: float = 60.0  # fits with roots beyond root_max / T fall back to alpha = 0
+    max_gap_frac: float = 0.25  # a window with a gap above this fraction of T is not used
 
 
 @dataclass(frozen=True, slots=True)
