@@ -1,0 +1,6 @@
+"""The simulated PX4 vehicle (issue 5): the S500 model behind a MAVLink interface that behaves
+like PX4 v1.16.0 SITL. ``start_vehicle`` runs one in a thread; ``offboard sitl`` in a process."""
+
+from offboard.sim.vehicle.vehicle import Faults, SimVehicle, VehicleConfig
+
+__all__ = ["Faults", "SimVehicle", "VehicleConfig"]

@@ -1,0 +1,597 @@
+"""The simulated PX4 vehicle, without its radio: airframe (``offboard.sim.plant``), sensors,
+estimator, commander, position and attitude control, disturbances and fault injection.
+
+Time advances in inner-loop ticks (``step``); every tick runs ``plant_per_inner`` RK4 plant steps.
+Lab frame (ENU, FLU) inside; the MAVLink endpoint converts with ``offboard.core.frames`` only.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from offboard.core import frames, model
+from offboard.core.types import ZERO3, State, Vec3, Vec4, VehicleParams
+from offboard.io.px4 import (
+    ATT_IGNORE_ATTITUDE,
+    ATT_IGNORE_BODY_RATES,
+    ATT_IGNORE_THRUST,
+    ATT_THRUST_BODY_SET,
+    EV_CTRL_HPOS,
+    EV_CTRL_VEL,
+    EV_CTRL_VPOS,
+    POS_IGNORE_AX,
+    POS_IGNORE_AY,
+    POS_IGNORE_AZ,
+    POS_IGNORE_VX,
+    POS_IGNORE_VY,
+    POS_IGNORE_VZ,
+    POS_IGNORE_X,
+    POS_IGNORE_Y,
+    POS_IGNORE_YAW,
+    POS_IGNORE_YAW_RATE,
+    POS_IGNORE_Z,
+    LandedState,
+    MavCmd,
+    MavResult,
+    Px4Mode,
+)
+from offboard.sim.plant import Plant
+from offboard.sim.vehicle.commander import Commander, Health
+from offboard.sim.vehicle.estimator import EvEstimator
+from offboard.sim.vehicle.inner import InnerLoop, InnerSetpoint
+from offboard.sim.vehicle.params import ParamStore
+from offboard.sim.vehicle.position import PositionSetpoint, Px4PositionControl
+
+EV_FRESH_S = 1.0  # local position stays valid this long after the last fused vision sample
+MAX_ABS_M = 1.0e4  # anything farther is not a set-point
+
+
+@dataclass(frozen=True, slots=True)
+class Faults:
+    """Fault injection. motor_efficiency: per motor (1 = healthy); imu biases are added to the
+    nominal ones; link: one-way delay (s) and loss probability for every datagram."""
+
+    motor_efficiency: Vec4 = (1.0, 1.0, 1.0, 1.0)
+    accel_bias_m_s2: Vec3 = ZERO3
+    gyro_bias_rad_s: Vec3 = ZERO3
+    link_delay_s: float = 0.0
+    link_loss: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleConfig:
+    """Everything that makes one simulated vehicle."""
+
+    params: VehicleParams = field(default_factory=lambda: VehicleParams(layout="x"))
+    inner: str = "px4"
+    inner_rate_hz: float = 250.0
+    plant_rate_hz: float = 1000.0
+    seed: int = 0
+    disturbance: Any = None  # offboard.core.disturbances.Disturbance
+    faults: Faults = field(default_factory=Faults)
+    param_file: Path | None = None
+    param_overrides: dict[str, float] = field(default_factory=dict)
+    start_p_L: Vec3 = ZERO3
+    start_yaw_L: float = math.pi / 2.0  # nose North (PX4 boots with yaw 0 NED)
+    # sensor noise (1 sigma)
+    pos_sigma_m: float = 0.002
+    vel_sigma_m_s: float = 0.005
+    att_sigma_rad: float = 0.001
+    accel_sigma_m_s2: float = 0.05
+    accel_bias_m_s2: Vec3 = (0.02, -0.015, 0.03)
+    gyro_sigma_rad_s: float = 0.005
+    gyro_bias_rad_s: Vec3 = ZERO3
+    battery_cells: int = 4
+    battery_capacity_mah: float = 5000.0
+
+
+@dataclass(slots=True)
+class Counters:
+    """Bad or refused input, by kind (reported on exit and by the tests)."""
+
+    bad_frames: int = 0
+    unknown_messages: int = 0
+    rejected_setpoints: int = 0
+    rejected_commands: int = 0
+    unsupported_commands: int = 0
+    rejected_params: int = 0
+    rejected_vision: int = 0
+    dropped_link: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return {k: int(getattr(self, k)) for k in self.__slots__}
+
+
+@dataclass(slots=True)
+class ImuSample:
+    t: float
+    accel_frd: Vec3
+    gyro_frd: Vec3
+
+
+class SimVehicle:
+    """One simulated PX4 vehicle. Methods named after MAVLink messages take NED/FRD values."""
+
+    def __init__(self, cfg: VehicleConfig) -> None:
+        self.cfg = cfg
+        self.vp = cfg.params
+        self.params = ParamStore(cfg.param_file, cfg.param_overrides)
+        self.rng = random.Random(cfg.seed)
+        self.plant = Plant(self.vp)
+        self.inner = InnerLoop(self.vp, cfg.inner_rate_hz, cfg.inner)
+        self.pos_ctl = Px4PositionControl(self.vp)
+        self.dt = 1.0 / cfg.inner_rate_hz
+        self.plant_per_inner = max(1, int(round(cfg.plant_rate_hz / cfg.inner_rate_hz)))
+        self.h = self.dt / self.plant_per_inner
+        self.commander = Commander(self.params)
+        self.est = EvEstimator()
+        self.counters = Counters()
+        self.faults = cfg.faults
+        self.t = 0.0
+        self.ticks = 0
+        self.gps_origin_set = False
+        self.home_p_L: Vec3 = cfg.start_p_L
+        self.hold_p_L: Vec3 = cfg.start_p_L
+        self.hold_yaw_L = cfg.start_yaw_L
+        self.takeoff_alt_m = 2.5
+        # latest offboard set-points (lab frame), with their kind
+        self.offboard_kind = "none"  # "attitude" | "rates" | "position"
+        self.att_sp = InnerSetpoint(None, ZERO3, 0.0)
+        self.pos_sp = PositionSetpoint()
+        self.att_target_ned: tuple[Vec4, Vec3, float, int] = ((1.0, 0.0, 0.0, 0.0), ZERO3, 0.0, 0)
+        self.applied_sp = InnerSetpoint(None, ZERO3, 0.0)
+        self._dist_t0 = 0.0
+        self._dist_block: list[tuple[float, ...]] = []
+        self._ev_last_t = -math.inf
+        self.battery_used_mah = 0.0
+        self.imu = ImuSample(0.0, (0.0, 0.0, -self.vp.gravity_m_s2), ZERO3)
+        self._accel_L: Vec3 = ZERO3
+        self._meas_state = State()
+        self._meas_omega: Vec3 = ZERO3
+        self.reset()
+
+    # --- setup ----------------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        s = State(p_L=self.cfg.start_p_L, euler=(0.0, 0.0, self.cfg.start_yaw_L))
+        self.plant.reset(s)
+        self.plant.efficiency = self.faults.motor_efficiency
+        self.inner.reset()
+        self.pos_ctl.reset()
+        self.est.reset(0.0, self.cfg.start_p_L)
+        self._sense()
+
+    def set_faults(self, faults: Faults) -> None:
+        self.faults = faults
+        self.plant.efficiency = faults.motor_efficiency
+
+    # --- what the vehicle knows -----------------------------------------------------------------
+
+    @property
+    def true_state(self) -> State:
+        return self.plant.state
+
+    @property
+    def ev_enabled(self) -> bool:
+        return (self.params.get_int("EKF2_EV_CTRL") & (EV_CTRL_HPOS | EV_CTRL_VPOS)) != 0
+
+    def health(self) -> Health:
+        if not self.ev_enabled:
+            return Health(True, True, False)
+        local = self.t - self._ev_last_t < EV_FRESH_S and self.est.initialised
+        return Health(local, local and self.gps_origin_set, False)
+
+    def position_estimate_L(self) -> tuple[Vec3, Vec3]:
+        """The vehicle's own position and velocity (lab frame)."""
+        if self.ev_enabled:
+            return self.est.estimate()
+        x = self.plant.x
+        g = self.rng.gauss
+        sp, sv = self.cfg.pos_sigma_m, self.cfg.vel_sigma_m_s
+        return (
+            (x[0] + g(0, sp), x[1] + g(0, sp), x[2] + g(0, sp)),
+            (x[3] + g(0, sv), x[4] + g(0, sv), x[5] + g(0, sv)),
+        )
+
+    def attitude_estimate(self) -> tuple[Vec3, Vec3]:
+        """(euler lab, body rates FLU) as the vehicle's AHRS/gyro sees them."""
+        return self._meas_state.euler, self._meas_omega
+
+    @property
+    def mode(self) -> Px4Mode:
+        return self.commander.mode
+
+    @property
+    def armed(self) -> bool:
+        return self.commander.armed
+
+    @property
+    def landed_state(self) -> LandedState:
+        return self.commander.landed_state()
+
+    def drain_messages(self) -> list[tuple[int, str]]:
+        m = self.commander.messages
+        self.commander.messages = []
+        return m
+
+    def say(self, severity: int, text: str) -> None:
+        self.commander.say(severity, text)
+
+    def battery(self) -> tuple[float, float, int]:
+        """(voltage V, current A, remaining %)."""
+        frac = max(0.0, 1.0 - self.battery_used_mah / self.cfg.battery_capacity_mah)
+        v_cell = 3.5 + 0.7 * frac
+        current = self._current_a()
+        v = self.cfg.battery_cells * v_cell - 0.01 * current
+        return v, current, int(round(100 * frac))
+
+    def _current_a(self) -> float:
+        if not self.armed:
+            return 0.3
+        f = self.plant.forces
+        return 0.5 + 1.6 * sum(math.sqrt(max(fi, 0.0)) ** 3 for fi in f)
+
+    # --- MAVLink-facing inputs ------------------------------------------------------------------
+
+    def command(self, cmd: int, p: tuple[float, ...]) -> MavResult:
+        """COMMAND_LONG / COMMAND_INT (params 1-7; for COMMAND_INT x, y as given and z = p[6])."""
+        c = self.commander
+        h = self.health()
+        if cmd == MavCmd.COMPONENT_ARM_DISARM:
+            if not math.isfinite(p[0]) or round(p[0]) not in (0, 1):
+                self.say(2, f"Unsupported ARM_DISARM param: {p[0]:.3f}")
+                return MavResult.UNSUPPORTED  # PX4 leaves the result at UNSUPPORTED
+            forced = math.isfinite(p[1]) and round(p[1]) == 21196
+            if round(p[0]) == 1:
+                r = c.arm(self.t, h, forced)
+                if r == MavResult.ACCEPTED:
+                    self.inner.reset()
+                    self.pos_ctl.reset()
+                    p_L, _v = self.position_estimate_L()
+                    self.home_p_L = p_L
+                    self._enter_mode()
+                return r
+            return c.disarm(self.t, forced)
+        if cmd == MavCmd.DO_SET_MODE:
+            from offboard.io.px4 import mode_from_set_mode
+
+            mode = mode_from_set_mode(p[0], p[1], p[2])
+            before = c.mode
+            r = c.request_mode(mode, self.t, h)
+            if r == MavResult.ACCEPTED and mode != before:
+                self._enter_mode()
+            return r
+        if cmd == MavCmd.NAV_TAKEOFF:
+            r = c.takeoff(self.t, h)
+            if r == MavResult.ACCEPTED:
+                alt = p[6]
+                if math.isfinite(alt):
+                    self.takeoff_alt_m = max(0.3, alt - self.home_amsl_m())
+                else:
+                    self.takeoff_alt_m = self.params.get("MIS_TAKEOFF_ALT")
+                self._enter_mode()
+            return r
+        if cmd == MavCmd.NAV_LAND:
+            r = c.land()
+            self._enter_mode()
+            return r
+        if cmd == MavCmd.NAV_RETURN_TO_LAUNCH:
+            r = c.request_mode(Px4Mode.AUTO_RTL, self.t, h)
+            if r == MavResult.ACCEPTED:
+                self._enter_mode()
+            return r
+        if cmd == MavCmd.DO_FLIGHTTERMINATION:
+            if not (math.isfinite(p[0]) and p[0] > 0.5) or not self.armed:
+                return MavResult.DENIED
+            c.request_mode(Px4Mode.TERMINATION, self.t, h)
+            self.say(0, "Flight termination active")
+            return MavResult.ACCEPTED
+        return MavResult.UNSUPPORTED
+
+    def home_amsl_m(self) -> float:
+        return 0.0
+
+    def set_gps_origin(self) -> None:
+        self.gps_origin_set = True
+        self.say(6, "GPS origin set")
+
+    def _enter_mode(self) -> None:
+        p_L, _v = self.position_estimate_L()
+        self.hold_p_L = p_L
+        self.hold_yaw_L = self._meas_state.euler[2]
+        if self.mode == Px4Mode.AUTO_TAKEOFF:
+            self.hold_p_L = (p_L[0], p_L[1], self.home_p_L[2] + self.takeoff_alt_m)
+
+    def set_attitude_target(
+        self, q_ned_frd: Vec4, rates_frd: Vec3, thrust: float, type_mask: int, thrust_body: Vec3
+    ) -> str | None:
+        """SET_ATTITUDE_TARGET. Returns None when taken, else why it was rejected."""
+        use_att = not (type_mask & ATT_IGNORE_ATTITUDE)
+        use_rates = (type_mask & ATT_IGNORE_BODY_RATES) != ATT_IGNORE_BODY_RATES
+        if type_mask & ATT_THRUST_BODY_SET:
+            thrust = -thrust_body[2]
+        if type_mask & ATT_IGNORE_THRUST:
+            thrust_n = self.att_sp.thrust_n
+            thrust = model.thrust_norm_from_force(self.vp, thrust_n)
+        else:
+            if not math.isfinite(thrust):
+                return "thrust is NaN"
+            if thrust < -1e-3 or thrust > 1.0 + 1e-3:
+                return f"thrust {thrust:.3g} outside [0, 1]"
+            thrust_n = model.force_from_thrust_norm(self.vp, thrust)
+        q_sp: Vec4 | None = None
+        if use_att:
+            if not all(math.isfinite(c) for c in q_ned_frd):
+                return "quaternion is not finite"
+            n = math.sqrt(sum(c * c for c in q_ned_frd))
+            if not 0.9 < n < 1.1:
+                return f"quaternion norm {n:.3g} is not 1"
+            q_sp = frames.quat_ned_to_lab(q_ned_frd)
+        rates: Vec3 = ZERO3
+        if use_rates:
+            if not all(math.isfinite(c) for c in rates_frd):
+                return "body rates are not finite"
+            if max(abs(c) for c in rates_frd) > 20.0:
+                return "body rates out of range"
+            rates = frames.frd_to_flu(rates_frd)
+        if q_sp is None and not use_rates:
+            return "neither attitude nor rates"
+        yaw_ff = rates[2] if (q_sp is not None and use_rates) else 0.0
+        self.att_sp = InnerSetpoint(q_sp, rates, thrust_n, yaw_ff)
+        self.att_target_ned = (
+            q_ned_frd if q_sp is not None else self.att_target_ned[0],
+            rates_frd,
+            thrust,
+            type_mask,
+        )
+        self.offboard_kind = "attitude" if q_sp is not None else "rates"
+        self.commander.t_last_setpoint = self.t
+        return None
+
+    def set_position_target_ned(
+        self,
+        frame: int,
+        type_mask: int,
+        p_ned: Vec3,
+        v_ned: Vec3,
+        a_ned: Vec3,
+        yaw_ned: float,
+        yaw_rate_ned: float,
+    ) -> str | None:
+        """SET_POSITION_TARGET_LOCAL_NED (MAV_FRAME_LOCAL_NED). None when taken."""
+        if frame not in (1,):
+            return f"frame {frame} not supported (LOCAL_NED only)"
+
+        def pick(v: Vec3, bits: tuple[int, int, int]) -> Vec3:
+            return (
+                math.nan if type_mask & bits[0] else v[0],
+                math.nan if type_mask & bits[1] else v[1],
+                math.nan if type_mask & bits[2] else v[2],
+            )
+
+        p = pick(p_ned, (POS_IGNORE_X, POS_IGNORE_Y, POS_IGNORE_Z))
+        v = pick(v_ned, (POS_IGNORE_VX, POS_IGNORE_VY, POS_IGNORE_VZ))
+        a = pick(a_ned, (POS_IGNORE_AX, POS_IGNORE_AY, POS_IGNORE_AZ))
+        vals = [*p, *v, *a]
+        if any(math.isinf(c) or (math.isfinite(c) and abs(c) > MAX_ABS_M) for c in vals):
+            return "set-point out of range"
+        if not any(math.isfinite(c) for c in vals):
+            return "no finite set-point component"
+        yaw = math.nan if type_mask & POS_IGNORE_YAW else yaw_ned
+        yaw_rate = math.nan if type_mask & POS_IGNORE_YAW_RATE else yaw_rate_ned
+        if math.isinf(yaw) or math.isinf(yaw_rate):
+            return "yaw out of range"
+        self.pos_sp = PositionSetpoint(
+            frames.ned_to_lab(p),
+            frames.ned_to_lab(v),
+            frames.ned_to_lab(a),
+            frames.yaw_ned_to_lab(yaw) if math.isfinite(yaw) else math.nan,
+            -yaw_rate if math.isfinite(yaw_rate) else math.nan,
+        )
+        if self.offboard_kind != "position":
+            self.pos_ctl.reset()
+        self.offboard_kind = "position"
+        self.commander.t_last_setpoint = self.t
+        return None
+
+    def vision(
+        self,
+        t_usec: int | None,
+        p_ned: Vec3,
+        pos_var: Vec3,
+        v_ned: Vec3 | None = None,
+        vel_var: Vec3 = (0.01, 0.01, 0.01),
+    ) -> str | None:
+        """VISION_POSITION_ESTIMATE / ODOMETRY (position NED, optional velocity NED)."""
+        ev = self.params.get_int("EKF2_EV_CTRL")
+        if not ev:
+            return None  # not fused: ignored silently, as PX4 does
+        if not all(math.isfinite(c) and abs(c) < MAX_ABS_M for c in p_ned):
+            return "vision position not finite"
+        t_now = self.t
+        t_meas = t_now
+        if t_usec is not None and t_usec > 0:
+            ts = t_usec * 1e-6
+            if t_now - 1.0 <= ts <= t_now:
+                t_meas = ts  # in our time base (the client time-synced)
+        t_meas -= self.params.get("EKF2_EV_DELAY") * 1e-3
+        var = tuple(v if math.isfinite(v) and v > 0.0 else 0.0025 for v in pos_var)
+        use_vel = bool(ev & EV_CTRL_VEL) and v_ned is not None
+        if use_vel and v_ned is not None and not all(math.isfinite(c) for c in v_ned):
+            use_vel = False
+        axes = (bool(ev & EV_CTRL_HPOS), bool(ev & EV_CTRL_HPOS), bool(ev & EV_CTRL_VPOS))
+        ok = self.est.fuse(
+            t_meas,
+            frames.ned_to_lab(p_ned),
+            (var[1], var[0], var[2]),
+            frames.ned_to_lab(v_ned) if use_vel and v_ned is not None else None,
+            (vel_var[1], vel_var[0], vel_var[2]),
+            axes,
+        )
+        if not ok:
+            return "vision sample rejected by the innovation gate"
+        self._ev_last_t = t_now
+        return None
+
+    # --- simulation -----------------------------------------------------------------------------
+
+    def _disturbance(self, k: int) -> tuple[Vec3, Vec3]:
+        """Disturbance at plant half-step index k (since the block start)."""
+        d = self._dist_block[k]
+        return (d[0], d[1], d[2]), (d[3], d[4], d[5])
+
+    def _refresh_disturbance(self) -> None:
+        dist = self.cfg.disturbance
+        if dist is None:
+            return
+        import numpy as np
+
+        n = 2 * self.plant_per_inner
+        ts = self.t + np.arange(n + 1) * (0.5 * self.h)
+        self._dist_block = [tuple(r) for r in np.asarray(dist.sample(ts)).tolist()]
+
+    def _sense(self) -> None:
+        """IMU, AHRS and gyro as the vehicle's controllers see them."""
+        x = self.plant.x
+        g = self.rng.gauss
+        sa = self.cfg.att_sigma_rad
+        euler = (x[6] + g(0, sa), x[7] + g(0, sa), x[8] + g(0, sa))
+        omega_true = model.body_rates((x[6], x[7], x[8]), (x[9], x[10], x[11]))
+        gb = self.cfg.gyro_bias_rad_s
+        fb = self.faults.gyro_bias_rad_s
+        sg = self.cfg.gyro_sigma_rad_s
+        omega = (
+            omega_true[0] + gb[0] + fb[0] + g(0, sg),
+            omega_true[1] + gb[1] + fb[1] + g(0, sg),
+            omega_true[2] + gb[2] + fb[2] + g(0, sg),
+        )
+        self._meas_state = State(
+            (x[0], x[1], x[2]), (x[3], x[4], x[5]), euler, model.euler_rates_from_body(euler, omega)
+        )
+        self._meas_omega = omega
+        # specific force in the body frame: R^T (a + g e_z)
+        a = self._accel_L
+        R = frames.rotation_from_euler((x[6], x[7], x[8]))
+        gz = self.vp.gravity_m_s2
+        f_L = (a[0], a[1], a[2] + gz)
+        f_B = frames.apply(frames.transpose(R), f_L)
+        ab = self.cfg.accel_bias_m_s2
+        af = self.faults.accel_bias_m_s2
+        s = self.cfg.accel_sigma_m_s2
+        f_meas = (
+            f_B[0] + ab[0] + af[0] + g(0, s),
+            f_B[1] + ab[1] + af[1] + g(0, s),
+            f_B[2] + ab[2] + af[2] + g(0, s),
+        )
+        self.imu = ImuSample(self.t, frames.flu_to_frd(f_meas), frames.flu_to_frd(omega))
+        # estimator input: measured specific force rotated to the lab (estimated attitude)
+        Rm = frames.rotation_from_euler(euler)
+        fL = frames.apply(Rm, f_meas)
+        self.est.predict(self.t, (fL[0], fL[1], fL[2] - gz))
+
+    def _on_ground(self) -> bool:
+        x = self.plant.x
+        if not self.armed:
+            return x[2] <= 0.05
+        u1 = self.inner.thrust_n
+        return x[2] <= 0.02 and abs(x[5]) < 0.3 and u1 < 1.02 * self.vp.hover_thrust_n
+
+    def _setpoint(self) -> InnerSetpoint | None:
+        """The inner-loop set-point for the present mode; None = motors stopped."""
+        c = self.commander
+        if not c.armed or c.mode == Px4Mode.TERMINATION:
+            return None
+        idle = InnerSetpoint(None, ZERO3, 0.05 * self.vp.hover_thrust_n)
+        mode = c.mode
+        landed = c.landed
+        p_L, v_L = self.position_estimate_L()
+        yaw = self._meas_state.euler[2]
+        if mode == Px4Mode.OFFBOARD:
+            if self.offboard_kind in ("attitude", "rates"):
+                return self.att_sp
+            if self.offboard_kind == "position":
+                sp = self.pos_sp
+                if landed and not (math.isfinite(sp.p[2]) and sp.p[2] > p_L[2] + 0.05) and not (
+                    math.isfinite(sp.v[2]) and sp.v[2] > 0.05
+                ):
+                    return idle
+                return self._pos_control(p_L, v_L, yaw, sp)
+            return idle
+        if mode == Px4Mode.AUTO_TAKEOFF:
+            target = self.hold_p_L
+            self.pos_ctl.z_vel_max_up = self.params.get("MPC_TKO_SPEED")
+            if p_L[2] >= target[2] - 0.05 or (abs(p_L[2] - target[2]) < 0.1 and abs(v_L[2]) < 0.1):
+                c._set_mode(Px4Mode.AUTO_LOITER)
+                self.say(6, "Takeoff complete, holding position")
+            sp = PositionSetpoint(target, yaw=self.hold_yaw_L)
+            return self._pos_control(p_L, v_L, yaw, sp)
+        if mode == Px4Mode.AUTO_LAND or (mode == Px4Mode.AUTO_RTL and self._rtl_home_reached()):
+            if landed:
+                return idle
+            speed = self.params.get("MPC_LAND_SPEED")
+            hp = self.hold_p_L if mode == Px4Mode.AUTO_LAND else self.home_p_L
+            sp = PositionSetpoint(
+                (hp[0], hp[1], math.nan), (math.nan, math.nan, -speed), yaw=self.hold_yaw_L
+            )
+            return self._pos_control(p_L, v_L, yaw, sp)
+        if mode == Px4Mode.AUTO_RTL:
+            hp = self.home_p_L
+            sp = PositionSetpoint((hp[0], hp[1], max(self.hold_p_L[2], 1.0)), yaw=self.hold_yaw_L)
+            return self._pos_control(p_L, v_L, yaw, sp)
+        # AUTO.LOITER, POSCTL (sticks centred: hold), ALTCTL and the rest: hold position
+        if landed:
+            return idle
+        sp = PositionSetpoint(self.hold_p_L, yaw=self.hold_yaw_L)
+        return self._pos_control(p_L, v_L, yaw, sp)
+
+    def _rtl_home_reached(self) -> bool:
+        p_L, _v = self.position_estimate_L()
+        return math.hypot(p_L[0] - self.home_p_L[0], p_L[1] - self.home_p_L[1]) < 0.2
+
+    def _pos_control(self, p: Vec3, v: Vec3, yaw: float, sp: PositionSetpoint) -> InnerSetpoint:
+        pc = self.pos_ctl
+        pc.xy_vel_max = self.params.get("MPC_XY_VEL_MAX")
+        pc.z_vel_max_dn = self.params.get("MPC_Z_VEL_MAX_DN")
+        if self.mode != Px4Mode.AUTO_TAKEOFF:
+            pc.z_vel_max_up = self.params.get("MPC_Z_VEL_MAX_UP")
+        pc.tilt_max = math.radians(self.params.get("MPC_TILTMAX_AIR"))
+        q_sp, thrust, yaw_ff = pc.update(self.dt, p, v, yaw, sp)
+        return InnerSetpoint(q_sp, ZERO3, thrust, yaw_ff)
+
+    def step(self) -> None:
+        """Advance by one inner-loop period."""
+        c = self.commander
+        c.update(self.t, self._on_ground(), self.health())
+        sp = self._setpoint()
+        if sp is None:
+            f_cmd: Vec4 = (0.0, 0.0, 0.0, 0.0)
+            self.inner.reset()
+            self.applied_sp = InnerSetpoint(None, ZERO3, 0.0)
+        else:
+            self.applied_sp = sp
+            _u1, _tau, wr = self.plant.wrench()
+            f_cmd = self.inner.step(sp, self._meas_state, self._meas_omega, wr, c.landed)
+        self._refresh_disturbance()
+        h = self.h
+        for k in range(self.plant_per_inner):
+            if self._dist_block:
+                dp, de = self._disturbance(2 * k)
+                dpm, dem = self._disturbance(2 * k + 1)
+                dpe, dee = self._disturbance(2 * k + 2)
+                self.plant.step(h, f_cmd, dp, de, dpm, dem, dpe, dee)
+            else:
+                self.plant.step(h, f_cmd)
+        self.t += self.dt
+        self.ticks += 1
+        x = self.plant.x
+        if not all(math.isfinite(v) for v in x):  # never happens; never crash the loop if it does
+            self.say(0, "Simulation diverged: reset on the ground")
+            self.commander.armed = False
+            self.reset()
+        self._accel_L = self.plant.accel()
+        self._sense()
+        self.battery_used_mah += self._current_a() * self.dt / 3.6
