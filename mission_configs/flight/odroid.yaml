@@ -8,6 +8,7 @@ camera: {source: kinect, rate_hz: 30}
 estimator: {name: imu}
 controller: {name: bsmc}
 observer: {name: ndo}
+gains: ../gains/thesis.yaml
 loop: {rate_hz: 100}
 mission: ../missions/hover.yaml
 safety:

@@ -7,6 +7,7 @@ camera: {source: synthetic, rate_hz: 30}
 estimator: {name: imu}
 controller: {name: bsmc}
 observer: {name: ndo}
+gains: ../gains/thesis.yaml
 loop: {rate_hz: 100}
 mission: ../missions/ch3-circle.yaml
 safety:

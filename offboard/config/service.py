@@ -8,7 +8,7 @@ the dotted key and the rule. Paths inside the file are relative to the file.
     vehicle: ../vehicles/s500.yaml
     link: {url: "udpin://0.0.0.0:14540", target_system: 1, vision_message: odometry,
            vision_rate_hz: 30}
-    camera: {source: synthetic, rate_hz: 30}          # synthetic | kinect | none
+    camera: {source: synthetic, rate_hz: 30}          # synthetic | kinect | px4 | none
     estimator: {name: imu}                            # imu | cv
     controller: {name: bsmc}                          # offboard.core.controllers
     observer: {name: ndo}                             # offboard.core.observers
@@ -30,10 +30,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from offboard.config.errors import ConfigError
+from offboard.config.gains import load_gains
 from offboard.config.links import LinkError, parse_url
 from offboard.config.mission import load_mission
 from offboard.config.schema import config_errors, read_yaml
+from offboard.config.vehicle import load_vehicle
 from offboard.core.controllers import CONTROLLERS
+from offboard.core.gains import Gains
 from offboard.core.mission import Mission
 from offboard.core.observers import OBSERVERS
 from offboard.core.safety import SafetyLimits
@@ -48,10 +51,11 @@ from offboard.core.spec import (
     get_vec3,
     join,
 )
+from offboard.core.types import VehicleParams
 
 SCHEMA = "offboard.service/1"
 VISION_MESSAGES = ("odometry", "vision_position_estimate", "none")
-CAMERA_SOURCES = ("synthetic", "kinect", "none")
+CAMERA_SOURCES = ("synthetic", "kinect", "px4", "none")
 ESTIMATORS = ("imu", "cv")
 
 
@@ -93,6 +97,8 @@ class ServiceConfig:
     mission_path: Path
     vehicle_path: Path | None
     gains_path: Path | None
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    gains: Gains = field(default_factory=Gains)
     vehicle_id: str = "s500-1"
     link: LinkConfig = field(default_factory=LinkConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -258,12 +264,27 @@ def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
     except ConfigError as exc:
         raise SpecError("mission", str(exc)) from None
     log_dir = _path(base, lg, "dir", "log", must_exist=False) or Path("out/flights")
+    vehicle_path = _path(base, m, "vehicle", "", must_exist=True)
+    gains_path = _path(base, m, "gains", "", must_exist=True)
+    vehicle, gains = VehicleParams(), Gains()
+    try:
+        if vehicle_path is not None:
+            vehicle = load_vehicle(vehicle_path)
+    except ConfigError as exc:
+        raise SpecError("vehicle", str(exc)) from None
+    try:
+        if gains_path is not None:
+            gains = load_gains(gains_path)
+    except ConfigError as exc:
+        raise SpecError("gains", str(exc)) from None
     return ServiceConfig(
         path=path,
         mission=mission,
         mission_path=mission_path,
-        vehicle_path=_path(base, m, "vehicle", "", must_exist=True),
-        gains_path=_path(base, m, "gains", "", must_exist=True),
+        vehicle_path=vehicle_path,
+        gains_path=gains_path,
+        vehicle=vehicle,
+        gains=gains,
         vehicle_id=vehicle_id,
         link=link,
         camera=camera,

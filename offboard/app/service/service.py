@@ -1,0 +1,705 @@
+"""The flight service: one asyncio TaskGroup (STYLE 7) on the companion computer.
+
+Tasks:
+
+- ``control``: the fixed-rate loop (absolute deadlines, overruns counted and skipped, jitter
+  measured). The ONLY sender of setpoints: when it stops (finished, crashed, cancelled) no
+  setpoint leaves the companion, and PX4 leaves OFFBOARD after COM_OF_LOSS_T (DESIGN 5);
+- ``guard``: watches estimate age, geofence, NaN, overruns, U_zd and ground commands through
+  :class:`offboard.core.safety.SafetySupervisor`; it only *requests* hold/land/kill;
+- ``flight``: pre-flight checks, OFFBOARD + arm, mission supervision, landing, disarm;
+- ``heartbeat``: the companion's 1 Hz HEARTBEAT; ``notify``: systemd READY and WATCHDOG (petted
+  only while the loop ticks on time).
+
+Link receive, position fixes (vision worker bridge), the estimator's IMU prediction and vision
+forwarding to PX4 run as callbacks on the loop (cheap, never blocking); telemetry goes to the
+Zenoh publisher's bounded drop-oldest queue (never blocking).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import dataclasses
+import enum
+import logging
+import math
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from offboard.app.service.control import (
+    ControlCore,
+    cmd_record,
+    idle_setpoint,
+    ref_record,
+    state_record,
+)
+from offboard.app.service.sdnotify import Notifier, watchdog_period_s
+from offboard.app.service.timing import Ticker
+from offboard.config.service import ServiceConfig
+from offboard.core import frames, model
+from offboard.core.mission import MissionRunner, plan
+from offboard.core.safety import (
+    Action,
+    SafetyInputs,
+    SafetySupervisor,
+    landing_reference,
+)
+from offboard.core.types import ZERO3, State, TrajectoryPoint, Vec3
+from offboard.io.flightlog import FlightLogWriter
+from offboard.io.mavlink_link import CommandError, MavlinkLink
+from offboard.io.px4 import LandedState, Px4Mode
+
+log = logging.getLogger("offboard.service")
+
+MSG_ATTITUDE_QUATERNION = 31
+MSG_HIGHRES_IMU = 105
+MSG_LOCAL_POSITION_NED = 32
+MSG_EXTENDED_SYS_STATE = 245
+
+
+class Mode(enum.Enum):
+    WAITING = "waiting"  # no setpoints
+    IDLE = "idle"  # level, zero thrust: the stream PX4 needs before OFFBOARD/arming
+    FLYING = "flying"  # mission (or hold) reference
+    LANDING = "landing"  # companion-side descent
+    PX4_LANDING = "px4-landing"  # PX4 flies AUTO.LAND: no setpoints
+    TOUCHDOWN = "touchdown"  # idle stream until PX4 disarms
+    DONE = "done"
+
+
+@dataclass
+class FlightResult:
+    ok: bool
+    reason: str
+    landed: bool
+    mission_completed: bool
+    log_path: Path | None
+    ticks: int
+    overruns: int
+    jitter_p99_ms: float
+    jitter_max_ms: float
+    setpoints_sent: int
+    events: list[tuple[float, str, str]]
+
+
+class PreflightError(RuntimeError):
+    pass
+
+
+class FlightService:
+    """Everything between PX4 and the mission for one flight. ``await service.run()``."""
+
+    def __init__(
+        self,
+        cfg: ServiceConfig,
+        *,
+        source_factory: Callable[[FlightService], Any] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        log_path: str | Path | None = None,
+        telemetry: Any = None,
+        preflight_timeout_s: float = 15.0,
+        handle_signals: bool = False,
+    ) -> None:
+        self.cfg = cfg
+        self.params = cfg.vehicle
+        self.clock = clock
+        self.link = MavlinkLink(
+            cfg.link.url,
+            system_id=cfg.link.system_id,
+            target_system=cfg.link.target_system,
+            clock=clock,
+        )
+        self.core = ControlCore(cfg.vehicle, cfg.controller, cfg.observer, cfg.gains, cfg.safety)
+        self.supervisor = SafetySupervisor(cfg.safety)
+        self.ticker = Ticker(cfg.rate_hz, clock=clock)
+        self.estimator = _make_estimator(cfg)
+        self.est_ready = False
+        self.t_pred = -math.inf
+        self.t_fix = -math.inf
+        self.last_accel_L: Vec3 = ZERO3
+        self.t_vision_sent = -math.inf
+        self.source_factory = source_factory
+        self.source: Any = None
+        self.telemetry = telemetry
+        self.preflight_timeout_s = preflight_timeout_s
+        self.handle_signals = handle_signals
+        self.mode = Mode.WAITING
+        self.runner: MissionRunner | None = None
+        self.land_requested: str | None = None
+        self.kill_requested = False
+        self.land_t0 = math.nan
+        self.land_p0: Vec3 = ZERO3
+        self.yaw_hold = cfg.mission.yaw
+        self.last_u_zd = 1.0
+        self.done = asyncio.Event()
+        self.result_reason = ""
+        self.mission_completed = False
+        self.events: list[tuple[float, str, str]] = []
+        self.log_path = Path(log_path) if log_path is not None else None
+        self.writer: FlightLogWriter | None = None
+        self.notifier = Notifier()
+        self.loop_stopped_t = math.nan
+        self.fix_latency: list[float] = []  # capture -> setpoint of the first tick using it (s)
+        self._fix_pending_t = math.nan
+
+    # --- events and logging ---------------------------------------------------------------------
+
+    def event(self, name: str, detail: str = "", level: str = "info") -> None:
+        t = self.clock()
+        self.events.append((t, name, detail))
+        log.info("event %s: %s", name, detail)
+        if self.writer is not None:
+            self.writer.write({"type": "event", "t": t, "name": name, "detail": detail})
+        if self.telemetry is not None:
+            with contextlib.suppress(Exception):
+                self.telemetry.event(name, detail, level=level)
+
+    def request_land(self, reason: str) -> None:
+        if self.land_requested is None:
+            self.land_requested = reason
+            self.event("land-request", reason)
+
+    def request_kill(self, reason: str) -> None:
+        self.kill_requested = True
+        self.event("kill-request", reason, level="error")
+
+    # --- estimator feed (callbacks on the loop) -------------------------------------------------
+
+    def attitude_L(self) -> tuple[Vec3, Vec3]:
+        """(euler, euler_rate) in L/FLU from PX4's ATTITUDE_QUATERNION."""
+        att = self.link.attitude.value
+        if att is None:
+            return ZERO3, ZERO3
+        euler = frames.euler_from_quat(frames.quat_ned_to_lab(att.q_ned_frd))
+        omega = frames.frd_to_flu(att.rates_frd)
+        try:
+            rate = model.euler_rates_from_body(euler, omega)
+        except ZeroDivisionError:
+            rate = ZERO3
+        return euler, rate
+
+    def _on_msg(self, msg: Any, t: float) -> None:
+        if msg.get_type() != "HIGHRES_IMU":
+            return
+        imu = self.link.imu.value
+        if imu is None:
+            return
+        euler, _ = self.attitude_L()
+        f_B = frames.frd_to_flu(imu.accel_frd)
+        a = frames.apply(frames.rotation_from_euler(euler), f_B)
+        accel_L = (a[0], a[1], a[2] - self.params.gravity_m_s2)
+        if not all(math.isfinite(c) for c in accel_L):
+            return
+        self.last_accel_L = accel_L
+        if self.est_ready and t > self.t_pred:
+            self.estimator.predict_imu(t, accel_L)
+            self.t_pred = t
+        if self.writer is not None:
+            self.writer.write(
+                {
+                    "type": "imu",
+                    "t": t,
+                    "accel_b": f_B,
+                    "gyro_b": frames.frd_to_flu(imu.gyro_frd),
+                    "euler": euler,
+                }
+            )
+
+    def on_fix(self, t_capture: float, p_L: Vec3) -> None:
+        """A camera (or PX4) position fix, captured at t_capture on the service clock."""
+        if not all(math.isfinite(c) for c in p_L):
+            return
+        ok = True
+        if not self.est_ready:
+            self.estimator.reset(t_capture, p_L)
+            self.est_ready = True
+            self.t_pred = t_capture
+        else:
+            if t_capture > self.t_pred:
+                self.estimator.predict_imu(t_capture, self.last_accel_L)
+                self.t_pred = t_capture
+            ok = bool(self.estimator.update_position(t_capture, p_L))
+        if ok:
+            self.t_fix = max(self.t_fix, t_capture)
+            self._fix_pending_t = t_capture
+        if self.writer is not None:
+            self.writer.write(
+                {"type": "vision", "t": self.clock(), "t_capture": t_capture, "p_L": p_L, "ok": ok}
+            )
+        self._forward_vision(t_capture, p_L)
+
+    def _forward_vision(self, t_capture: float, p_L: Vec3) -> None:
+        lk = self.cfg.link
+        if lk.vision_message == "none" or self.cfg.camera.source == "px4":
+            return
+        if t_capture - self.t_vision_sent < 0.9 / lk.vision_rate_hz:
+            return
+        self.t_vision_sent = t_capture
+        t_us = int(t_capture * 1e6)
+        p_ned = frames.lab_to_ned(p_L)
+        var = self.cfg.camera.pos_sigma_m**2
+        if lk.vision_message == "odometry":
+            _p, v_est, _ = self.estimator.estimate(t_capture)
+            self.link.send_odometry(
+                t_us,
+                p_ned,
+                (math.nan, 0.0, 0.0, 0.0),
+                frames.lab_to_ned(v_est),
+                (var, var, var),
+                (0.01, 0.01, 0.01),
+            )
+        else:
+            self.link.send_vision_position(
+                t_us, p_ned, (math.nan, math.nan, math.nan), (var, var, var), math.nan
+            )
+
+    def state_at(self, t: float) -> State:
+        p, v, _stale = self.estimator.estimate(t) if self.est_ready else (ZERO3, ZERO3, True)
+        euler, rate = self.attitude_L()
+        return State(p, v, euler, rate)
+
+    def estimate_age(self, t: float) -> float:
+        return t - self.t_fix
+
+    # --- tasks ----------------------------------------------------------------------------------
+
+    async def _heartbeat_task(self) -> None:
+        while not self.done.is_set():
+            self.link.send_heartbeat()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self.done.wait(), 1.0)
+
+    async def _control_task(self) -> None:
+        """The fixed-rate loop: the only place setpoints are sent."""
+        period = self.ticker.period
+        k_prev = -1
+        try:
+            while not self.done.is_set():
+                k, _due = await self.ticker.wait_next()
+                dt = period if k_prev < 0 else (k - k_prev) * period
+                k_prev = k
+                self._tick(k, dt)
+        finally:
+            self.loop_stopped_t = self.clock()
+
+    def _tick(self, k: int, dt: float) -> None:
+        mode = self.mode
+        if mode in (Mode.WAITING, Mode.DONE, Mode.PX4_LANDING):
+            return
+        t = self.clock()
+        if mode in (Mode.IDLE, Mode.TOUCHDOWN):
+            q, thr = idle_setpoint(self.yaw_hold)
+            self.link.send_attitude_target(q, thr)
+            if self.writer is not None:
+                self.writer.write(
+                    {"type": "tick", "t": t, "k": k, "mode": mode.value, "thrust_norm": thr}
+                )
+            return
+        state = self.state_at(t)
+        action = self.supervisor.action
+        phase = ""
+        scored = False
+        if mode == Mode.LANDING or action >= Action.LAND:
+            if math.isnan(self.land_t0):
+                self.land_t0 = t
+                self.land_p0 = state.p_L
+            ref = landing_reference(self.land_p0, self.yaw_hold, self.land_t0, t, self.cfg.safety)
+            phase = "landing"
+        else:
+            assert self.runner is not None
+            step = self.runner.step(dt, state.p_L, hold=action == Action.HOLD)
+            ref, phase, scored = step.ref, step.phase, step.scored
+            if step.event:
+                self.event("mission", step.event)
+            if step.abort:
+                self.event("mission-abort", step.abort, level="warning")
+                self.request_land(step.abort)
+            if step.done:
+                self.mission_completed = True
+                self.mode = Mode.TOUCHDOWN
+        self.yaw_hold = ref.yaw
+        out = self.core.step(t, dt, state, ref)
+        self.link.send_attitude_target(out.q_ned_frd, out.thrust_norm)
+        if not math.isnan(self._fix_pending_t):
+            self.fix_latency.append(self.clock() - self._fix_pending_t)
+            self._fix_pending_t = math.nan
+        self.last_u_zd = out.raw.u_zd
+        if self.writer is not None:
+            self.writer.write(
+                {
+                    "type": "tick",
+                    "t": t,
+                    "k": k,
+                    "dt": dt,
+                    "mode": mode.value,
+                    "ctl": True,
+                    "phase": phase,
+                    "scored": scored,
+                    "action": action.name.lower(),
+                    "state": state_record(state),
+                    "ref": ref_record(ref),
+                    "cmd": cmd_record(out.limited.cmd),
+                    "raw_cmd": cmd_record(out.raw),
+                    "thrust_norm": out.thrust_norm,
+                    "d_hat_p": out.d_hat_p,
+                }
+            )
+        if self.telemetry is not None:
+            self._offer_telemetry(t, state, ref, out)
+
+    def _offer_telemetry(self, t: float, state: State, ref: TrajectoryPoint, out: Any) -> None:
+        from offboard.core.types import DisturbanceEstimate
+
+        tel = self.telemetry
+        try:
+            hb = self.link.heartbeat.value
+            tel.offer_state(t, state, armed=bool(hb and hb.armed), mode=self.mode.value)
+            tel.offer_setpoint(t, ref, out.limited.cmd, thrust_norm=out.thrust_norm)
+            tel.offer_observer(t, DisturbanceEstimate(d_p=out.d_hat_p))
+        except Exception:  # telemetry never takes the loop down
+            pass
+
+    async def _guard_task(self) -> None:
+        period = 0.02
+        while not self.done.is_set():
+            t = self.clock()
+            if self.mode in (Mode.FLYING, Mode.LANDING):
+                inp = SafetyInputs(
+                    t=t,
+                    state=self.state_at(t),
+                    estimate_age_s=self.estimate_age(t),
+                    overruns_recent=self.ticker.overruns_recent(),
+                    u_zd=self.last_u_zd,
+                    land_requested=self.land_requested is not None,
+                    kill_requested=self.kill_requested,
+                    in_flight=self.mode == Mode.FLYING,
+                )
+                self.supervisor.assess(inp)
+                for ev in self.supervisor.take_events():
+                    self.event(
+                        f"safety-{ev.name}",
+                        ev.reason,
+                        level="warning" if ev.name != "resume" else "info",
+                    )
+            if self.telemetry is not None:
+                self._offer_health(t)
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self.done.wait(), period)
+
+    def _offer_health(self, t: float) -> None:
+        try:
+            from offboard.io.telemetry import HealthSample
+
+            st = self.ticker.stats() if self.ticker.ticks % 50 == 0 else None
+            hb = self.link.heartbeat.value
+            self.telemetry.offer_health(
+                HealthSample(
+                    t,
+                    loop_rate_hz=self.cfg.rate_hz,
+                    jitter_p99_s=st.jitter_p99_s if st else math.nan,
+                    jitter_max_s=st.jitter_max_s if st else math.nan,
+                    overruns=self.ticker.overruns,
+                    link_age_s=self.link.heartbeat.age(t),
+                    vision_age_s=self.estimate_age(t),
+                    armed=bool(hb and hb.armed),
+                    mode=self.mode.value,
+                    estimate_ok=self.estimate_age(t) < 0.3,
+                )
+            )
+        except Exception:
+            pass
+
+    async def _notify_task(self) -> None:
+        wd = watchdog_period_s()
+        period = min(wd, 1.0) if wd else 1.0
+        self.notifier.ready(f"flying {self.cfg.mission.name}")
+        while not self.done.is_set():
+            t = self.clock()
+            streaming = self.mode not in (Mode.WAITING, Mode.DONE, Mode.PX4_LANDING)
+            healthy = (not streaming) or (
+                t - self.ticker.last_tick_t < 5 * self.ticker.period
+                and self.ticker.overruns_recent() <= 5
+            )
+            if healthy and math.isnan(self.loop_stopped_t):
+                self.notifier.watchdog()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self.done.wait(), period)
+
+    # --- the flight -----------------------------------------------------------------------------
+
+    def px4_mode(self) -> Px4Mode | None:
+        hb = self.link.heartbeat.value
+        if hb is None:
+            return None
+        return Px4Mode.from_custom_mode(hb.custom_mode)
+
+    def armed(self) -> bool:
+        hb = self.link.heartbeat.value
+        return bool(hb and hb.armed)
+
+    async def _wait(self, cond: Callable[[], bool], timeout_s: float, what: str) -> None:
+        t_end = self.clock() + timeout_s
+        while not cond():
+            if self.done.is_set():
+                raise PreflightError(f"pre-flight: stopped while waiting: {what}")
+            if self.clock() > t_end:
+                raise PreflightError(f"pre-flight: {what} (waited {timeout_s:g} s)")
+            await asyncio.sleep(0.02)
+
+    async def _preflight(self) -> Vec3:
+        await self._wait(
+            lambda: self.link.connected,
+            self.preflight_timeout_s,
+            f"no PX4 heartbeat on {self.cfg.link.url}",
+        )
+        self.event("link", f"PX4 heartbeat on {self.cfg.link.url}")
+        for msg_id, hz in (
+            (MSG_ATTITUDE_QUATERNION, 250.0),
+            (MSG_HIGHRES_IMU, 250.0),
+            (MSG_LOCAL_POSITION_NED, 50.0),
+            (MSG_EXTENDED_SYS_STATE, 10.0),
+        ):
+            with contextlib.suppress(CommandError):
+                await self.link.request_interval(msg_id, hz)
+        await self._wait(
+            lambda: self.link.attitude.count > 0 and self.link.imu.count > 0,
+            self.preflight_timeout_s,
+            "no ATTITUDE_QUATERNION/HIGHRES_IMU from PX4",
+        )
+        await self._wait(
+            lambda: (
+                self.est_ready and self.estimate_age(self.clock()) < self.cfg.safety.hold_after_s
+            ),
+            self.preflight_timeout_s,
+            "no fresh position fix (camera)",
+        )
+        await asyncio.sleep(0.5)  # let the estimator converge on a few fixes
+        t = self.clock()
+        p, v, stale = self.estimator.estimate(t)
+        if stale or math.hypot(*v) > 0.2:
+            raise PreflightError(
+                f"pre-flight: estimate not converged (speed {math.hypot(*v):.2f}"
+                f" m/s, stale {stale})"
+            )
+        if self.armed():
+            raise PreflightError("pre-flight: PX4 is already armed; refusing to take over")
+        self.event("preflight", f"ok: start at {tuple(round(c, 3) for c in p)}")
+        return (float(p[0]), float(p[1]), float(p[2]))
+
+    async def _enter_offboard_and_arm(self) -> None:
+        self.mode = Mode.IDLE
+        await asyncio.sleep(1.0)  # PX4 wants the stream before OFFBOARD
+        for attempt in range(5):
+            try:
+                await self.link.set_mode(Px4Mode.OFFBOARD.main, Px4Mode.OFFBOARD.sub)
+                break
+            except CommandError as exc:
+                if attempt == 4:
+                    raise PreflightError(f"OFFBOARD refused: {exc}") from None
+                await asyncio.sleep(0.3)
+        for attempt in range(5):
+            try:
+                await self.link.arm()
+                break
+            except CommandError as exc:
+                if attempt == 4:
+                    raise PreflightError(f"arming refused: {exc}") from None
+                await asyncio.sleep(0.3)
+        await self._wait(self.armed, 3.0, "PX4 does not report armed")
+        self.event("armed", f"mode {self.px4_mode()}")
+
+    async def _flight_task(self) -> None:
+        try:
+            p0 = await self._preflight()
+            self.runner = MissionRunner(plan(self.cfg.mission, p0))
+            self.yaw_hold = self.cfg.mission.yaw
+            await self._enter_offboard_and_arm()
+            self.core.reset()
+            self.supervisor.reset()
+            if self.writer is not None:
+                self.writer.write(
+                    {
+                        "type": "event",
+                        "t": self.clock(),
+                        "name": "core-reset",
+                        "detail": "",
+                        "thrust_n": self.core.last_thrust_n,
+                    }
+                )
+            self.mode = Mode.FLYING
+            self.event("flying", self.cfg.mission.name)
+            await self._supervise()
+        except PreflightError as exc:
+            self.result_reason = str(exc)
+            self.event("abort", str(exc), level="error")
+            self.mode = Mode.DONE if not self.armed() else self.mode
+            if self.armed():
+                await self._supervise()
+        finally:
+            self.done.set()
+
+    async def _supervise(self) -> None:
+        """Watch the flight until the vehicle is down and disarmed."""
+        px4_land_tried = False
+        t_touch = math.nan
+        while True:
+            await asyncio.sleep(0.05)
+            t = self.clock()
+            if self.kill_requested or self.supervisor.action == Action.KILL:
+                self.mode = Mode.DONE
+                with contextlib.suppress(CommandError):
+                    await self.link.disarm(force=True)
+                self.result_reason = self.result_reason or "killed"
+                self.event("killed", "motors stopped", level="error")
+                return
+            if self.supervisor.action >= Action.LAND and self.mode == Mode.FLYING:
+                self.mode = Mode.LANDING
+                self.event("landing", self.land_requested or "safety supervisor")
+            if self.mode == Mode.LANDING and not px4_land_tried:
+                px4_land_tried = True
+                try:
+                    await self.link.land()
+                    self.mode = Mode.PX4_LANDING
+                    self.event("px4-land", "NAV_LAND accepted: PX4 lands")
+                except CommandError as exc:
+                    self.event("px4-land", f"{exc}; landing from the companion")
+            if self.mode == Mode.LANDING:
+                s = self.state_at(t)
+                if self.link.landed_state.value == LandedState.ON_GROUND or (
+                    s.p_L[2] < 0.05 and abs(s.v_L[2]) < 0.15 and t - self.land_t0 > 1.0
+                ):
+                    self.mode = Mode.TOUCHDOWN
+                    self.event("touchdown", "companion landing done")
+            if self.mode == Mode.TOUCHDOWN:
+                if math.isnan(t_touch):
+                    t_touch = t
+                if not self.armed():
+                    self.mode = Mode.DONE
+                    self.event("disarmed", "landed")
+                    return
+                if t - t_touch > 1.0:
+                    with contextlib.suppress(CommandError):
+                        await self.link.disarm()
+                if t - t_touch > 5.0:
+                    with contextlib.suppress(CommandError):
+                        await self.link.disarm(force=True)
+            if self.mode == Mode.PX4_LANDING and not self.armed():
+                self.mode = Mode.DONE
+                self.event("disarmed", "PX4 landed")
+                return
+            if self.mode == Mode.FLYING and self.armed() is False:
+                self.mode = Mode.DONE
+                self.event("disarmed", "PX4 disarmed in flight", level="error")
+                self.result_reason = "PX4 disarmed in flight"
+                return
+            pm = self.px4_mode()
+            if (
+                self.mode in (Mode.FLYING, Mode.LANDING)
+                and pm is not None
+                and pm != Px4Mode.OFFBOARD
+                and self.armed()
+            ):
+                # PX4 left OFFBOARD on its own (failsafe, RC): stop streaming, watch it land
+                self.event(
+                    "px4-mode", f"PX4 left OFFBOARD for {pm.name}; stream stopped", level="warning"
+                )
+                self.result_reason = self.result_reason or f"PX4 took over ({pm.name})"
+                self.mode = Mode.PX4_LANDING
+
+    # --- run ------------------------------------------------------------------------------------
+
+    def _open_log(self) -> None:
+        if self.log_path is None:
+            return
+        from offboard.config.gains import gains_to_dict
+
+        cfg = self.cfg
+        self.writer = FlightLogWriter(
+            self.log_path,
+            {
+                "source": "service",
+                "vehicle": dataclasses.asdict(cfg.vehicle),
+                "controller": cfg.controller,
+                "observer": cfg.observer,
+                "gains": gains_to_dict(cfg.gains),
+                "safety": dataclasses.asdict(cfg.safety),
+                "rate_hz": cfg.rate_hz,
+                "mission": cfg.mission.name,
+                "config": str(cfg.path),
+                "link": cfg.link.url,
+            },
+        )
+
+    async def run(self) -> FlightResult:
+        loop = asyncio.get_running_loop()
+        await self.link.open()
+        self.link.add_listener(self._on_msg)
+        self._open_log()
+        if self.source_factory is not None:
+            self.source = self.source_factory(self)
+            self.source.start(loop, self.on_fix)
+        if self.handle_signals:
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                loop.add_signal_handler(sig, self._on_signal, sig)
+        try:
+            async with asyncio.TaskGroup() as tg:
+                tg.create_task(self._heartbeat_task(), name="heartbeat")
+                tg.create_task(self._control_task(), name="control")
+                tg.create_task(self._guard_task(), name="guard")
+                tg.create_task(self._notify_task(), name="notify")
+                tg.create_task(self._flight_task(), name="flight")
+        finally:
+            self.notifier.stopping()
+            if self.handle_signals:
+                for sig in (signal.SIGTERM, signal.SIGINT):
+                    loop.remove_signal_handler(sig)
+            if self.source is not None:
+                self.source.stop()
+            self.link.close()
+            if self.writer is not None:
+                self.writer.close()
+        st = self.ticker.stats()
+        landed = not self.armed()
+        return FlightResult(
+            ok=landed and not self.result_reason,
+            reason=self.result_reason
+            or ("mission completed" if self.mission_completed else "landed"),
+            landed=landed,
+            mission_completed=self.mission_completed,
+            log_path=self.log_path,
+            ticks=st.ticks,
+            overruns=st.overruns,
+            jitter_p99_ms=st.jitter_p99_s * 1e3,
+            jitter_max_ms=st.jitter_max_s * 1e3,
+            setpoints_sent=self.link.setpoints_sent,
+            events=list(self.events),
+        )
+
+    def _on_signal(self, sig: int) -> None:
+        name = signal.Signals(sig).name
+        if self.mode in (Mode.FLYING, Mode.LANDING):
+            self.request_land(f"{name}: landing before exit")
+        elif self.mode in (Mode.WAITING, Mode.IDLE) and not self.armed():
+            self.event("exit", f"{name} on the ground")
+            self.mode = Mode.DONE
+            self.done.set()
+
+
+def _make_estimator(cfg: ServiceConfig) -> Any:
+    from vision.estimator import (
+        ConstantVelocityEstimator,
+        CvKalmanSpec,
+        ImuKalmanEstimator,
+        ImuKalmanSpec,
+    )
+
+    sigma = cfg.camera.pos_sigma_m
+    stale = cfg.safety.hold_after_s
+    if cfg.estimator == "cv":
+        return ConstantVelocityEstimator(CvKalmanSpec(pos_sigma_m=sigma, stale_after_s=stale))
+    return ImuKalmanEstimator(ImuKalmanSpec(pos_sigma_m=sigma, stale_after_s=stale))

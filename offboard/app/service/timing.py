@@ -1,0 +1,107 @@
+"""Fixed-rate timing on absolute deadlines (STYLE 8).
+
+Tick k is due at ``t0 + k * period``: no drift however long a tick takes. A tick that starts
+later than one period after its deadline is an *overrun*: the ticker counts the missed ticks and
+jumps to the next deadline in the future (no burst of catch-up ticks). Jitter is the lateness of
+each tick's wake-up against its deadline.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True, slots=True)
+class TimingStats:
+    ticks: int
+    overruns: int
+    jitter_p50_s: float
+    jitter_p99_s: float
+    jitter_max_s: float
+    rate_hz: float
+
+    @property
+    def overrun_fraction(self) -> float:
+        return self.overruns / max(self.ticks + self.overruns, 1)
+
+
+class Ticker:
+    """``async for k, t_deadline in ticker`` yields at each deadline (asyncio sleep, then a
+    short spin for the last ``spin_s`` to cut the wake-up jitter of the event loop)."""
+
+    def __init__(
+        self,
+        rate_hz: float,
+        clock: Callable[[], float] = time.monotonic,
+        spin_s: float = 0.0008,
+        window: int = 100_000,
+    ) -> None:
+        if not 1.0 <= rate_hz <= 1000.0:
+            raise ValueError(f"rate_hz {rate_hz} out of range 1-1000")
+        self.period = 1.0 / rate_hz
+        self.rate_hz = rate_hz
+        self.clock = clock
+        self.spin_s = spin_s
+        self.t0 = math.nan
+        self.k = 0
+        self.ticks = 0
+        self.overruns = 0
+        self.recent_overruns: deque[int] = deque(maxlen=100)  # per tick: ticks skipped before it
+        self.lateness: deque[float] = deque(maxlen=window)
+        self.last_tick_t = -math.inf
+
+    def start(self, t0: float | None = None) -> None:
+        self.t0 = self.clock() if t0 is None else t0
+        self.k = 0
+
+    def deadline(self, k: int) -> float:
+        return self.t0 + k * self.period
+
+    async def wait_next(self) -> tuple[int, float]:
+        """Sleep until the next deadline; return (tick index, deadline)."""
+        if math.isnan(self.t0):
+            self.start()
+            due = self.t0
+        else:
+            self.k += 1
+            due = self.deadline(self.k)
+            now = self.clock()
+            if now > due + self.period:  # overrun: skip the missed deadlines, no burst
+                skipped = int((now - due) / self.period)
+                self.k += skipped
+                self.overruns += skipped
+                self.recent_overruns.append(skipped)
+                due = self.deadline(self.k)
+            else:
+                self.recent_overruns.append(0)
+        now = self.clock()
+        if due - now > self.spin_s:
+            await asyncio.sleep(due - now - self.spin_s)
+        while self.clock() < due:  # the last fraction of a millisecond: spin
+            pass
+        t = self.clock()
+        self.lateness.append(t - due)
+        self.ticks += 1
+        self.last_tick_t = t
+        return self.k, due
+
+    def overruns_recent(self) -> int:
+        return sum(self.recent_overruns)
+
+    def stats(self) -> TimingStats:
+        lat = np.asarray(self.lateness) if self.lateness else np.zeros(1)
+        return TimingStats(
+            ticks=self.ticks,
+            overruns=self.overruns,
+            jitter_p50_s=float(np.percentile(lat, 50)),
+            jitter_p99_s=float(np.percentile(lat, 99)),
+            jitter_max_s=float(np.max(lat)),
+            rate_hz=self.rate_hz,
+        )
