@@ -60,8 +60,8 @@ def test_thesis_table_2_1_is_reproduced_at_its_printed_precision(tmp_path: Path)
     assert rc == 0
     doc = yaml.safe_load(out.read_text())
     ine = doc["inertia_kg_m2"]["value"]
-    for got, printed in zip(ine, (0.0126, 0.0125, 0.0235)):
-        assert abs(got - printed) <= 0.00005  # half a unit of the last printed digit
+    # rounded to the leading digit of the 95 % half-width, the tool's numbers ARE Table 2.1
+    assert ine == [0.0126, 0.0125, 0.0235]
     assert "eq. 2.34" in doc["inertia_kg_m2"]["source"]
     assert doc["mass_kg"]["value"] == 1.354  # untouched numbers keep their values
 
@@ -71,6 +71,23 @@ def test_pendulum_cli_reports_json(capsys: pytest.CaptureFixture[str]) -> None:
     rep = json.loads(capsys.readouterr().out)
     assert rep["k_source"] == "reference body"
     assert rep["axes"]["z"]["value_kg_m2"] == pytest.approx(0.02348, abs=2e-5)
+    for a, printed in zip("xyz", (0.0126, 0.0125, 0.0235)):  # unrounded: within half a digit
+        assert abs(rep["axes"][a]["value_kg_m2"] - printed) <= 0.00005
+
+
+def test_round_to_uncertainty_keeps_the_digits_the_interval_supports() -> None:
+    assert pe.round_to_uncertainty(0.012637, 7.1e-5) == 0.0126
+    assert pe.round_to_uncertainty(0.012637, 4e-6) == 0.012637
+    assert pe.round_to_uncertainty(1.234, 0.0) == 1.234
+
+
+def test_s500_vehicle_file_is_what_the_pendulum_tool_writes(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(REPO)
+    out = tmp_path / "s500.yaml"
+    rel = "mission_configs/bench/s500_pendulum.yaml"
+    assert main(["identify", "pendulum", rel, "--vehicle", "s500", "--write", str(out)]) == 0
+    assert out.read_text() == (REPO / "mission_configs" / "vehicles" / "s500.yaml").read_text()
 
 
 def test_pendulum_file_with_an_unknown_key_names_file_and_key(

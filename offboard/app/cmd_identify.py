@@ -28,12 +28,13 @@ import yaml
 
 from offboard.config.errors import ConfigError
 from offboard.config.paths import resolve
+from offboard.config.vehicle import dump_vehicle, load_vehicle, load_vehicle_provenance
 from offboard.core import model
 from offboard.core.ident import flight as fl
 from offboard.core.ident import geometry as geo
 from offboard.core.ident import motor as mo
 from offboard.core.ident import pendulum as pe
-from offboard.core.types import MotorCurve, VehicleParams
+from offboard.core.types import VehicleParams
 from offboard.io.flightlog import FlightLogError, read_flight_log
 
 TABLE_2_1 = (0.0126, 0.0125, 0.0235)  # pendulum, thesis Table 2.1
@@ -103,79 +104,19 @@ def run(args: argparse.Namespace) -> int:
 
 # --- vehicle files ---------------------------------------------------------------------------
 
-_SCALARS = ("mass_kg", "arm_m", "rotor_inertia_kg_m2", "gravity_m_s2", "thrust_factor",
-            "drag_ratio_m", "motor_time_constant_s")
-_MOTOR = ("a2", "a1", "a0", "pwm_min_us", "pwm_max_us")
-
-
 def _load_vehicle(name_or_path: str) -> tuple[VehicleParams, dict[str, str], Path]:
     path = resolve("vehicles", name_or_path)
-    try:  # the config layer's loader, when present
-        from offboard.config import vehicle as vcfg
-
-        params = vcfg.load_vehicle(str(path))
-        loaded = dict(vcfg.load_vehicle_provenance(str(path)))
-        return params, loaded, path
-    except ImportError:
-        pass
-    try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise ConfigError(path, "", f"bad YAML: {exc}") from exc
-    if not isinstance(doc, dict) or doc.get("schema") != "offboard.vehicle/1":
-        raise ConfigError(path, "schema", "expected offboard.vehicle/1")
-    prov: dict[str, str] = {}
-
-    def val(node: Any, key: str) -> Any:
-        if not isinstance(node, dict) or "value" not in node:
-            raise ConfigError(path, key, "expected {value: ..., source: ...}")
-        prov[key] = str(node.get("source", ""))
-        return node["value"]
-
-    kw: dict[str, Any] = {k: float(val(doc[k], k)) for k in _SCALARS if k in doc}
-    if "inertia_kg_m2" in doc:
-        kw["inertia_kg_m2"] = tuple(float(x) for x in val(doc["inertia_kg_m2"], "inertia_kg_m2"))
-    if "motor" in doc:
-        kw["motor"] = MotorCurve(**{k: float(val(doc["motor"][k], f"motor.{k}"))
-                                    for k in _MOTOR if k in doc["motor"]})
-    kw["layout"] = doc.get("layout", "plus")
-    kw["name"] = str(doc.get("name", path.stem))
-    return VehicleParams(**kw), prov, path
+    return load_vehicle(path), dict(load_vehicle_provenance(path)), path
 
 
-def _fmt(v: float) -> str:
-    return repr(float(v)) if v != int(v) or abs(v) < 1 else str(int(v))
+_HEADER = ("{name} vehicle parameters. Every number carries its provenance;\n"
+           "`offboard identify ...` rewrites this file from bench or flight data\n"
+           "(README section identify).")
 
 
 def _dump_vehicle(params: VehicleParams, prov: dict[str, str], path: Path) -> None:
-    try:
-        from offboard.config import vehicle as vcfg
-
-        vcfg.dump_vehicle(params, prov, str(path))
-        return
-    except ImportError:
-        pass
-
-    def line(key: str, value: str, indent: str = "") -> str:
-        src = json.dumps(prov.get(key, ""), ensure_ascii=False)
-        short = key.split(".")[-1]
-        return f"{indent}{short}: {{value: {value}, source: {src}}}\n"
-
-    out = ["# Vehicle parameters; every number carries its provenance.\n",
-           "# `offboard identify ...` rewrites this file from bench or flight data.\n",
-           "schema: offboard.vehicle/1\n", f"name: {params.name}\n",
-           f"layout: {params.layout}\n"]
-    out.append(line("mass_kg", _fmt(params.mass_kg)))
-    ine = ", ".join(f"{v:.5g}" for v in params.inertia_kg_m2)
-    out.append(f"inertia_kg_m2:\n  value: [{ine}]\n"
-               f"  source: {json.dumps(prov.get('inertia_kg_m2', ''), ensure_ascii=False)}\n")
-    for k in _SCALARS[1:]:
-        out.append(line(k, f"{getattr(params, k):.6g}"))
-    out.append("motor:\n")
-    for k in _MOTOR:
-        out.append(line(f"motor.{k}", f"{getattr(params.motor, k):.7g}", "  "))
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("".join(out), encoding="utf-8")
+    dump_vehicle(params, prov, path, header_comment=_HEADER.format(name=params.name))
 
 
 def _maybe_write(args: argparse.Namespace, params: VehicleParams, prov: dict[str, str],
@@ -319,11 +260,13 @@ def _pendulum(args: argparse.Namespace) -> int:
                               "disc_inertia_kg_m2": result.disc_inertia_kg_m2,
                               "axes": rep_axes, "table_2_1": TABLE_2_1}
     if all(a in result.bodies for a in "xyz"):
-        ine = tuple(round(result.bodies[a].value_kg_m2, 6) for a in "xyz")
+        ine = tuple(pe.round_to_uncertainty(result.bodies[a].value_kg_m2,
+                                            result.bodies[a].u_kg_m2) for a in "xyz")
+        full = ", ".join(f"{result.bodies[a].value_kg_m2:.5f}" for a in "xyz")
         us = ", ".join(f"{result.bodies[a].u_kg_m2:.1e}" for a in "xyz")
         prov["inertia_kg_m2"] = (f"offboard identify pendulum {path.as_posix()}: trifilar, eq. 2.34"
-                                 f" with T^2, disc-corrected, k from {result.k_source};"
-                                 f" u (1 sigma) = [{us}]")
+                                 f" with T^2, disc-corrected, k from {result.k_source}"
+                                 f" ({full}; u (1 sigma) = [{us}]; rounded to the 95 % digit)")
         params = replace(params, inertia_kg_m2=ine)  # type: ignore[arg-type]
         _maybe_write(args, params, prov, report)
     elif args.write:

@@ -208,6 +208,16 @@ def identify_trifilar(setup: TrifilarSetup, bodies: Mapping[str, Load]) -> Trifi
     )
 
 
+def round_to_uncertainty(value: float, u: float, coverage: float = 2.0) -> float:
+    """Round ``value`` to the decimal place of the leading digit of ``coverage * u`` (the 95 %
+    half-width for coverage 2): digits below it are noise. Unchanged when u == 0."""
+    half = coverage * u
+    if not (half > 0.0 and math.isfinite(half)):
+        return value
+    place = math.floor(math.log10(half))
+    return round(value, -place)
+
+
 def periods_from_times(times_s: Sequence[float], oscillations: int) -> tuple[float, ...]:
     """Periods of one oscillation from stopwatch times over ``oscillations`` oscillations."""
     if oscillations < 1:
