@@ -467,6 +467,35 @@ class Circle:
             return g_end - R * t4 * (2.5 - 3.0 * tau + tau * tau), s, -ds / R
         return t - 0.5 * R, 1.0, 0.0
 
+    def _progress_v(self, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Vectorised :meth:`_progress`."""
+        D = self.duration_s
+        R = self.ramp_s
+        g_end = self.cycles * self.period_s
+        tc = np.clip(t, 0.0, D) if math.isfinite(D) else np.maximum(t, 0.0)
+        g = tc - 0.5 * R
+        dg = np.ones_like(tc)
+        ddg = np.zeros_like(tc)
+        if R > 0.0:
+            up = tc < R
+            tau = tc[up] / R
+            s, ds, _ = _min_jerk_v(tau)
+            g[up] = R * tau**4 * (2.5 - 3.0 * tau + tau * tau)
+            dg[up], ddg[up] = s, ds / R
+            if math.isfinite(D):
+                down = tc > D - R
+                tau = (D - tc[down]) / R
+                s, ds, _ = _min_jerk_v(tau)
+                g[down] = g_end - R * tau**4 * (2.5 - 3.0 * tau + tau * tau)
+                dg[down], ddg[down] = s, -ds / R
+        rest = (t <= 0.0) | (t >= D)
+        g[t <= 0.0] = 0.0
+        if math.isfinite(D):
+            g[t >= D] = g_end
+        dg[rest] = 0.0
+        ddg[rest] = 0.0
+        return g, dg, ddg
+
     def at(self, t: float) -> TrajectoryPoint:
         g, dg, ddg = self._progress(t)
         w = 2.0 * math.pi / self.period_s
@@ -488,11 +517,7 @@ class Circle:
     def sample(self, t: npt.ArrayLike) -> TrajectorySamples:
         tt = _times(t)
         n = tt.shape[0]
-        g = np.empty(n)
-        dg = np.empty(n)
-        ddg = np.empty(n)
-        for i, ti in enumerate(tt):  # piecewise progress: cheap scalar code, the rest vectorised
-            g[i], dg[i], ddg[i] = self._progress(float(ti))
+        g, dg, ddg = self._progress_v(tt)
         w = 2.0 * math.pi / self.period_s * (-1.0 if self.clockwise else 1.0)
         th = self.phase_rad + w * g
         dth = w * dg
@@ -588,16 +613,17 @@ class Ch5Path:
             k -= 1  # intervals are (t_k, t_k+1]
         tau = t - _CH5_BREAKS[k]
         t2 = tau * tau
-        seg = _CH5_SEGMENTS[k]
-        p = [0.0, 0.0, 0.0]
-        v = [0.0, 0.0, 0.0]
-        a = [0.0, 0.0, 0.0]
-        for i in range(3):
-            off, c2, c3 = seg[i]
-            p[i] = off + c2 * t2 + c3 * t2 * tau
-            v[i] = 2.0 * c2 * tau + 3.0 * c3 * t2
-            a[i] = 2.0 * c2 + 6.0 * c3 * tau
-        return TrajectoryPoint(p=(p[0], p[1], p[2]), v=(v[0], v[1], v[2]), a=(a[0], a[1], a[2]))
+        t3 = t2 * tau
+        (ox, bx, cx), (oy, by, cy), (oz, bz, cz) = _CH5_SEGMENTS[k]
+        return TrajectoryPoint(
+            p=(ox + bx * t2 + cx * t3, oy + by * t2 + cy * t3, oz + bz * t2 + cz * t3),
+            v=(
+                2.0 * bx * tau + 3.0 * cx * t2,
+                2.0 * by * tau + 3.0 * cy * t2,
+                2.0 * bz * tau + 3.0 * cz * t2,
+            ),
+            a=(2.0 * bx + 6.0 * cx * tau, 2.0 * by + 6.0 * cy * tau, 2.0 * bz + 6.0 * cz * tau),
+        )
 
     def sample(self, t: npt.ArrayLike) -> TrajectorySamples:
         tt = _times(t)
