@@ -75,6 +75,8 @@ class CameraConfig:
     rate_hz: float = 30.0
     calibration: Path | None = None
     pos_sigma_m: float = 0.01
+    frame_port: int = 15540  # loopback frame transport of the simulated Kinect (vision.transport)
+    latency_s: float = 0.0  # known capture-to-delivery latency beyond the transport's
 
 
 @dataclass(frozen=True)
@@ -191,12 +193,18 @@ def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
         vision_rate_hz=get_float(lk, "vision_rate_hz", "link", default=30.0, min=30.0, max=50.0),
         offboard_timeout_s=get_float(lk, "offboard_timeout_s", "link", default=5.0, gt=0.0),
     )
-    cam = _section(m, "camera", ("source", "rate_hz", "calibration", "pos_sigma_m"))
+    cam = _section(
+        m, "camera", ("source", "rate_hz", "calibration", "pos_sigma_m", "frame_port", "latency_s")
+    )
     camera = CameraConfig(
         source=get_str(cam, "source", "camera", default="synthetic", choices=CAMERA_SOURCES),
         rate_hz=get_float(cam, "rate_hz", "camera", default=30.0, gt=0.0, max=120.0),
         calibration=_path(base, cam, "calibration", "camera", must_exist=True),
         pos_sigma_m=get_float(cam, "pos_sigma_m", "camera", default=0.01, gt=0.0),
+        frame_port=int(
+            get_int(cam, "frame_port", "camera", default=15540, min=1, max=65535) or 15540
+        ),
+        latency_s=get_float(cam, "latency_s", "camera", default=0.0, min=0.0, max=0.5),
     )
     est = _section(m, "estimator", ("name",))
     ctl = _section(m, "controller", ("name",))
