@@ -40,6 +40,19 @@ def test_every_scenario_loads_and_builds_its_disturbance(path: Path) -> None:
     assert math.dist(ref.p, sc.initial_state.p_L) < 1e-9 or ref.p[2] <= 0.0
 
 
+def test_scenarios_pickle_for_worker_processes() -> None:
+    import pickle
+
+    for name in ("ch3-circle-gust", "ch5-path-chaotic1", "circle"):
+        sc = load_scenario(name)
+        back = pickle.loads(pickle.dumps(sc))
+        assert back.trajectory.at(7.0) == sc.trajectory.at(7.0)
+        assert back.build_disturbance().at(7.0) == sc.build_disturbance().at(7.0)
+        assert pickle.loads(pickle.dumps(sc.build_disturbance())).at(3.0) == (
+            sc.build_disturbance().at(3.0)
+        )
+
+
 @pytest.mark.parametrize("path", _files("vehicles"), ids=lambda p: p.stem)
 def test_every_vehicle_file_loads(path: Path) -> None:
     v = load_vehicle(path)

@@ -174,3 +174,18 @@ def test_make_disturbance_errors_name_the_key(spec: dict[str, object], key: str,
         make_disturbance(spec, M, 10.0)
     assert info.value.key == key
     assert rule in info.value.rule
+
+
+def test_every_disturbance_type_builds_from_a_spec() -> None:
+    from offboard.core.disturbances import DISTURBANCE_TYPES, Disturbance
+
+    extra: dict[str, dict[str, object]] = {
+        "turbulence": {"sigma_p": [0.1, 0.2, 0.3], "sigma_euler": 0.05, "correlation_s": 0.5,
+                       "seed": 3},
+        "sum": {"parts": [{"type": "zero"}]},
+        "chaotic": {"variant": 1, "k": 0.02, "omega_rad_s": 0.3},
+    }
+    for kind in DISTURBANCE_TYPES:
+        d = make_disturbance({"type": kind, **extra.get(kind, {})}, M, 5.0, seed=0)
+        assert isinstance(d, Disturbance)
+        assert d.sample([0.0, 1.0, 2.0]).shape == (3, 6)

@@ -255,3 +255,35 @@ def test_make_trajectory_errors_name_the_key_and_rule(
     assert info.value.key == key
     assert rule in info.value.rule
     assert isinstance(info.value, ValueError)
+
+
+SPECS: dict[str, dict[str, object]] = {
+    "hover": {"type": "hover", "p": [0, 0, 1], "yaw": 0.1, "duration_s": 2},
+    "min_jerk": {"type": "min_jerk", "p0": [0, 0, 1], "p1": [1, 0, 1], "duration_s": 3,
+                 "yaw0": 0.0, "yaw1": 0.5},
+    "takeoff": {"type": "takeoff", "p0": [0, 0, 0], "altitude_m": 1.2, "duration_s": 3},
+    "landing": {"type": "landing", "p0": [0, 0, 1], "duration_s": 3},
+    "line": {"type": "line", "p0": [-0.5, 0, 1], "p1": [0.5, 0, 1], "period_s": 8, "cycles": 2},
+    "circle": {"type": "circle", "center": [0, 0, 1], "radius_m": 0.5, "period_s": 10,
+               "clockwise": True, "phase_rad": 1.0, "cycles": 1, "ramp_s": 2, "yaw": 0.0},
+    "ch3_circle": {"type": "ch3_circle"},
+    "ch5_path": {"type": "ch5_path"},
+    "waypoints": {"type": "waypoints", "points": [[0, 0, 1], [1, 0, 1], [1, 1, 1]],
+                  "segment_s": 2},
+    "sequence": {"type": "sequence", "segments": [{"type": "hover", "p": [0, 0, 1],
+                                                   "duration_s": 1}]},
+}
+
+
+def test_every_trajectory_type_has_a_spec_example() -> None:
+    from offboard.core.trajectory import TRAJECTORY_TYPES
+
+    assert set(SPECS) == set(TRAJECTORY_TYPES)
+
+
+@pytest.mark.parametrize("name", list(SPECS))
+def test_every_trajectory_type_builds_from_its_spec(name: str) -> None:
+    traj = make_trajectory(SPECS[name])
+    assert isinstance(traj, Trajectory)
+    pt = traj.at(1.0)
+    assert all(math.isfinite(x) for x in (*pt.p, *pt.v, *pt.a, pt.yaw))

@@ -27,12 +27,12 @@ Every error names the file, the dotted key and the rule.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from types import MappingProxyType
 from typing import Any
 
 from offboard.config.gains import gains_from_mapping, load_gains
@@ -70,6 +70,7 @@ KEYS = (
     "duration_s",
     "initial_state",
     "start_hover",
+    "floor",
     "rate_hz",
     "inner_rate_hz",
     "plant_rate_hz",
@@ -115,6 +116,8 @@ class Scenario:
     observer_d0: float = 0.0
     seed: int = 0
     metrics_from_s: float = 5.0
+    #: the floor z = 0 (ground contact, take-off from rest); the thesis' simulations have none
+    floor: bool = True
 
     def build_disturbance(self, seed: int | None = None) -> Disturbance:
         """The disturbance over [0, duration_s]; ``seed`` (default the scenario's) seeds
@@ -250,6 +253,7 @@ def scenario_from_mapping(m: Mapping[str, object], file: Path) -> Scenario:
     outer, inner, plant = _rates(m)
     state = _initial_state(m, traj)
     start_hover = get_bool(m, "start_hover", "", default=state.p_L[2] > 0.0)
+    floor = get_bool(m, "floor", "", default=True)
     controller = get_str(m, "controller", "", default="bsmc", choices=list(CONTROLLERS))
     observer = get_str(m, "observer", "", default="ndo", choices=list(OBSERVERS))
     gains = _gains(m, file)
@@ -271,7 +275,7 @@ def scenario_from_mapping(m: Mapping[str, object], file: Path) -> Scenario:
         description=description,
         vehicle=vehicle,
         trajectory=traj,
-        disturbance_spec=MappingProxyType(dict(dist_spec)),
+        disturbance_spec=copy.deepcopy(dict(dist_spec)),
         duration_s=duration,
         initial_state=state,
         start_hover=start_hover,
@@ -286,6 +290,7 @@ def scenario_from_mapping(m: Mapping[str, object], file: Path) -> Scenario:
         observer_d0=d0,
         seed=0 if seed is None else seed,
         metrics_from_s=metrics_from,
+        floor=floor,
     )
     # validate the disturbance spec now (short horizon: cheap), not at the first simulation step
     make_disturbance(dist_spec, vehicle.mass_kg * model_error.mass_scale, 1.0, sc.seed)
