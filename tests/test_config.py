@@ -111,11 +111,12 @@ def test_ch3_scenario_is_the_thesis_setup() -> None:
     assert sc.gains.observer.d0 == 0.45
 
 
-def test_ch5_scenarios_start_on_the_floor_and_differ_in_disturbance() -> None:
+def test_ch5_scenarios_start_at_the_origin_and_differ_in_disturbance() -> None:
     c1, c2 = load_scenario("ch5-path-chaotic1"), load_scenario("ch5-path-chaotic2")
     for sc in (c1, c2):
         assert isinstance(sc.trajectory, Ch5Path)
-        assert sc.initial_state.p_L == (0.0, 0.0, 0.0) and not sc.start_hover
+        # the thesis' runs: at the origin, rotors at hover, no floor (the path starts at z = 0)
+        assert sc.initial_state.p_L == (0.0, 0.0, 0.0) and sc.start_hover and not sc.floor
         assert (sc.controller, sc.observer, sc.vehicle.layout) == ("smc", "ndo", "plus")
     d1, d2 = c1.build_disturbance(), c2.build_disturbance()
     assert isinstance(d1, Chaotic) and isinstance(d2, Chaotic)
@@ -155,7 +156,7 @@ def test_a_minimal_scenario_gets_the_documented_defaults(tmp_path: Path) -> None
     assert sc.initial_state.p_L == (0.5, 0.0, 1.0) and sc.start_hover
     assert (sc.rate_hz, sc.inner_rate_hz, sc.plant_rate_hz) == (100.0, 250.0, 1000.0)
     assert sc.vehicle == load_vehicle("s500")
-    assert sc.gains == Gains() and sc.metrics_from_s == 5.0
+    assert sc.gains == Gains() and sc.metrics_from_s == 5.0 and sc.floor
     assert sc.build_disturbance().at(3.0) == ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
 
@@ -169,6 +170,7 @@ def test_a_minimal_scenario_gets_the_documented_defaults(tmp_path: Path) -> None
         (GOOD.replace("radius_m: 0.5, ", ""), "trajectory.radius_m", "required key missing"),
         (GOOD + "controller: lqr\n", "controller", "expected one of"),
         (GOOD + "start_hover: 1\n", "start_hover", "expected true or false"),
+        (GOOD + "floor: no floor\n", "floor", "expected true or false"),
         (GOOD + "vehicle: {file: s500, layout: hexa}\n", "vehicle.layout", "expected one of"),
         (GOOD + "vehicle: {mass_kg: 0}\n", "vehicle.mass_kg", "must be > 0"),
         (GOOD + "gains: {controller: {position: {k1: [1, 2]}}}\n",

@@ -6,7 +6,10 @@ vehicle: {file: s500, layout: plus}
 trajectory: {type: ch5_path}
 disturbance: {type: chaotic, variant: 2}     # Chaotic 2: the printed numbers, phases read in degrees
 duration_s: 80
-start_hover: false                    # at rest on the floor at the origin (the path starts there)
+start_hover: true                     # rotors at hover at t = 0, as in the thesis' runs
+floor: false                          # the thesis' simulations have no floor: the path starts at
+                                      # z = 0 and is flown from the first instant (with a floor the
+                                      # observers would learn its reaction during a ~3.5 s ground phase)
 rate_hz: 1000
 inner_rate_hz: 1000
 sensing: {kind: ideal}

@@ -10,6 +10,7 @@
     duration_s: 80                          # default: the trajectory's, when finite
     initial_state: {p_L: [0, 0.5, 1]}       # default: the reference at t = 0, at rest
     start_hover: true                       # default: true when starting above the floor
+    floor: true                             # ground contact at z = 0 (false: none, as the thesis)
     rate_hz: 1000                           # outer (position) loop; default 100
     inner_rate_hz: 1000                     # inner (attitude) loop; default 250
     plant_rate_hz: 1000                     # default max(1000, inner_rate_hz)
