@@ -210,5 +210,5 @@ def test_offboard_run_with_a_malformed_config_names_it_and_starts_nothing(tmp_pa
         timeout=120,
     )
     assert r.returncode == 2
-    assert (str(bad) in r.stderr and "rate_hz" in r.stderr) or "mission" in r.stderr
+    assert f"{bad}: mission: file not found" in r.stderr
     assert r.stdout == ""
