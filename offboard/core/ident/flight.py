@@ -366,7 +366,8 @@ def identify_inertia(
     if t.size < 8 * blocks:
         raise FlightDataError(f"only {t.size} airborne rate samples in the selected span")
     M = np.asarray(model.mixer(params), dtype=np.float64)
-    f = _zoh(series.act_t, forces, t)
+    # rotor forces are continuous (motor lag): interpolate linearly between records
+    f = np.column_stack([np.interp(t, series.act_t, forces[:, j]) for j in range(4)])
     tau = f @ M[1:].T  # (n, 3) body torques
     wr = np.array([model.rotor_speed_sum(params, (float(a), float(b), float(c), float(d)))
                    for a, b, c, d in f])
