@@ -95,6 +95,7 @@ class KDOGains:
     prior_rad_s: float = 20.0  # prior size of the surrogate's roots (alpha_i ~ (w T)^(n-i))
     root_max: float = 60.0  # fits with roots beyond root_max / T fall back to alpha = 0
     max_gap_frac: float = 0.25  # a window with a gap above this fraction of T is not used
+    input_compensation: bool = True  # fit y - (double integral of the model); False: thesis form
 
 
 @dataclass(frozen=True, slots=True)

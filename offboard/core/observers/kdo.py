@@ -33,7 +33,8 @@ from offboard.core.types import AppliedInput, Measurement, State, Vec3, VehicleP
 
 _REGULAR_TOL = 1e-4  # a step within this fraction of the nominal period counts as on-grid
 _RATE_PROBE = 16  # consecutive off-nominal steps that agree -> a new sample period
-_WIDTH = 11  # row: y(3), euler(3), U1, torque_b(3), omega_r
+_WIDTH = 12  # row after t: y(3), Q(3), Q'(3), a_m(3)
+_REBASE = 1e3  # |Q| above this: re-base the stored double integrals
 
 
 @lru_cache(maxsize=32)
@@ -78,7 +79,14 @@ class KDO:
         self._n_regular = 0
         self._off: deque[float] = deque(maxlen=_RATE_PROBE)
         self._lam = np.zeros(self.gains.order)
-        # diagnostics
+        self._q: tuple[float, ...] = (0.0, 0.0, 0.0)
+        self._qd: tuple[float, ...] = (0.0, 0.0, 0.0)
+        self._a_prev: Vec3 | None = None
+        self._prev_sample: tuple[float, Vec3] | None = None
+        self._rate: Vec3 | None = None
+        self._tau: FloatArray = np.zeros(1)
+        # diagnostics: y, y', y'' of each channel at the last evaluation point (SI)
+        self.estimate: tuple[tuple[float, ...], ...] = ((0.0,) * 3,) * 3
         self.alpha: FloatArray = np.zeros((3, self.gains.order))
         self._yk: list[list[float]] = [[0.0] * self.gains.order for _ in range(3)]
         self._t_win = 1.0
@@ -86,12 +94,6 @@ class KDO:
         self.n_fallback = 0
         self.n_resampled = 0
         self.n_held = 0
-
-    @property
-    def derivatives(self) -> FloatArray:
-        """(3, n): y, y', y'', ... of each channel at the last evaluation point (SI units)."""
-        n = self.gains.order
-        return np.asarray(self._yk) * self._t_win ** -np.arange(n, dtype=np.float64)
 
     @property
     def window_length_s(self) -> float:
@@ -116,6 +118,7 @@ class KDO:
         self._n_regular = 0
         t_win = (n_s - 1) * dt
         n = g.order
+        self._tau = np.arange(n_s, dtype=np.float64) * dt
         if self.sigma > 0.0:
             prior = (g.prior_rad_s * t_win) ** (n - np.arange(n))  # alpha_i ~ (w T)^(n-i)
             self._lam = np.asarray((self.sigma / prior) ** 2, dtype=np.float64)
@@ -124,27 +127,60 @@ class KDO:
 
     # --- update ----------------------------------------------------------------------------------
 
-    def update(self, dt: float, meas: Measurement, applied: AppliedInput) -> Vec3:
+    def _model_accel(self, meas: Measurement, applied: AppliedInput) -> Vec3:
+        """The known part of the acceleration at this sample (eq. 5.5-5.8 with DESIGN 3.3)."""
         st = meas.state
-        y = st.p_L if self.subsystem == "position" else st.euler
-        row = [
-            meas.t,
-            *y,
-            *st.euler,
-            applied.thrust_n,
-            *applied.torque_b,
-            applied.rotor_speed_sum,
-        ]
-        if not math.isfinite(math.fsum(row)):
-            self.n_held += 1
-            return self.d_hat  # bad sample: skip it, keep the last estimate
+        if self.subsystem == "position":
+            return known_accel(self.params, "position", State(euler=st.euler), applied)
+        rate = self._rate
+        if rate is None:
+            rate = (0.0, 0.0, 0.0)
+            if self._prev_sample is not None:
+                tp, ep = self._prev_sample
+                h = meas.t - tp
+                if h > 0.0:
+                    rate = (
+                        (st.euler[0] - ep[0]) / h,
+                        (st.euler[1] - ep[1]) / h,
+                        (st.euler[2] - ep[2]) / h,
+                    )
+        return known_accel(self.params, "attitude", State(euler=st.euler, euler_rate=rate), applied)
+
+    def update(self, dt: float, meas: Measurement, applied: AppliedInput) -> Vec3:
         t = meas.t
+        y = meas.state.p_L if self.subsystem == "position" else meas.state.euler
         if self._t_last is not None and t <= self._t_last:
             if t < self._t_last - 1e-9:  # time went backwards: the history is meaningless
                 self._drop_history()
             return self.d_hat
-        step = None if self._t_last is None else t - self._t_last
+        a_m = self._model_accel(meas, applied)
+        if not math.isfinite(t + math.fsum(y) + math.fsum(a_m)):
+            self.n_held += 1
+            return self.d_hat  # bad sample: skip it, keep the last estimate
+        self._prev_sample = (t, meas.state.euler)
+        # Cumulative double integral Q of the model acceleration (exact for a_m linear per step):
+        # z = y - Q then has z'' = d, the part the surrogate has to fit.
+        q, qd, ap = self._q, self._qd, self._a_prev
+        if self._t_last is None or ap is None:
+            step = None
+        else:
+            step = t - self._t_last
+            h = step
+            h2 = h * h / 6.0
+            hh = 0.5 * h
+            q = (
+                q[0] + h * qd[0] + h2 * (2.0 * ap[0] + a_m[0]),
+                q[1] + h * qd[1] + h2 * (2.0 * ap[1] + a_m[1]),
+                q[2] + h * qd[2] + h2 * (2.0 * ap[2] + a_m[2]),
+            )
+            qd = (
+                qd[0] + hh * (ap[0] + a_m[0]),
+                qd[1] + hh * (ap[1] + a_m[1]),
+                qd[2] + hh * (ap[2] + a_m[2]),
+            )
+        self._q, self._qd, self._a_prev = q, qd, a_m
         self._t_last = t
+        row = [t, *y, *q, *qd, *a_m]
 
         if self.dt_nominal is None:
             self._pre.append(row)
@@ -170,7 +206,21 @@ class KDO:
                     self._off.clear()
                     return self._estimate(t)
         self._ring.push(row)
+        if abs(q[0]) + abs(q[1]) + abs(q[2]) > _REBASE:
+            self._rebase()
         return self._estimate(t)
+
+    def _rebase(self) -> None:
+        """Subtract Q(t_r) + Q'(t_r)(t - t_r) from every stored Q (keeps z'' and the numbers
+        small); the newest row is the reference."""
+        assert self._ring is not None
+        data = self._ring.data
+        ref = self._ring.last(1)[0].copy()
+        dtau = data[:, 0] - ref[0]
+        data[:, 4:7] -= ref[4:7] + dtau[:, None] * ref[7:10]
+        data[:, 7:10] -= ref[7:10]
+        self._q = (0.0, 0.0, 0.0)
+        self._qd = (0.0, 0.0, 0.0)
 
     def _drop_history(self) -> None:
         if self._ring is not None:
@@ -178,6 +228,8 @@ class KDO:
         self._pre = []
         self._n_regular = 0
         self._t_last = None
+        self._a_prev = None
+        self._prev_sample = None
 
     def _count_regular(self) -> None:
         """Regular steps at the end of the ring (after a (re)configuration)."""
@@ -194,41 +246,48 @@ class KDO:
         t_win = (n_s - 1) * dtn
         if self._n_regular >= n_s - 1 and ring.count >= n_s:
             win = ring.last(n_s)
-            ywin = win[:, 1:4]
-            extra = win[bank.eval_index]
+            tau = self._tau
         else:
             got = self._resampled_window(t, t_win, n_s)
             if got is None:
                 self.n_held += 1
                 return self.d_hat
-            ywin, extra = got
+            win, tau = got
             self.n_resampled += 1
+        k_e = bank.eval_index
+        first, ev = win[0], win[k_e]
+        if self.gains.input_compensation:
+            # z = y - (Q - Q(a) - Q'(a)(tau - a)): the output minus the model's own response
+            z = win[:, 1:4] - win[:, 4:7] + (first[4:7] + tau[:, None] * first[7:10])
+        else:
+            z = win[:, 1:4]
         g = self.gains
-        mu = ywin.T @ bank.Bt  # every integral of the window: one product (KDO.md 3, step 5)
+        mu = z.T @ bank.Bt  # every integral of the window: one product (KDO.md 3, step 5)
         alpha, yk = solve_window(bank, mu, self._lam, g.rho, g.cond_max, root_max=g.root_max)
         self.n_windows += 1
         if not alpha.any():
             self.n_fallback += 1
         inv_t = 1.0 / t_win
-        d0 = [row[0] for row in yk]  # y^(k) = T^-k Y^(k)  (KDO.md 1)
-        d1 = [row[1] * inv_t for row in yk]
-        d2 = [row[2] * inv_t * inv_t for row in yk]
-        self.alpha, self._yk, self._t_win = alpha, yk, t_win
-        acc = d2
-        if self.subsystem == "position":
-            ex = extra[4:8].tolist()
-            state = State(p_L=(d0[0], d0[1], d0[2]), euler=(ex[0], ex[1], ex[2]))
-            applied = AppliedInput(thrust_n=ex[3])
+        inv_t2 = inv_t * inv_t
+        e = ev.tolist()
+        f = first.tolist()
+        te = tau[k_e]
+        if g.input_compensation:
+            # y^(k) = T^-k Z^(k) plus the model's response (KDO.md 1); d = z'' (eq. 5.18)
+            acc = [yk[c][2] * inv_t2 + e[10 + c] for c in range(3)]
+            vel = [yk[c][1] * inv_t + e[7 + c] - f[7 + c] for c in range(3)]
+            pos = [yk[c][0] + e[4 + c] - f[4 + c] - f[7 + c] * te for c in range(3)]
         else:
-            ex = extra[8:12].tolist()
-            state = State(euler=(d0[0], d0[1], d0[2]), euler_rate=(d1[0], d1[1], d1[2]))
-            applied = AppliedInput(
-                thrust_n=0.0, torque_b=(ex[0], ex[1], ex[2]), rotor_speed_sum=ex[3]
-            )
-        known = known_accel(self.params, self.subsystem, state, applied)
+            acc = [yk[c][2] * inv_t2 for c in range(3)]
+            vel = [yk[c][1] * inv_t for c in range(3)]
+            pos = [yk[c][0] for c in range(3)]
+        self.alpha, self._yk, self._t_win = alpha, yk, t_win
+        self.estimate = (tuple(pos), tuple(vel), tuple(acc))
+        if self.subsystem == "attitude":
+            self._rate = (vel[0], vel[1], vel[2])
         # eq. 5.18: d_hat = (estimated second derivative) - (model terms at the same instant)
-        d = (acc[0] - known[0], acc[1] - known[1], acc[2] - known[2])
-        if all(math.isfinite(v) for v in d):
+        d = (acc[0] - e[10], acc[1] - e[11], acc[2] - e[12])
+        if math.isfinite(d[0] + d[1] + d[2]):
             self.d_hat = clamp3(d, self.saturation)
         else:
             self.n_held += 1
@@ -237,7 +296,8 @@ class KDO:
     def _resampled_window(
         self, t: float, t_win: float, n_s: int
     ) -> tuple[FloatArray, FloatArray] | None:
-        """The window on the uniform grid ending at t, or None if the data do not cover it."""
+        """The window on the uniform grid ending at t (rows as in the ring, and tau - a), or
+        None if the data do not cover it."""
         assert self._ring is not None and self.bank is not None and self.dt_nominal is not None
         rows = self._ring.last(self._ring.count)
         t0 = t - t_win
@@ -253,7 +313,10 @@ class KDO:
             return None
         grid: FloatArray = t0 + np.arange(n_s, dtype=np.float64) * self.dt_nominal
         grid[-1] = t
-        y = lagrange_resample(times, rows[:, 1:4], grid)
-        t_eval = grid[self.bank.eval_index]
-        k = min(int(np.searchsorted(times, t_eval - 1e-12)), times.size - 1)
-        return y, rows[k]
+        out = np.empty((n_s, rows.shape[1]))
+        out[:, 0] = grid
+        out[:, 1:10] = lagrange_resample(times, rows[:, 1:10], grid)
+        # the model acceleration at the grid points: the sample at or after (inputs are held)
+        k = np.minimum(np.searchsorted(times, grid - 1e-12), times.size - 1)
+        out[:, 10:13] = rows[k, 10:13]
+        return out, grid - grid[0]

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,15 +28,41 @@ from offboard.core.observers.kdo_kernels import KernelBank
 FloatArray = NDArray[np.float64]
 
 
+def _solve_numpy(a: FloatArray, b: FloatArray) -> FloatArray:
+    try:
+        out: FloatArray = np.asarray(np.linalg.solve(a, b[:, :, None])[:, :, 0], np.float64)
+    except np.linalg.LinAlgError:
+        out = np.full(b.shape, np.nan)
+    return out
+
+
+try:  # the gufunc behind np.linalg.solve, without its per-call wrapping (about 3 us less)
+    from numpy.linalg import _umath_linalg
+
+    _SOLVE1: Any = _umath_linalg.solve1
+except (ImportError, AttributeError):  # pragma: no cover - other numpy layouts
+    _SOLVE1 = None
+
+
+def _solve(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Batched solve a x = b, (C, n, n) and (C, n); NaN rows where a is singular."""
+    if _SOLVE1 is None:  # pragma: no cover
+        return _solve_numpy(a, b)
+    # no errstate here (it costs as much as the solve): the 1/cond_max floor keeps a regular,
+    # and a NaN row (a warning at most) falls back to alpha = 0 in the caller
+    out: FloatArray = _SOLVE1(a, b)
+    return out
+
+
 @lru_cache(maxsize=64)
 def _reg_tables(
     n: int, rho: float, cond_max: float, root_max: float, lam_bytes: bytes
-) -> tuple[FloatArray, FloatArray, FloatArray]:
+) -> tuple[FloatArray, FloatArray, list[float]]:
     """Diagonal factor and offset of the regularised normal matrix, and the root-bound limits."""
     lam = np.frombuffer(lam_bytes, dtype=np.float64)
     factor = np.ones((n, n)) + np.eye(n) * (rho + 1.0 / cond_max)
     offset = np.diag(np.broadcast_to(lam, (n,)) + 1e-300)
-    limit = float(root_max) ** (n - np.arange(n, dtype=np.float64))
+    limit = [float(root_max) ** (n - i) for i in range(n)]
     return factor, offset, limit
 
 
@@ -52,16 +79,15 @@ def fit_alpha(
     c = mu.shape[0]
     x = mu[:, : (n + 1) * nk].reshape(c, n + 1, nk)  # rows g_0..g_{n-1}, q
     gram = x @ x.transpose(0, 2, 1)  # (C, n+1, n+1): [P^T P, P^T q; ., q^T q]
-    factor, offset, limit = _reg_tables(n, rho, cond_max, root_max, lam_abs.tobytes())
+    factor, offset, limit_l = _reg_tables(n, rho, cond_max, root_max, lam_abs.tobytes())
     a = gram[:, :n, :n] * factor + offset  # (1 + rho + 1/cond_max) A_ii + lam_i on the diagonal
-    try:
-        alpha: FloatArray = np.asarray(np.linalg.solve(a, gram[:, :n, n:])[:, :, 0], np.float64)
-    except np.linalg.LinAlgError:
-        alpha = np.zeros((c, n))
+    alpha = _solve(a, gram[:, :n, n])
     # root bound |alpha_i| <= root_max^(n-i); also false for NaN, so non-finite fits drop out
-    ok = (np.abs(alpha) <= limit).all(axis=1)
-    if not ok.all():
-        alpha[~ok] = 0.0
+    for ch, row in enumerate(alpha.tolist()):
+        for v, lim in zip(row, limit_l):
+            if not abs(v) <= lim:
+                alpha[ch] = 0.0
+                break
     return alpha
 
 

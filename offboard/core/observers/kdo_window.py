@@ -25,6 +25,11 @@ class SampleRing:
         self._i = -1
         self.count = 0
 
+    @property
+    def data(self) -> FloatArray:
+        """The whole mirrored store (for in-place column updates of every row)."""
+        return self._data
+
     def clear(self) -> None:
         self._i = -1
         self.count = 0
