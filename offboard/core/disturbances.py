@@ -19,6 +19,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 from scipy.integrate import solve_ivp
+from scipy.signal import lfilter
 
 from offboard.core.spec import (
     SpecError,
@@ -364,11 +365,11 @@ class Turbulence:
         noise = rng.standard_normal((n, 6))
         phi = math.exp(-h / tau)
         q = math.sqrt(1.0 - phi * phi)
-        y = np.empty((n, 6))
-        y[0] = sig * noise[0]  # stationary start
+        # exact OU discretisation x_k+1 = phi x_k + sigma sqrt(1 - phi^2) n_k, from the
+        # stationary start x_0 = sigma n_0 (a first-order recursive filter over the noise)
         step = sig * q * noise
-        for i in range(1, n):  # exact OU discretisation: x_k+1 = phi x_k + sigma sqrt(1-phi^2) n
-            y[i] = phi * y[i - 1] + step[i]
+        step[0] = sig * noise[0]
+        y = np.asarray(lfilter([1.0], [1.0, -phi], step, axis=0), dtype=np.float64)
         object.__setattr__(self, "_table", _Table(h, y, None))
 
     def at(self, t: float) -> tuple[Vec3, Vec3]:
