@@ -1,0 +1,158 @@
+"""``offboard sitl``: the simulated PX4 vehicle (issue 5) speaking MAVLink 2 over UDP like PX4
+SITL: sends to 14540 + instance (offboard API) and to 14550 (ground station), boots disarmed in
+AUTO.LOITER. Exits cleanly on SIGINT/SIGTERM and prints its figures (JSON) with ``--stats``."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from dataclasses import replace
+from pathlib import Path
+from types import FrameType
+
+
+def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what}: expected {n} comma-separated numbers") from None
+    if len(vals) != n:
+        raise argparse.ArgumentTypeError(f"{what}: expected {n} numbers, got {len(vals)}")
+    return vals
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--vehicle", default="s500", help="vehicle file or name (default s500)")
+    p.add_argument("--scenario", default=None, help="scenario whose disturbances to apply")
+    p.add_argument("--inner", choices=("px4", "smc"), default="px4", help="inner attitude loop")
+    p.add_argument("--inner-rate", type=float, default=250.0, help="inner loop rate (Hz)")
+    p.add_argument("--plant-rate", type=float, default=1000.0, help="plant RK4 rate (Hz)")
+    p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second")
+    p.add_argument("--instance", type=int, default=0, help="PX4 instance N: ports offset by N")
+    p.add_argument("--mavlink-port", type=int, default=14540, help="offboard API base port")
+    p.add_argument("--gcs-port", type=int, default=14550, help="ground-station port (0: off)")
+    p.add_argument("--host", default="127.0.0.1", help="address to bind and send to (loopback)")
+    p.add_argument("--duration", type=float, default=None, help="stop after S simulated seconds")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--state-dir", type=Path, default=None,
+                   help="per-instance parameter storage (default out/sitl/<instance>)")
+    p.add_argument("--no-persist", action="store_true", help="do not store parameter changes")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a parameter at boot (repeatable)")
+    p.add_argument("--motor-efficiency", default=None, metavar="E1,E2,E3,E4",
+                   help="fault: per-motor efficiency (1 = healthy)")
+    p.add_argument("--accel-bias", default=None, metavar="X,Y,Z", help="fault: accel bias m/s^2")
+    p.add_argument("--gyro-bias", default=None, metavar="X,Y,Z", help="fault: gyro bias rad/s")
+    p.add_argument("--link-delay-ms", type=float, default=0.0, help="fault: one-way link delay")
+    p.add_argument("--link-loss", type=float, default=0.0, help="fault: datagram loss 0..1")
+    p.add_argument("--camera", action="store_true", help="render and serve the virtual Kinect")
+    p.add_argument("--camera-rate", type=float, default=30.0, help="camera frame rate (Hz)")
+    p.add_argument("--camera-port", type=int, default=0, help="frame transport port (0: any)")
+    p.add_argument("--stats", action="store_true", help="print run figures (JSON) on exit")
+
+
+def build(args: argparse.Namespace) -> tuple[object, object]:
+    from offboard.io.mavlink_vehicle import EndpointConfig
+    from offboard.sim.vehicle import Faults, VehicleConfig
+
+    try:
+        from offboard.config.vehicle import load_vehicle
+
+        vp = load_vehicle(args.vehicle)
+    except ImportError:
+        from offboard.core.types import VehicleParams
+
+        vp = VehicleParams(layout="x")
+    disturbance = None
+    if args.scenario:
+        from offboard.config.scenario import load_scenario
+
+        sc = load_scenario(args.scenario)
+        disturbance = sc.build_disturbance(args.seed)
+    overrides: dict[str, float] = {}
+    for item in args.param:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"offboard sitl: --param {item!r}: expected NAME=VALUE")
+        try:
+            overrides[name.strip()] = float(value)
+        except ValueError:
+            raise SystemExit(f"offboard sitl: --param {item!r}: value is not a number") from None
+    faults = Faults(link_delay_s=args.link_delay_ms * 1e-3, link_loss=args.link_loss)
+    if args.motor_efficiency:
+        eff = _floats(args.motor_efficiency, 4, "--motor-efficiency")
+        faults = replace(faults, motor_efficiency=(eff[0], eff[1], eff[2], eff[3]))
+    if args.accel_bias:
+        ab = _floats(args.accel_bias, 3, "--accel-bias")
+        faults = replace(faults, accel_bias_m_s2=(ab[0], ab[1], ab[2]))
+    if args.gyro_bias:
+        gb = _floats(args.gyro_bias, 3, "--gyro-bias")
+        faults = replace(faults, gyro_bias_rad_s=(gb[0], gb[1], gb[2]))
+    param_file = None
+    if not args.no_persist:
+        state_dir = args.state_dir or Path("out") / "sitl" / str(args.instance)
+        param_file = Path(state_dir) / "params.json"
+    cfg = VehicleConfig(
+        params=vp,
+        inner=args.inner,
+        inner_rate_hz=args.inner_rate,
+        plant_rate_hz=args.plant_rate,
+        seed=args.seed,
+        disturbance=disturbance,
+        faults=faults,
+        param_file=param_file,
+        param_overrides=overrides,
+    )
+    ep = EndpointConfig(
+        instance=args.instance, mavlink_port=args.mavlink_port, gcs_port=args.gcs_port,
+        host=args.host,
+    )
+    return cfg, ep
+
+
+def run(args: argparse.Namespace) -> int:
+    from offboard.sim.vehicle.runner import SitlRunner
+
+    cfg, ep = build(args)
+    camera = None
+    if args.camera:
+        try:
+            from offboard.sim.vehicle.camera import VehicleCamera
+
+            camera = VehicleCamera(args.camera_rate, args.camera_port, args.seed)
+        except ImportError as exc:
+            print(f"offboard sitl: --camera needs the vision package ({exc})", file=sys.stderr)
+            return 2
+    try:
+        runner = SitlRunner(cfg, ep, args.speed, camera)  # type: ignore[arg-type]
+    except OSError as exc:
+        print(f"offboard sitl: cannot bind the MAVLink ports: {exc}", file=sys.stderr)
+        if camera is not None:
+            camera.close()
+        return 1
+    stop = threading.Event()
+
+    def _on_signal(signum: int, _frame: FrameType | None) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+    ports = runner.ports
+    extra = f", camera frames on port {camera.port}" if camera is not None else ""
+    print(
+        f"offboard sitl: instance {args.instance}, system id {runner.endpoint.system_id}, "
+        f"offboard link {args.host}:{ports['offboard']} -> {args.mavlink_port + args.instance}"
+        + (f", GCS link {ports['gcs']} -> {args.gcs_port}" if "gcs" in ports else "")
+        + f", speed {args.speed:g}x, inner {args.inner}{extra}",
+        file=sys.stderr,
+        flush=True,
+    )
+    try:
+        stats = runner.run(stop, args.duration)
+    finally:
+        runner.close()
+    if args.stats:
+        print(stats.as_json(), flush=True)
+    return 0
