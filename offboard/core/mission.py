@@ -103,8 +103,11 @@ def _transfer(name: str, p0: Vec3, p1: Vec3, mission: Mission, yaw0: float, yaw1
     )
 
 
-def plan(mission: Mission, p_start_L: Vec3) -> tuple[Phase, ...]:
-    """The phases of ``mission`` flown from ``p_start_L`` (the vehicle on the floor)."""
+def plan(mission: Mission, p_start_L: Vec3, yaw_start: float | None = None) -> tuple[Phase, ...]:
+    """The phases of ``mission`` flown from ``p_start_L`` (the vehicle on the floor). The
+    take-off holds ``yaw_start`` (default ``mission.yaw``); transfers turn to each segment's
+    heading on the same minimum-jerk profile."""
+    yaw = mission.yaw if yaw_start is None else yaw_start
     x0, y0, z0 = p_start_L
     alt = mission.takeoff_altitude_m
     phases: list[Phase] = []
@@ -124,7 +127,6 @@ def plan(mission: Mission, p_start_L: Vec3) -> tuple[Phase, ...]:
             )
         )
         here = (x0, y0, alt)
-    yaw = mission.yaw
     for seg in mission.segments:
         start = seg.trajectory.at(0.0)
         if math.dist(here, start.p) > 1e-3 or abs(yaw - start.yaw) > 1e-6:

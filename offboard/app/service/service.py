@@ -99,7 +99,8 @@ class FlightService:
         cfg: ServiceConfig,
         *,
         source_factory: Callable[[FlightService], Any] | None = None,
-        clock: Callable[[], float] = time.monotonic,
+        clock: Callable[[], float] | None = None,
+        time_scale: float = 1.0,
         log_path: str | Path | None = None,
         telemetry: Any = None,
         preflight_timeout_s: float = 15.0,
@@ -107,16 +108,17 @@ class FlightService:
     ) -> None:
         self.cfg = cfg
         self.params = cfg.vehicle
-        self.clock = clock
+        self.clock: Callable[[], float] = clock or scaled_clock(time_scale)
+        self.time_scale = time_scale
         self.link = MavlinkLink(
             cfg.link.url,
             system_id=cfg.link.system_id,
             target_system=cfg.link.target_system,
-            clock=clock,
+            clock=self.clock,
         )
         self.core = ControlCore(cfg.vehicle, cfg.controller, cfg.observer, cfg.gains, cfg.safety)
         self.supervisor = SafetySupervisor(cfg.safety)
-        self.ticker = Ticker(cfg.rate_hz, clock=clock)
+        self.ticker = Ticker(cfg.rate_hz, clock=self.clock, time_scale=time_scale)
         self.estimator = _make_estimator(cfg)
         self.est_ready = False
         self.t_pred = -math.inf
@@ -688,6 +690,18 @@ class FlightService:
             self.event("exit", f"{name} on the ground")
             self.mode = Mode.DONE
             self.done.set()
+
+
+def scaled_clock(scale: float) -> Callable[[], float]:
+    """A monotonic clock running ``scale`` times faster than the wall (sped-up simulation)."""
+    if scale == 1.0:
+        return time.monotonic
+    t0 = time.monotonic()
+
+    def clock() -> float:
+        return t0 + (time.monotonic() - t0) * scale
+
+    return clock
 
 
 def _make_estimator(cfg: ServiceConfig) -> Any:

@@ -42,6 +42,7 @@ class Ticker:
         clock: Callable[[], float] = time.monotonic,
         spin_s: float = 0.0008,
         window: int = 100_000,
+        time_scale: float = 1.0,
     ) -> None:
         if not 1.0 <= rate_hz <= 1000.0:
             raise ValueError(f"rate_hz {rate_hz} out of range 1-1000")
@@ -49,6 +50,7 @@ class Ticker:
         self.rate_hz = rate_hz
         self.clock = clock
         self.spin_s = spin_s
+        self.time_scale = time_scale  # clock seconds per wall second (a sped-up simulation)
         self.t0 = math.nan
         self.k = 0
         self.ticks = 0
@@ -82,8 +84,8 @@ class Ticker:
             else:
                 self.recent_overruns.append(0)
         now = self.clock()
-        if due - now > self.spin_s:
-            await asyncio.sleep(due - now - self.spin_s)
+        if due - now > self.spin_s * self.time_scale:
+            await asyncio.sleep((due - now) / self.time_scale - self.spin_s)
         while self.clock() < due:  # the last fraction of a millisecond: spin
             pass
         t = self.clock()
