@@ -3,8 +3,9 @@ attitude (inner) loops at their own rates with zero-order hold, observers on bot
 and the feasibility monitor of Remark 4.6.
 
 Timing: every loop ticks on absolute multiples of its period, mapped to plant steps. At a tick
-the loop sees the sensed state at that instant and the input in effect at that instant, and its
-output is held until its next tick.
+the loop sees the sensed state at that instant and its output is held until its next tick. The
+observers are given the mean input over their last interval (rotor forces after motor lag,
+integrated by the plant): what they integrate; the flight service gives its commanded input.
 """
 
 from __future__ import annotations
@@ -162,7 +163,7 @@ def run(
     obs_a = make_observer(obs_name, params, g.observer, "attitude")
     sense = make_sensing(sense_spec, params)
 
-    plant = Plant(plant_params(params, err))
+    plant = Plant(plant_params(params, err), ground=getattr(scenario, "floor", True))
     plant.reset(scenario.initial_state, 0.0, hover=scenario.start_hover)
     thrust_scale = err.thrust_scale
 
@@ -209,15 +210,22 @@ def run(
     obs_a.reset(d0)
 
     ideal = isinstance(sense, IdealSensing)
+    # running sums of the rotor forces' step means (and the step count): each observer is given
+    # the mean over its own interval from the difference since its last tick
+    fsum = [0.0, 0.0, 0.0, 0.0, 0.0]
+    last_p = list(fsum)
+    last_a = list(fsum)
     for k in range(n):
         t = k * h
         outer = outer_flags[k]
         if outer or inner_flags[k]:
             s = state_of(plant.x) if ideal else sense.state(t)
             u1, tau, wr = plant.wrench()
-            applied = AppliedInput(u1, tau, wr)
             meas = Measurement(t, s)
             if outer:
+                # the mean input over the observer's interval (what it integrates)
+                applied = _mean_input(plant, fsum, last_p, u1, tau, wr)
+                last_p = list(fsum)
                 d_hat_p = obs_p.update(dt_o, meas, applied)
                 cmd = ctl.position(dt_o, s, refs[i_ref], d_hat_p)
                 i_ref += 1
@@ -231,6 +239,8 @@ def run(
                     ref_k = refs[i_ref - 1]
                     _log_tick(writer, t, s, ref_k, cmd, d_hat_p, d_hat_a, plant, dp_l[2 * k])
             if inner_flags[k]:
+                applied = _mean_input(plant, fsum, last_a, u1, tau, wr)
+                last_a = list(fsum)
                 d_hat_a = obs_a.update(dt_i, meas, applied)
                 tau_cmd = ctl.attitude(dt_i, s, cmd, d_hat_a, wr)
                 f_cmd = model.allocate(params, cmd.thrust_n, tau_cmd)
@@ -247,6 +257,12 @@ def run(
                 dh_a.append(d_hat_a)
         j = 2 * k
         plant.step(h, f_cmd, dp_l[j], de_l[j], dp_l[j + 1], de_l[j + 1], dp_l[j + 2], de_l[j + 2])
+        mf = plant.mean_forces
+        fsum[0] += mf[0]
+        fsum[1] += mf[1]
+        fsum[2] += mf[2]
+        fsum[3] += mf[3]
+        fsum[4] += 1.0
         x = plant.x
         if not (abs(x[0]) < 1e3 and abs(x[1]) < 1e3 and abs(x[2]) < 1e3 and math.isfinite(x[8])):
             diverged = True
@@ -271,6 +287,24 @@ def run(
         t_outer, cmds, t_obs_p, dh_p, t_obs_a, dh_a, infeasible, saturated, diverged,
         sense.metrics(), d_fine, plant, keep_series,
     )
+
+
+def _mean_input(
+    plant: Plant, fsum: list[float], last: list[float], u1: float, tau: Vec3, wr: float
+) -> AppliedInput:
+    """The mean input over the plant steps since the last tick (the exact integral an observer
+    needs over its interval); at the first tick, the input in effect."""
+    n = fsum[4] - last[4]
+    if n <= 0.0:
+        return AppliedInput(u1, tau, wr)
+    f = (
+        (fsum[0] - last[0]) / n,
+        (fsum[1] - last[1]) / n,
+        (fsum[2] - last[2]) / n,
+        (fsum[3] - last[3]) / n,
+    )
+    mu, mt, _ = plant.wrench(f)
+    return AppliedInput(mu, mt, wr)
 
 
 def _result(

@@ -39,6 +39,7 @@ class Plant:
     f_max: float = field(init=False)
     _decay_cache: tuple[float, float, float] = (0.0, 1.0, 1.0)
     _wrench_cache: tuple[Vec4, tuple[float, Vec3, float]] | None = None
+    mean_forces: Vec4 = (0.0, 0.0, 0.0, 0.0)
 
     _mix: tuple[Vec4, Vec4, Vec4, Vec4] = field(init=False)
     _inv_b: float = field(init=False)
@@ -53,6 +54,7 @@ class Plant:
         self.t = t
         f = self.params.hover_thrust_n / 4.0 if hover else 0.0
         self.forces = (f, f, f, f)
+        self.mean_forces = self.forces
 
     @property
     def state(self) -> State:
@@ -153,4 +155,11 @@ class Plant:
                 xn[9] = xn[10] = xn[11] = 0.0
         self.x = tuple(xn)
         self.forces = f_end
+        # mean rotor forces over the step (Simpson on the exponential lag: exact to ~1e-7)
+        self.mean_forces = (
+            (f0[0] + 4.0 * f_half[0] + f_end[0]) / 6.0,
+            (f0[1] + 4.0 * f_half[1] + f_end[1]) / 6.0,
+            (f0[2] + 4.0 * f_half[2] + f_end[2]) / 6.0,
+            (f0[3] + 4.0 * f_half[3] + f_end[3]) / 6.0,
+        )
         self.t += dt
