@@ -9,7 +9,7 @@ checked again after the client's copy (a slot overwritten mid-copy is dropped, n
 Server (vehicle side)::
 
     server = FrameServer(port=0)          # port 0: any free loopback port, see server.port
-    server.publish(frame)                 # non-blocking; serves subscriptions as they arrive
+    server.publish(frame)                 # non-blocking (a small thread answers subscriptions)
     server.close()
 
 Client (companion side, any process)::
@@ -28,6 +28,7 @@ import contextlib
 import select
 import socket
 import struct
+import threading
 from multiprocessing import resource_tracker, shared_memory
 
 import numpy as np
@@ -65,37 +66,47 @@ class FrameServer:
         self._shm = shared_memory.SharedMemory(create=True, size=self._size * slots)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind(("127.0.0.1", port))
-        self._sock.setblocking(False)
+        self._sock.settimeout(0.2)
         self.port = int(self._sock.getsockname()[1])
         self._clients: set[tuple[str, int]] = set()
+        self._lock = threading.Lock()
         self._next = 0
         self.published = 0
+        # subscriptions are answered by a thread that sleeps in recvfrom (no polling)
+        self._closing = threading.Event()
+        self._thread = threading.Thread(target=self._serve, name="frame-server", daemon=True)
+        self._thread.start()
 
     @property
     def shm_name(self) -> str:
         return self._shm.name
 
-    def _serve_requests(self) -> None:
-        while True:
+    def _serve(self) -> None:
+        while not self._closing.is_set():
             try:
                 data, addr = self._sock.recvfrom(64)
-            except (BlockingIOError, InterruptedError):
-                return
+            except (TimeoutError, InterruptedError):
+                continue
             except OSError:
-                return
+                if self._closing.is_set():
+                    return
+                continue
             if data == SUB:
-                self._clients.add(addr)
+                with self._lock:
+                    self._clients.add(addr)
                 c, d = self.colour_shape, self.depth_shape
                 reply = (f"OK1 {self._shm.name} {self.slots} {c[0]} {c[1]} {c[2]} "
                          f"{d[0]} {d[1]}").encode()
                 with contextlib.suppress(OSError):
                     self._sock.sendto(reply, addr)
             elif data == UNSUB:
-                self._clients.discard(addr)
+                with self._lock:
+                    self._clients.discard(addr)
 
-    def poll(self) -> None:
-        """Answer pending subscriptions (publish does it too)."""
-        self._serve_requests()
+    @property
+    def clients(self) -> int:
+        with self._lock:
+            return len(self._clients)
 
     def publish(self, frame: Frame) -> None:
         """Copy the frame into the next slot and notify the clients. Raises ValueError on a
@@ -106,7 +117,6 @@ class FrameServer:
         if frame.depth_mm.shape != self.depth_shape or frame.depth_mm.dtype != np.uint16:
             raise ValueError(f"FrameServer: depth {frame.depth_mm.shape} "
                              f"{frame.depth_mm.dtype}, expected {self.depth_shape} uint16")
-        self._serve_requests()
         slot = self._next
         self._next = (self._next + 1) % self.slots
         base = slot * self._size
@@ -120,14 +130,19 @@ class FrameServer:
         dep[...] = frame.depth_mm
         HEADER.pack_into(buf, base, int(frame.seq), float(frame.t), int(frame.registered), 1)
         note = NOTE.pack(b"FRM1", slot, int(frame.seq))
-        for addr in list(self._clients):
+        with self._lock:
+            clients = list(self._clients)
+        for addr in clients:
             try:
                 self._sock.sendto(note, addr)
             except OSError:
-                self._clients.discard(addr)
+                with self._lock:
+                    self._clients.discard(addr)
         self.published += 1
 
     def close(self) -> None:
+        self._closing.set()
+        self._thread.join(1.0)
         with contextlib.suppress(OSError):
             self._sock.close()
         with contextlib.suppress(Exception):
