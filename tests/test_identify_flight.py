@@ -135,3 +135,32 @@ def test_too_short_a_flight_is_refused(tmp_path: Path) -> None:
     series = fl.extract_series(recs)
     with pytest.raises(fl.FlightDataError, match=r"too few|only"):
         fl.identify_thrust(series, FILE_PARAMS, use_imu=False)
+
+
+def test_an_external_pitch_disturbance_is_not_written_as_an_inertia(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    log = tmp_path / "gusty.jsonl"
+    simulate_flight(log, duration_s=10.0, d_euler_amp=8.0, seed=5)
+    out = tmp_path / "v.yaml"
+    assert main(["identify", "flight", str(log), "--inertia", "--write", str(out)]) == 2
+    assert "inertia not written" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_pwm_outputs_of_a_service_log_go_through_the_motor_curve(
+        gen_logs: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """A service log has PX4's PWM outputs, computed from the FILE's curve, while the weak
+    propellers give 0.9 of the force: the curve's scale shows up as 0.9."""
+    curve = FILE_PARAMS.motor
+    out_lines = []
+    for line in gen_logs["weak"].read_text().splitlines():
+        rec = json.loads(line)
+        if rec.get("type") == "actuators":
+            rec = {"type": "actuators", "t": rec["t"],
+                   "pwm_us": [model.pwm_from_force(curve, f / 0.9) for f in rec["forces_n"]]}
+        out_lines.append(json.dumps(rec))
+    log = tmp_path / "pwm.jsonl"
+    log.write_text("\n".join(out_lines) + "\n")
+    rep = identify(capsys, str(log), "--source", "actuators")
+    assert rep["thrust"]["thrust_source"] == "actuators pwm_us through the motor curve"
+    assert abs(rep["thrust"]["thrust_scale"]["value"] / 0.9 - 1) < 0.03

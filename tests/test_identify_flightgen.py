@@ -37,8 +37,10 @@ def simulate_flight(
     accel_bias: float = 0.03,
     gyro_sigma: float = 0.005,
     params: VehicleParams = FILE_PARAMS,
+    d_euler_amp: float = 0.0,
 ) -> VehicleParams:
-    """Fly and log; return the true airframe's parameters."""
+    """Fly and log; return the true airframe's parameters. ``d_euler_amp``: an external pitch
+    disturbance (rad/s^2, as DESIGN 3.6 reads the chapter-3 d2), not in the logged torques."""
     ix, iy, iz = params.inertia_kg_m2
     true = replace(params, mass_kg=params.mass_kg * mass_scale,
                    inertia_kg_m2=(ix * inertia_scale, iy * inertia_scale, iz * inertia_scale))
@@ -106,5 +108,6 @@ def simulate_flight(
             f_cmd = model.allocate(params, u1, tau_b)
             f_cmd = (f_cmd[0] * thrust_scale, f_cmd[1] * thrust_scale,
                      f_cmd[2] * thrust_scale, f_cmd[3] * thrust_scale)
-            plant.step(h, f_cmd)
+            d_e = (0.0, d_euler_amp * math.sin(2 * math.pi * 0.8 * t + 1.0), 0.0)
+            plant.step(h, f_cmd, d_euler=d_e)
     return true

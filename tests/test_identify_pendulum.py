@@ -132,3 +132,16 @@ def test_geometry_cli_compares_with_table_2_2(capsys: pytest.CaptureFixture[str]
     assert -0.11 < izz / 0.0232 - 1 < -0.07
     assert rep["alternative"]["n_arms"] == 4
     assert rep["model_mass_kg"] == pytest.approx(1.143, abs=1e-3)
+
+
+def test_offset_rod_arms_by_hand_land_near_table_2_2(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    g = geo.GeometryModel(0.7662, 0.08, 0.085, 0.0704, 0.18, 0.0766, 0.014, 0.0, 0.225,
+                          n_arms=4, arm_model="offset-rod")
+    r = geo.geometry_inertia(g)
+    # by hand: 4 x 0.0704 (0.18^2 / 12 + 0.135^2) about z, half of it about x
+    assert r.parts_zz["arms"] == pytest.approx(4 * 0.0704 * (0.0027 + 0.018225))
+    assert r.parts_xx["arms"] == pytest.approx(r.parts_zz["arms"] / 2)
+    assert main(["identify", "geometry", str(THESIS_GEOMETRY), "--json"]) == 0
+    rod = json.loads(capsys.readouterr().out)["offset_rod"]["inertia_kg_m2"]
+    assert abs(rod[0] / 0.0122 - 1) < 0.03 and abs(rod[2] / 0.0232 - 1) < 0.04

@@ -13,3 +13,4 @@ h_motor_m: 0.03      # NOT in Table 2.2: assumed (2216 motor with propeller hub)
 l_m: 0.225           # h, centre to motor
 n_arms: 1            # as printed: the arm terms of eq. 2.35-2.36 appear once (the frame has 4)
 n_motors: 4
+arm_model: printed  # or offset-rod: rods ending at the motors (lands within 3 % of Table 2.2 with 4 arms)

@@ -285,21 +285,27 @@ _GEO_KEYS = ("m_base_kg", "r_base_m", "h_base_m", "m_arm_kg", "l_arm_m", "m_moto
 def _geometry(args: argparse.Namespace) -> int:
     path = Path(args.input)
     doc = _read_yaml(path, "offboard.bench.geometry/1")
-    _check_keys(path, doc, {"schema", "source", "n_arms", "n_motors", *_GEO_KEYS}, "")
+    _check_keys(path, doc, {"schema", "source", "n_arms", "n_motors", "arm_model", *_GEO_KEYS},
+                "")
+    arm_model = doc.get("arm_model", "printed")
+    if arm_model not in ("printed", "offset-rod"):
+        raise ConfigError(path, "arm_model", "expected one of printed, offset-rod")
     kw = {k: _num(path, doc, k, "") for k in _GEO_KEYS}
     n_arms = int(args.arms if args.arms is not None else _num(path, doc, "n_arms", "", 1.0))
     n_mot = int(_num(path, doc, "n_motors", "", 4.0))
-    gm = geo.GeometryModel(**kw, n_arms=n_arms, n_motors=n_mot)
+    gm = geo.GeometryModel(**kw, n_arms=n_arms, n_motors=n_mot, arm_model=arm_model)
     r = geo.geometry_inertia(gm)
     alt_arms = 4 if n_arms != 4 else 1
     ralt = geo.geometry_inertia(replace(gm, n_arms=alt_arms))
+    rod = geo.geometry_inertia(replace(gm, n_arms=4, arm_model="offset-rod"))
     t22 = TABLE_2_2
 
     def pct(a: float, b: float) -> str:
         return f"{100.0 * (a / b - 1.0):+.1f} %"
 
     text = [
-        f"geometry model ({path}), eq. 2.35-2.36, n_arms = {n_arms}, n_motors = {n_mot}, "
+        f"geometry model ({path}), eq. 2.35-2.36, arms {arm_model}, n_arms = {n_arms}, "
+        f"n_motors = {n_mot}, "
         f"model mass {gm.total_mass_kg:.4f} kg",
         f"  Ixx = Iyy = {r.ixx_kg_m2:.5f} kg m^2 ({pct(r.ixx_kg_m2, t22[0])} vs Table 2.2's "
         f"{t22[0]}), Izz = {r.izz_kg_m2:.5f} ({pct(r.izz_kg_m2, t22[2])} vs {t22[2]})",
@@ -307,18 +313,24 @@ def _geometry(args: argparse.Namespace) -> int:
         f"  with n_arms = {alt_arms}: Ixx = {ralt.ixx_kg_m2:.5f} ({pct(ralt.ixx_kg_m2, t22[0])}),"
         f" Izz = {ralt.izz_kg_m2:.5f} ({pct(ralt.izz_kg_m2, t22[2])}),"
         f" model mass {replace(gm, n_arms=alt_arms).total_mass_kg:.4f} kg",
+        f"  4 arms as rods ending at the motors (arm_model offset-rod): Ixx = "
+        f"{rod.ixx_kg_m2:.5f} ({pct(rod.ixx_kg_m2, t22[0])}), Izz = {rod.izz_kg_m2:.5f} "
+        f"({pct(rod.izz_kg_m2, t22[2])})",
     ]
     report: dict[str, Any] = {
-        "method": "geometry, eq. 2.35-2.36", "n_arms": n_arms, "n_motors": n_mot,
+        "method": "geometry, eq. 2.35-2.36", "arm_model": arm_model, "n_arms": n_arms,
+        "n_motors": n_mot,
         "inertia_kg_m2": [r.ixx_kg_m2, r.iyy_kg_m2, r.izz_kg_m2],
         "parts_xx": r.parts_xx, "parts_zz": r.parts_zz, "model_mass_kg": gm.total_mass_kg,
         "table_2_2": t22, "alternative": {"n_arms": alt_arms,
                                          "inertia_kg_m2": [ralt.ixx_kg_m2, ralt.iyy_kg_m2,
                                                            ralt.izz_kg_m2]},
+        "offset_rod": {"n_arms": 4, "inertia_kg_m2": [rod.ixx_kg_m2, rod.iyy_kg_m2,
+                                                       rod.izz_kg_m2]},
     }
     params, prov, _ = _load_vehicle(args.vehicle)
     prov["inertia_kg_m2"] = (f"offboard identify geometry {path.as_posix()}: eq. 2.35-2.36, "
-                             f"n_arms = {n_arms}, n_motors = {n_mot}")
+                             f"arms {arm_model}, n_arms = {n_arms}, n_motors = {n_mot}")
     params = replace(params, inertia_kg_m2=(r.ixx_kg_m2, r.iyy_kg_m2, r.izz_kg_m2))
     _maybe_write(args, params, prov, report)
     _emit(args, report, text)
@@ -562,6 +574,11 @@ def _flight(args: argparse.Namespace) -> int:
                     "against the torque impulse of the logged rotor forces")
         file_i = params.inertia_kg_m2
         for ax, kap, i_est, fi in zip("xyz", ir.kappa, ir.inertia_kg_m2, file_i):
+            if not kap.ci_low > 0.0:
+                text.append(f"    {ax}: NOT IDENTIFIABLE: kappa = {kap.value:.2f} (95 % CI "
+                            f"{kap.ci_low:.2f} .. {kap.ci_high:.2f}) is not positive: external "
+                            "torques or too little excitation; pick a calm span (--t0/--t1)")
+                continue
             text.append(f"    {ax}: kappa = {kap.value:8.2f} rad/s^2 per N m (95 % CI "
                         f"{kap.ci_low:.2f} .. {kap.ci_high:.2f}); I_eff = {i_est.value:.5f} kg m^2 "
                         f"({i_est.ci_low:.5f} .. {i_est.ci_high:.5f}), file {fi:.5f} "
@@ -572,9 +589,14 @@ def _flight(args: argparse.Namespace) -> int:
                     f"(1/(kg m)), q3 = 1/I_z = {q[2]:.2f} (1/(kg m^2))")
         report["inertia"] = {"rates_source": ir.rates_source, "window_s": ir.window_s,
                              "kappa_rad_s2_per_nm": [_est(k) for k in ir.kappa],
+                             "identifiable": [k.ci_low > 0.0 for k in ir.kappa],
                              "inertia_kg_m2": [_est(k) for k in ir.inertia_kg_m2],
                              "file_inertia_kg_m2": list(file_i), "q_gains": q}
         if args.inertia:
+            if not all(k.ci_low > 0.0 for k in ir.kappa):
+                raise fl.FlightDataError(
+                    "inertia not written: an axis is not identifiable (its kappa interval is not"
+                    " positive)")
             worst = max(k.rel_half_width for k in ir.kappa)
             if worst > 0.1:
                 raise fl.FlightDataError(
