@@ -46,10 +46,12 @@ def test_acceptance_simulated_flight_10pct_heavier_recovers_mass_within_3pct(
 @pytest.fixture(scope="module")
 def gen_logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     d = tmp_path_factory.mktemp("gen")
-    logs = {"heavy": d / "heavy.jsonl", "weak": d / "weak.jsonl", "inertia": d / "inertia.jsonl"}
+    logs = {"heavy": d / "heavy.jsonl", "weak": d / "weak.jsonl", "inertia": d / "inertia.jsonl",
+            "inertia_dense": d / "inertia_dense.jsonl"}
     simulate_flight(logs["heavy"], mass_scale=1.1, seed=1)
     simulate_flight(logs["weak"], thrust_scale=0.9, seed=2)
     simulate_flight(logs["inertia"], inertia_scale=1.2, seed=3)
+    simulate_flight(logs["inertia_dense"], inertia_scale=1.2, seed=3, act_every=2)
     return logs
 
 
@@ -96,6 +98,15 @@ def test_inertia_20pct_high_is_recovered_within_5pct(
     written = load_vehicle(out).inertia_kg_m2
     assert all(abs(w / ti - 1) < 0.05 for w, ti in zip(written, truth))
     assert "rate increments" in load_vehicle_provenance(out)["inertia_kg_m2"]
+
+
+def test_rotor_forces_logged_at_the_imu_rate_give_intervals_that_cover_the_truth(
+        gen_logs: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    rep = identify(capsys, str(gen_logs["inertia_dense"]))
+    truth = [1.2 * i for i in FILE_PARAMS.inertia_kg_m2]
+    for est, ti in zip(rep["inertia"]["inertia_kg_m2"], truth):
+        assert abs(est["value"] / ti - 1) < 0.01
+        assert est["ci95_low"] <= ti <= est["ci95_high"]
 
 
 def test_mass_is_written_with_its_provenance(

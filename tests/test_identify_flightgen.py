@@ -38,9 +38,11 @@ def simulate_flight(
     gyro_sigma: float = 0.005,
     params: VehicleParams = FILE_PARAMS,
     d_euler_amp: float = 0.0,
+    act_every: int | None = None,
 ) -> VehicleParams:
     """Fly and log; return the true airframe's parameters. ``d_euler_amp``: an external pitch
-    disturbance (rad/s^2, as DESIGN 3.6 reads the chapter-3 d2), not in the logged torques."""
+    disturbance (rad/s^2, as DESIGN 3.6 reads the chapter-3 d2), not in the logged torques.
+    ``act_every``: log the rotor forces every that many plant steps (default: at the ticks)."""
     ix, iy, iz = params.inertia_kg_m2
     true = replace(params, mass_kg=params.mass_kg * mass_scale,
                    inertia_kg_m2=(ix * inertia_scale, iy * inertia_scale, iz * inertia_scale))
@@ -85,10 +87,13 @@ def simulate_flight(
                            "cmd": {"euler_r": euler_r, "thrust_n": u1, "u_zd": a[2] + g,
                                    "feasible": True},
                            "thrust_norm": model.thrust_norm_from_force(params, u1)})
-                log.write({"type": "actuators", "t": t, "forces_n": plant.forces})
+                if act_every is None:
+                    log.write({"type": "actuators", "t": t, "forces_n": plant.forces})
                 log.write({"type": "truth", "t": t,
                            "state": {"p_L": x[0:3], "v_L": x[3:6], "euler": e, "euler_rate": er}})
                 tau_x = 0.03 * rng.choice([-1.0, 1.0], size=3) * np.array([1.0, 1.0, 0.5])
+            if act_every is not None and k % act_every == 0:
+                log.write({"type": "actuators", "t": t, "forces_n": plant.forces})
             if k % imu_every == 0:
                 acc = plant.accel()
                 R = rotation_from_euler((e[0], e[1], e[2]))
