@@ -7,7 +7,7 @@ Two links (PX4 ``mavlink start`` lines of ``px4-rc.mavlink``):
   LOCAL_POSITION_NED and ODOMETRY 30 Hz, EXTENDED_SYS_STATE 5 Hz, ...);
 - ground-station link: bound to 127.0.0.1:(18570 + instance), sending to 14550 ("normal" set).
 
-Each link answers whoever last sent to it (as PX4 does for UDP partners) and keeps its own
+Each link sends to its configured port until a client talks to it, then to that first partner and keeps its own
 stream rates (SET_MESSAGE_INTERVAL applies to the link it came in on), its own sequence numbers
 and its own parser. Every datagram is parsed on its own: a corrupt or truncated frame costs that
 frame only. Bad input is counted in the vehicle's ``counters`` and never raises.
@@ -190,6 +190,7 @@ class UdpLink:
         self.sock.bind((spec.host, spec.bind_port))
         self.sock.setblocking(False)
         self.remote: tuple[str, int] = (spec.host, spec.remote_port)
+        self._partner_locked = False
         comp = px4.AUTOPILOT_COMPONENT_ID
         self.tx = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=comp)
         self.rx = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=comp)
@@ -257,7 +258,11 @@ class UdpLink:
             except OSError:  # ICMP errors surface here on Linux: ignore them
                 continue
             self.received += 1
-            self.remote = (addr[0], addr[1])
+            # Partner: the configured port, or the first other sender (then locked, as PX4's UDP
+            # link keeps its first partner): a stray sender does not steal the streams.
+            if not self._partner_locked or addr[1] == self.spec.remote_port:
+                self.remote = (addr[0], addr[1])
+                self._partner_locked = True
             if self.loss > 0.0 and self.rng.random() < self.loss:
                 self.dropped += 1
                 continue
