@@ -57,7 +57,7 @@ def test_recorded_frames_give_the_same_detection(tmp_path: Path, frames: list[Fr
 
 
 def test_a_broken_recording_names_the_problem(tmp_path: Path, frames: list[Frame]) -> None:
-    with pytest.raises(FrameError, match="no index.csv"):
+    with pytest.raises(FrameError, match=r"no index\.csv"):
         RecordedFrames(tmp_path)
     with FrameRecorder(tmp_path / "rec") as rec:
         rec.write(frames[0])

@@ -35,9 +35,8 @@ def register_depth(depth_mm: np.ndarray, rig: KinectRig) -> np.ndarray:
     zmm = np.clip(np.rint(pc[inside, 2] * 1000.0), 1, 65534).astype(np.uint16)
     out = np.full(kc.height * kc.width, 65535, dtype=np.uint16)
     np.minimum.at(out, v * kc.width + u, zmm)
-    img = out.reshape(kc.height, kc.width)
     # splats are about 3 colour pixels apart: fill the gaps with the nearest surface around
-    img = cv2.erode(img, np.ones((5, 5), np.uint8))
+    img: np.ndarray = cv2.erode(out.reshape(kc.height, kc.width), np.ones((5, 5), np.uint8))
     img[img == 65535] = 0
     return img
 

@@ -121,6 +121,7 @@ class FrameServer:
         self._next = (self._next + 1) % self.slots
         base = slot * self._size
         buf = self._shm.buf
+        assert buf is not None
         # invalidate, write the data, then the header with the new seq
         HEADER.pack_into(buf, base, -1, 0.0, 0, 0)
         nc = int(np.prod(self.colour_shape))
@@ -221,6 +222,7 @@ class FrameClient:
         slot, seq = latest
         base = slot * self._size
         buf = self._shm.buf
+        assert buf is not None
         seq0, t, reg, valid = HEADER.unpack_from(buf, base)
         if seq0 != seq or not valid:
             self.torn += 1

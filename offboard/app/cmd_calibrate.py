@@ -2,7 +2,8 @@
 
 Inputs (one of):
 
-  --image IMG --board COLSxROWS --square-m S --board-origin X,Y,Z --board-x-axis ... --board-y-axis ...
+  --image IMG --board COLSxROWS --square-m S --board-origin X,Y,Z --board-x-axis X,Y,Z
+  --board-y-axis X,Y,Z
       a chessboard at a known lab place (inner corners; origin = the first inner corner)
   --image IMG --markers FILE.yaml
       coloured markers at known lab positions (``points_L: [[x, y, z], ...]``), matched through
@@ -55,7 +56,7 @@ def _vec(text: str, name: str) -> tuple[float, float, float]:
         raise CalibrationError(f"{name}: {text!r} is not X,Y,Z") from exc
     if len(v) != 3:
         raise CalibrationError(f"{name}: {text!r} needs 3 components")
-    return v  # type: ignore[return-value]
+    return (v[0], v[1], v[2])
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
