@@ -66,6 +66,20 @@ def test_noisy_imu_and_estimates_still_give_the_mass_within_3pct(
         assert m["ci95_low"] <= 1.1 * S500_MASS <= m["ci95_high"]
 
 
+def test_accelerometer_bias_measured_on_the_ground_is_removed(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    log = tmp_path / "ground.jsonl"
+    simulate_flight(log, mass_scale=1.1, seed=4, ground_s=2.0, duration_s=22.0,
+                    accel_bias=0.03)
+    rep = identify(capsys, str(log))["thrust"]
+    assert rep["accel_bias_z_m_s2"] == pytest.approx(0.03, abs=0.005)
+    assert rep["rest_samples"] > 500
+    fixed = abs(rep["mass_kg"]["value"] / (1.1 * S500_MASS) - 1)
+    kept = identify(capsys, str(log), "--keep-bias")["thrust"]
+    assert kept["accel_bias_z_m_s2"] is None
+    assert fixed < 0.001 < abs(kept["mass_kg"]["value"] / (1.1 * S500_MASS) - 1)
+
+
 def test_weak_propellers_show_as_a_thrust_scale_and_rescale_the_motor_curve(
         gen_logs: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     out = tmp_path / "weak.yaml"

@@ -39,16 +39,21 @@ def simulate_flight(
     params: VehicleParams = FILE_PARAMS,
     d_euler_amp: float = 0.0,
     act_every: int | None = None,
+    ground_s: float = 0.0,
 ) -> VehicleParams:
     """Fly and log; return the true airframe's parameters. ``d_euler_amp``: an external pitch
     disturbance (rad/s^2, as DESIGN 3.6 reads the chapter-3 d2), not in the logged torques.
-    ``act_every``: log the rotor forces every that many plant steps (default: at the ticks)."""
+    ``act_every``: log the rotor forces every that many plant steps (default: at the ticks).
+    ``ground_s``: start resting on the floor at idle thrust for that long, then take off."""
     ix, iy, iz = params.inertia_kg_m2
     true = replace(params, mass_kg=params.mass_kg * mass_scale,
                    inertia_kg_m2=(ix * inertia_scale, iy * inertia_scale, iz * inertia_scale))
     rng = np.random.default_rng(seed)
     plant = Plant(true)
-    plant.reset(State(p_L=(0.0, 0.0, 1.0)), hover=True)
+    if ground_s > 0.0:
+        plant.reset(State(), hover=False)
+    else:
+        plant.reset(State(p_L=(0.0, 0.0, 1.0)), hover=True)
     h = 1.0 / plant_hz
     n = int(round(duration_s * plant_hz))
     tick_every = int(round(plant_hz / tick_hz))
@@ -73,6 +78,10 @@ def simulate_flight(
                                 1.0 + 0.25 * math.sin(0.7 * t)])
                 v_r = np.array([0.4 * w * math.cos(w * t), -0.4 * w * math.sin(w * t),
                                 0.175 * math.cos(0.7 * t)])
+                if ground_s > 0.0:  # smooth lift to the pattern over 3 s after the rest
+                    r = min(max((t - ground_s) / 3.0, 0.0), 1.0)
+                    ramp = r * r * (3.0 - 2.0 * r)
+                    p_r, v_r = p_r * ramp, v_r * ramp
                 z_int += (p_r[2] - p[2]) / tick_hz
                 a = 3.0 * (p_r - p) + 3.0 * (v_r - v)
                 a[2] += 1.5 * z_int
@@ -82,6 +91,9 @@ def simulate_flight(
                 ph_r = (a[0] * sps - a[1] * cps) / g + 0.06 * math.sin(2 * math.pi * 0.8 * t)
                 euler_r = (ph_r, th_r, psi_r)
                 u1 = m * (a[2] + g) / (math.cos(e[0]) * math.cos(e[1]))
+                resting = t < ground_s
+                if resting:  # idle on the floor: a third of the weight, level, no excitation
+                    z_int, u1, euler_r = 0.0, m * g / 3.0, (0.0, 0.0, 0.0)
                 log.write({"type": "tick", "t": t,
                            "state": {"p_L": x[0:3], "v_L": x[3:6], "euler": e, "euler_rate": er},
                            "cmd": {"euler_r": euler_r, "thrust_n": u1, "u_zd": a[2] + g,
@@ -92,6 +104,8 @@ def simulate_flight(
                 log.write({"type": "truth", "t": t,
                            "state": {"p_L": x[0:3], "v_L": x[3:6], "euler": e, "euler_rate": er}})
                 tau_x = 0.03 * rng.choice([-1.0, 1.0], size=3) * np.array([1.0, 1.0, 0.5])
+                if resting:
+                    tau_x = np.zeros(3)
             if act_every is not None and k % act_every == 0:
                 log.write({"type": "actuators", "t": t, "forces_n": plant.forces})
             if k % imu_every == 0:

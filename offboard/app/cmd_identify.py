@@ -74,6 +74,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                     help="where the applied thrust comes from (auto: actuators if logged)")
     sp.add_argument("--method", choices=("imu", "velocity"), default="imu",
                     help="specific force (IMU records) or state-velocity increments")
+    sp.add_argument("--keep-bias", action="store_true",
+                    help="do not remove the accelerometer bias measured at rest before take-off")
     sp.add_argument("--attribute", choices=("mass", "thrust-scale"), default="mass",
                     help="with --write: the thrust error is a mass error or a curve scale")
     sp.add_argument("--inertia", action="store_true",
@@ -518,13 +520,18 @@ def _flight(args: argparse.Namespace) -> int:
     params, prov, _ = _load_vehicle(args.vehicle)
     th = fl.identify_thrust(series, params, source=args.source, t_start=args.t0, t_end=args.t1,
                             z_min_m=args.z_min, blocks=args.blocks,
-                            use_imu=args.method == "imu")
+                            use_imu=args.method == "imu", rest_bias=not args.keep_bias)
     m_file = params.mass_kg
     text = [
         f"flight log {path} ({meta.get('source', '?')}): {series.tick_t.size} ticks, "
         f"{series.imu_t.size} imu, {series.act_t.size} actuators records",
         f"  thrust: {th.method} against {th.thrust_source}, {th.theta.n} samples, "
         f"residual rms {th.residual_rms_m_s2:.3f} m/s^2",
+        ("  accelerometer z bias on the ground at rest: "
+         f"{th.accel_bias_z_m_s2:+.4f} m/s^2 ({th.rest_samples} samples), removed"
+         if th.accel_bias_z_m_s2 is not None else
+         "  accelerometer z bias: no rest on the ground in the log, not removed"
+         if th.method == "imu specific force" else "  (no accelerometer used)"),
         f"  acceleration per logged newton theta = {th.theta.value:.5f} 1/kg "
         f"(95 % CI {th.theta.ci_low:.5f} .. {th.theta.ci_high:.5f})",
         f"  equivalent mass 1/theta = {th.mass_kg.value:.4f} kg (95 % CI {th.mass_kg.ci_low:.4f}"
@@ -544,7 +551,8 @@ def _flight(args: argparse.Namespace) -> int:
                    "thrust_scale": _est(th.thrust_scale),
                    "hover_thrust_n": _est(th.hover_thrust_n),
                    "hover_thrust_norm": th.hover_thrust_norm,
-                   "residual_rms_m_s2": th.residual_rms_m_s2, "file_mass_kg": m_file},
+                   "residual_rms_m_s2": th.residual_rms_m_s2, "file_mass_kg": m_file,
+                   "accel_bias_z_m_s2": th.accel_bias_z_m_s2, "rest_samples": th.rest_samples},
     }
     src = (f"offboard identify flight {path.as_posix()}: {th.method} vs {th.thrust_source}, "
            f"{th.theta.n} samples")

@@ -237,6 +237,35 @@ class ThrustResult:
     method: str  # "imu specific force" | "velocity increments"
     thrust_source: str
     residual_rms_m_s2: float
+    accel_bias_z_m_s2: float | None = None  # removed, estimated on the ground at rest
+    rest_samples: int = 0
+
+
+def accel_bias_at_rest(series: FlightSeries, params: VehicleParams, z_lift_m: float = 0.05,
+                       margin_s: float = 0.5, min_samples: int = 20) -> tuple[float | None, int]:
+    """Body-z accelerometer bias from samples on the ground at rest before take-off.
+
+    Resting on the ground the specific force is g along the lab's up axis whatever the thrust
+    (the floor carries the rest of the weight): a_z^B = g cos(phi) cos(theta). Rest: more than
+    ``margin_s`` before the estimate first rises above ``z_lift_m``, gyro below 0.05 rad/s and
+    speed below 0.1 m/s. None when fewer than ``min_samples`` such samples.
+    """
+    if series.imu_t.size == 0 or series.tick_t.size == 0:
+        return None, 0
+    up = np.flatnonzero(series.tick_p[:, 2] > z_lift_m)
+    if up.size == 0:
+        return None, 0
+    t_lift = float(series.tick_t[up[0]]) - margin_s
+    t = series.imu_t
+    e = _zoh(series.tick_t, series.tick_euler, t)
+    speed = np.linalg.norm(_zoh(series.tick_t, series.tick_v, t), axis=1)
+    still = np.linalg.norm(series.imu_gyro_b, axis=1) < 0.05
+    rest = (t < t_lift) & (t >= series.tick_t[0]) & still & (speed < 0.1)
+    n = int(np.count_nonzero(rest))
+    if n < min_samples:
+        return None, n
+    g_b = params.gravity_m_s2 * np.cos(e[rest, 0]) * np.cos(e[rest, 1])
+    return float(np.mean(series.imu_accel_b[rest, 2] - g_b)), n
 
 
 def _thrust_input(series: FlightSeries, params: VehicleParams, source: ThrustSource,
@@ -273,14 +302,25 @@ def identify_thrust(
     z_min_m: float = 0.15,
     blocks: int = 10,
     use_imu: bool = True,
+    rest_bias: bool = True,
 ) -> ThrustResult:
-    """theta = s / m from the specific force (or velocity increments) against the logged U1."""
+    """theta = s / m from the specific force (or velocity increments) against the logged U1.
+
+    With ``rest_bias``, an accelerometer bias measured on the ground before take-off (see
+    :func:`accel_bias_at_rest`) is removed from the specific force first.
+    """
     g = params.gravity_m_s2
+    bias: float | None = None
+    n_rest = 0
     if use_imu and series.imu_t.size >= 2 * blocks:
         t = series.imu_t
         sel = (t >= t_start) & (t <= t_end) & _airborne(series, t, z_min_m)
         u1, what = _thrust_input(series, params, source, t[sel])
         y = series.imu_accel_b[sel, 2]
+        if rest_bias:
+            bias, n_rest = accel_bias_at_rest(series, params)
+            if bias is not None:
+                y = y - bias
         x = u1
         method = "imu specific force"
     else:
@@ -322,6 +362,8 @@ def identify_thrust(
         method=method,
         thrust_source=what,
         residual_rms_m_s2=float(np.sqrt(np.mean(resid**2))),
+        accel_bias_z_m_s2=bias,
+        rest_samples=n_rest,
     )
 
 
