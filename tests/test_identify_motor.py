@@ -162,3 +162,13 @@ def test_synth_bench_command_writes_a_fittable_csv(tmp_path: Path,
     capsys.readouterr()
     rep = run_json(capsys, str(out))
     assert abs(rep["pwm_coeffs"]["a2"] / THESIS[0] - 1) < 0.03
+
+
+def test_semicolon_export_with_decimal_commas_and_cp1252_reads_the_same(tmp_path: Path) -> None:
+    a = write_bench(tmp_path / "a.csv", noise=0.01, seed=5)
+    rows = list(csv.reader(a.open(encoding="utf-8")))
+    text = "\n".join(";".join(c.replace(".", ",") for c in r) for r in rows) + "\n"
+    b = tmp_path / "b.csv"
+    b.write_bytes(text.encode("cp1252"))  # the µ of "ESC signal (µs)" as one cp1252 byte
+    fa, fb = mo.fit_motor(read_bench_csv(a)), mo.fit_motor(read_bench_csv(b))
+    np.testing.assert_allclose(fa.a, fb.a, rtol=1e-9)

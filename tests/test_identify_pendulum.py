@@ -145,3 +145,17 @@ def test_offset_rod_arms_by_hand_land_near_table_2_2(
     assert main(["identify", "geometry", str(THESIS_GEOMETRY), "--json"]) == 0
     rod = json.loads(capsys.readouterr().out)["offset_rod"]["inertia_kg_m2"]
     assert abs(rod[0] / 0.0122 - 1) < 0.03 and abs(rod[2] / 0.0232 - 1) < 0.04
+
+
+def test_stopwatch_times_over_n_oscillations_are_divided_by_n(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    doc = yaml.safe_load(THESIS_PENDULUM.read_text())
+    doc["axes"]["z"] = {"mass_kg": 1.354, "times_s": [24.50, 24.52, 24.54], "oscillations": 10,
+                        "resolution_s": 0.01}
+    p = tmp_path / "p.yaml"
+    p.write_text(yaml.safe_dump(doc))
+    assert main(["identify", "pendulum", str(p), "--json"]) == 0
+    z = json.loads(capsys.readouterr().out)["axes"]["z"]
+    assert z["period_s"] == pytest.approx(2.452)
+    # the mean of three, s = 0.02 s over 10 oscillations: u(T) = sqrt(0.002^2/3 + 0.001^2/12)
+    assert z["period_u_s"] == pytest.approx(math.sqrt(0.002**2 / 3 + 0.001**2 / 12))
