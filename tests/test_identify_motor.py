@@ -172,3 +172,10 @@ def test_semicolon_export_with_decimal_commas_and_cp1252_reads_the_same(tmp_path
     b.write_bytes(text.encode("cp1252"))  # the µ of "ESC signal (µs)" as one cp1252 byte
     fa, fb = mo.fit_motor(read_bench_csv(a)), mo.fit_motor(read_bench_csv(b))
     np.testing.assert_allclose(fa.a, fb.a, rtol=1e-9)
+
+
+def test_a_value_in_the_wrong_unit_is_named_as_such(tmp_path: Path) -> None:
+    # 850 gf typed into the kgf column: far beyond the 5 kgf load cell
+    p = write_bench(tmp_path / "b.csv", noise=0.0, seed=0, edit={(120, 3): "850"})
+    bad = [e for e in read_bench_csv(p).excluded if e.line == 122]
+    assert bad and bad[0].column == "Thrust (kgf)" and "wrong unit" in bad[0].reason

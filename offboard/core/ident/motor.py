@@ -211,10 +211,14 @@ def parse_bench_table(
     flag((pwm < lim.pwm_min_us) | (pwm > 2500.0), "pwm",
          "PWM {v:g} outside the plausible pulse range (wrong unit?)")
     flag(pwm >= lim.pwm_max_us, "pwm", "PWM {v:g} at the ESC's maximum: saturated")
+    flag(np.abs(f) > 1.5 * lim.thrust_limit_n, "thrust",
+         "thrust {v:g} beyond the load cell's range (wrong unit?)")
     flag(np.abs(f) >= lim.saturation_margin * lim.thrust_limit_n, "thrust",
          "thrust {v:g} at the load cell's limit: saturated")
     if "torque" in arr:
         flag(np.isnan(arr["torque"]), "torque", "empty or NaN")
+        flag(np.abs(arr["torque"]) > 1.5 * lim.torque_limit_nm, "torque",
+             "torque {v:g} beyond the load cell's range (wrong unit?)")
         flag(np.abs(arr["torque"]) >= lim.saturation_margin * lim.torque_limit_nm, "torque",
              "torque {v:g} at the load cell's limit: saturated")
     if "current" in arr:
