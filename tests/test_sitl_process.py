@@ -1,0 +1,88 @@
+"""``offboard sitl`` as a process: two instances side by side (ports and system ids offset like
+PX4 SITL), both flying, and a clean exit on SIGTERM / SIGINT with the ports released.
+Instances 32-34, at --speed 4 so the test stays short."""
+
+from __future__ import annotations
+
+import json
+import signal
+import socket
+import subprocess
+import sys
+
+import pytest
+
+from offboard.io.mavlink_vehicle import PymavlinkPilot
+from offboard.io.px4 import MavResult
+
+
+def _start(instance: int, *extra: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "offboard.app.cli", "sitl", "--instance", str(instance),
+         "--gcs-port", "0", "--no-persist", "--stats", *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+@pytest.mark.sitl
+def test_two_instances_fly_side_by_side_and_exit_cleanly_on_sigterm() -> None:
+    procs = [_start(32, "--speed", "4", "--param", "MIS_TAKEOFF_ALT=1.0"),
+             _start(33, "--speed", "4", "--param", "MIS_TAKEOFF_ALT=1.5")]
+    pilots = [PymavlinkPilot(14572), PymavlinkPilot(14573)]
+    try:
+        for p in pilots:
+            assert p.wait_heartbeat(10.0) is not None
+        assert [p.target_system for p in pilots] == [33, 34]  # MAV_SYS_ID = 1 + instance
+        for p in pilots:
+            assert p.takeoff() == MavResult.ACCEPTED
+            assert p.arm() == MavResult.ACCEPTED
+
+        def both_loiter() -> bool:
+            for p in pilots:
+                p.pump()
+            return all(p.mode == "AUTO.LOITER" and "LOCAL_POSITION_NED" in p.latest
+                       and p.armed for p in pilots)
+
+        assert pilots[0].wait(both_loiter, 10.0, dt=0.02)
+        pilots[0].wait(lambda: False, 1.0, dt=0.02)
+        for p in pilots:
+            p.pump()
+        alts = [-p.latest["LOCAL_POSITION_NED"].z for p in pilots]
+        assert abs(alts[0] - 1.0) < 0.15 and abs(alts[1] - 1.5) < 0.15
+    finally:
+        for p in pilots:
+            p.close()
+        procs[0].send_signal(signal.SIGTERM)
+        procs[1].send_signal(signal.SIGINT)
+        outs = [pr.communicate(timeout=10) for pr in procs]
+    for pr, (out, err) in zip(procs, outs):
+        assert pr.returncode == 0, err
+        stats = json.loads(out.strip().splitlines()[-1])
+        assert stats["sim_s"] > 0 and stats["counters"]["bad_frames"] == 0
+    # ports released: the offboard links' local ports bind again
+    for port in (14612, 14613):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", port))
+        s.close()
+
+
+def test_port_clash_is_reported_not_a_traceback() -> None:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 14580 + 34))
+    try:
+        proc = _start(34, "--duration", "0.1")
+        _out, err = proc.communicate(timeout=20)
+    finally:
+        s.close()
+    assert proc.returncode == 1
+    assert "cannot bind" in err and "Traceback" not in err
+
+
+def test_duration_runs_that_much_simulated_time() -> None:
+    proc = _start(34, "--duration", "2", "--speed", "20")
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    stats = json.loads(out.strip().splitlines()[-1])
+    assert stats["sim_s"] == pytest.approx(2.0, abs=0.01)
