@@ -9,9 +9,13 @@ real PX4 SITL instead of the simulated vehicle.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import dataclasses
-import math
+import json
 import os
+import signal
+import subprocess
+import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -21,21 +25,27 @@ from offboard.app.service.service import FlightResult, FlightService
 from offboard.app.service.sources import Px4PositionSource
 from offboard.config.service import ServiceConfig, load_service_config
 
-ROOT = Path(__file__).resolve().parents[1]
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
 MISSIONS = ROOT / "mission_configs" / "missions"
 REAL_PX4 = os.environ.get("OFFBOARD_PX4_SITL_URL")
-SPEED = float(os.environ.get("OFFBOARD_SITL_SPEED", "2.0"))
+SPEED = float(os.environ.get("OFFBOARD_SITL_SPEED", "1.0"))  # real time: honest timing
 
 
 def run_config(tmp: Path, mission: str | Path, instance: int, **safety: Any) -> ServiceConfig:
     """A run config for instance N on loopback, camera = PX4's position (fast), no telemetry."""
-    mission_path = Path(mission) if Path(mission).is_absolute() else MISSIONS / f"{mission}.yaml"
+    if Path(mission).is_absolute():
+        mission_path = Path(mission)
+    elif (HERE / "missions" / f"{mission}.yaml").exists():
+        mission_path = HERE / "missions" / f"{mission}.yaml"  # the tests' shorter versions
+    else:
+        mission_path = MISSIONS / f"{mission}.yaml"
     port = 14540 + instance
     url = REAL_PX4 or f"udpin://127.0.0.1:{port}"
     text = f"""schema: offboard.service/1
 vehicle_id: sitl-{instance}
-vehicle: {ROOT / 'mission_configs' / 'vehicles' / 's500.yaml'}
-gains: {ROOT / 'mission_configs' / 'gains' / 'thesis.yaml'}
+vehicle: {ROOT / "mission_configs" / "vehicles" / "s500.yaml"}
+gains: {ROOT / "mission_configs" / "gains" / "thesis.yaml"}
 link: {{url: "{url}", target_system: {1 if REAL_PX4 else 1 + instance}, vision_message: none}}
 camera: {{source: px4}}
 controller: {{name: bsmc}}
@@ -45,29 +55,79 @@ mission: {mission_path}
 telemetry: {{enabled: false}}
 log: {{dir: {tmp}}}
 """
-    if safety:
-        text += "safety: {" + ", ".join(f"{k}: {v}" for k, v in safety.items()) + "}\n"
+    # The tests share two cores with whatever else runs: a loaded CI machine makes the loop late
+    # more often than a companion computer would. The flight default (5 % of ticks) stays in
+    # the shipped configs; here the overrun guard fires at 25 %.
+    safety.setdefault("max_overrun_fraction", 0.25)
+    text += "safety: {" + ", ".join(f"{k}: {v}" for k, v in safety.items()) + "}\n"
     p = tmp / f"run-{instance}.yaml"
     p.write_text(text)
     return load_service_config(p)
 
 
+class Vehicle:
+    """A simulated vehicle process (``offboard.app.service.sim_vehicle``) and its truth trace."""
+
+    def __init__(self, instance: int, speed: float, trace: Path, gust: bool, camera_port: int):
+        cmd = [
+            sys.executable,
+            "-m",
+            "offboard.app.service.sim_vehicle",
+            "--instance",
+            str(instance),
+            "--speed",
+            str(speed),
+            "--trace",
+            str(trace),
+        ]
+        if gust:
+            cmd.append("--gust")
+        if camera_port:
+            cmd += ["--camera-port", str(camera_port)]
+        self.trace_path = trace
+        self.proc = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
+        )
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline()
+        if line.strip() != "ready":
+            err = self.proc.stderr.read() if self.proc.stderr else ""
+            raise RuntimeError(f"vehicle instance {instance} did not start: {line!r} {err}")
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+    def trace(self) -> list[dict[str, Any]]:
+        """Truth samples (simulated time); read after :meth:`stop`."""
+        out = []
+        for line in self.trace_path.read_text().splitlines():
+            with contextlib.suppress(json.JSONDecodeError):  # a last line cut by a kill
+                out.append(json.loads(line))
+        return out
+
+    def final(self) -> dict[str, Any]:
+        return self.trace()[-1]
+
+
 @contextmanager
-def vehicle(instance: int, speed: float = SPEED, **cfg: Any) -> Iterator[Any]:
-    """A simulated vehicle paced at ``speed`` x real time (nothing when flying real PX4)."""
+def vehicle(
+    instance: int, tmp: Path, speed: float = SPEED, gust: bool = False, camera_port: int = 0
+) -> Iterator[Vehicle | None]:
+    """A simulated vehicle paced at ``speed`` x real time (None when flying real PX4)."""
     if REAL_PX4:
         yield None
         return
-    from offboard.io.mavlink_vehicle import EndpointConfig
-    from offboard.sim.vehicle.runner import start_vehicle
-    from offboard.sim.vehicle.vehicle import VehicleConfig
-
-    vc = VehicleConfig(**cfg)
-    h = start_vehicle(vc, EndpointConfig(instance=instance, gcs_port=0), speed=speed)
+    v = Vehicle(instance, speed, tmp / f"truth-{instance}.jsonl", gust, camera_port)
     try:
-        yield h
+        yield v
     finally:
-        h.stop()
+        v.stop()
 
 
 def make_service(cfg: ServiceConfig, tmp: Path, speed: float = SPEED, **kw: Any) -> FlightService:
@@ -80,8 +140,11 @@ def make_service(cfg: ServiceConfig, tmp: Path, speed: float = SPEED, **kw: Any)
     )
 
 
-def fly(svc: FlightService, during: Callable[[FlightService], Any] | None = None,
-        timeout_s: float = 240.0) -> FlightResult:
+def fly(
+    svc: FlightService,
+    during: Callable[[FlightService], Any] | None = None,
+    timeout_s: float = 240.0,
+) -> FlightResult:
     """Run the service to the end (``during`` runs alongside as a coroutine on the same loop)."""
 
     async def go() -> FlightResult:
@@ -99,10 +162,6 @@ def fly(svc: FlightService, during: Callable[[FlightService], Any] | None = None
 
 def names(res: FlightResult) -> list[str]:
     return [n for _t, n, _d in res.events]
-
-
-def truth_z(h: Any) -> float:
-    return float(h.vehicle.true_state.p_L[2]) if h is not None else math.nan
 
 
 def replace_safety(cfg: ServiceConfig, **kw: Any) -> ServiceConfig:

@@ -250,11 +250,13 @@ class SafetySupervisor:
     action: Action = Action.OK
     latched: Action = Action.OK
     events: list[Event] = field(default_factory=list)
+    last_reason: str = ""
     _u_zd_bad_since: float | None = None
 
     def reset(self) -> None:
         self.action = Action.OK
         self.latched = Action.OK
+        self.last_reason = ""
         self._u_zd_bad_since = None
         self.events.clear()
 
@@ -296,7 +298,8 @@ class SafetySupervisor:
         new = max(self.latched, transient)
         if new != self.action:
             if new > self.action:
-                self.events.append(Event(inp.t, new.name.lower(), "; ".join(reasons)))
+                self.last_reason = "; ".join(reasons)
+                self.events.append(Event(inp.t, new.name.lower(), self.last_reason))
             else:
                 self.events.append(Event(inp.t, "resume", "camera fixes fused again"))
             self.action = new

@@ -161,10 +161,13 @@ class FlightService:
             with contextlib.suppress(Exception):
                 self.telemetry.event(name, detail, level=level)
 
-    def request_land(self, reason: str) -> None:
+    def request_land(self, reason: str, by_operator: bool = True) -> None:
+        """Land (latched). ``by_operator``: a ground command or SIGTERM, not a fault."""
         if self.land_requested is None:
             self.land_requested = reason
             self.event("land-request", reason)
+            if not by_operator and not self.result_reason:
+                self.result_reason = reason
 
     def request_kill(self, reason: str) -> None:
         self.kill_requested = True
@@ -320,7 +323,7 @@ class FlightService:
                 self.event("mission", step.event)
             if step.abort:
                 self.event("mission-abort", step.abort, level="warning")
-                self.request_land(step.abort)
+                self.request_land(step.abort, by_operator=False)
             if step.done:
                 self.mission_completed = True
                 self.mode = Mode.TOUCHDOWN
@@ -518,8 +521,9 @@ class FlightService:
     async def _flight_task(self) -> None:
         try:
             p0 = await self._preflight()
-            self.runner = MissionRunner(plan(self.cfg.mission, p0))
-            self.yaw_hold = self.cfg.mission.yaw
+            yaw0 = self.attitude_L()[0][2]  # take off holding the present heading
+            self.runner = MissionRunner(plan(self.cfg.mission, p0, yaw0))
+            self.yaw_hold = yaw0
             await self._enter_offboard_and_arm()
             self.core.reset()
             self.supervisor.reset()
@@ -549,6 +553,7 @@ class FlightService:
         """Watch the flight until the vehicle is down and disarmed."""
         px4_land_tried = False
         t_touch = math.nan
+        disarm_tries = 0
         while True:
             await asyncio.sleep(0.05)
             t = self.clock()
@@ -561,7 +566,10 @@ class FlightService:
                 return
             if self.supervisor.action >= Action.LAND and self.mode == Mode.FLYING:
                 self.mode = Mode.LANDING
-                self.event("landing", self.land_requested or "safety supervisor")
+                why = self.supervisor.last_reason
+                if self.land_requested is None and not self.result_reason:
+                    self.result_reason = why  # a fault, not an operator's request
+                self.event("landing", self.land_requested or why)
             if self.mode == Mode.LANDING and not px4_land_tried:
                 px4_land_tried = True
                 try:
@@ -584,10 +592,12 @@ class FlightService:
                     self.mode = Mode.DONE
                     self.event("disarmed", "landed")
                     return
-                if t - t_touch > 1.0:
+                if t - t_touch > 1.0 and disarm_tries == 0:
+                    disarm_tries = 1
                     with contextlib.suppress(CommandError):
                         await self.link.disarm()
-                if t - t_touch > 5.0:
+                if t - t_touch > 5.0 and disarm_tries == 1:
+                    disarm_tries = 2
                     with contextlib.suppress(CommandError):
                         await self.link.disarm(force=True)
             if self.mode == Mode.PX4_LANDING and not self.armed():
@@ -612,6 +622,13 @@ class FlightService:
                 )
                 self.result_reason = self.result_reason or f"PX4 took over ({pm.name})"
                 self.mode = Mode.PX4_LANDING
+                if not px4_land_tried:  # PX4's failsafe may only hold: make sure it lands
+                    px4_land_tried = True
+                    try:
+                        await self.link.land()
+                        self.event("px4-land", "NAV_LAND accepted after PX4's failsafe")
+                    except CommandError as exc:
+                        self.event("px4-land", f"{exc}; PX4's failsafe flies on", "warning")
 
     # --- run ------------------------------------------------------------------------------------
 

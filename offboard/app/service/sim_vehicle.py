@@ -1,0 +1,129 @@
+"""The simulated vehicle in its own process for ``offboard demo`` and the SITL tests (so its
+plant never competes with the service for the GIL), with a truth trace in simulated time::
+
+    python -m offboard.app.service.sim_vehicle --instance 40 --speed 2 --trace out.jsonl [--gust]
+        [--camera-port P]
+
+The trace has one JSON line per change of mode/armed and one every 20 ms of simulated time:
+``{"t", "p_L", "v_L", "mode", "armed", "landed", "t_sp"}`` (``t_sp``: simulated time of the last
+offboard setpoint the vehicle took). ``--gust`` applies the chapter-3 gust (section 3.8) from
+the moment the vehicle leaves the ground. Prints ``ready`` once its sockets are open; exits
+cleanly on SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+from typing import IO, Any
+
+import numpy as np
+
+
+class AirborneOnly:
+    """A disturbance that acts once the vehicle has left the ground (no wind in the hangar),
+    in the disturbance's own time from that moment."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.t_on: float | None = None
+        self.vehicle: Any = None
+
+    def sample(self, ts: Any) -> Any:
+        ts = np.asarray(ts, dtype=float)
+        v = self.vehicle
+        if self.t_on is None and v is not None and v.true_state.p_L[2] > 0.1:
+            self.t_on = float(ts[0])
+        if self.t_on is None:
+            return np.zeros((len(ts), 6))
+        return np.asarray(self.inner.sample(ts - self.t_on))
+
+
+class Tracer:
+    """Plugs into the runner's per-tick camera hook; forwards to a real camera if given."""
+
+    def __init__(self, out: IO[str], vehicle: Any, camera: Any = None, period_s: float = 0.02):
+        self.out = out
+        self.vehicle = vehicle
+        self.camera = camera
+        self.period = period_s
+        self.next_t = 0.0
+        self.last: tuple[str, bool] | None = None
+
+    def maybe_render(self, t: float, state: Any) -> None:
+        if self.camera is not None:
+            self.camera.maybe_render(t, state)
+        v = self.vehicle
+        key = (v.mode.name, bool(v.armed))
+        if key != self.last or t >= self.next_t:
+            self.last = key
+            self.next_t = t + self.period
+            self.out.write(
+                json.dumps(
+                    {
+                        "t": t,
+                        "p_L": list(state.p_L),
+                        "v_L": list(state.v_L),
+                        "mode": key[0],
+                        "armed": key[1],
+                        "landed": int(v.landed_state),
+                        "t_sp": v.commander.t_last_setpoint,
+                    }
+                )
+                + "\n"
+            )
+
+    def close(self) -> None:
+        if self.camera is not None:
+            self.camera.close()
+        self.out.flush()
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m offboard.app.service.sim_vehicle")
+    p.add_argument("--instance", type=int, required=True)
+    p.add_argument("--speed", type=float, default=1.0)
+    p.add_argument("--trace", required=True)
+    p.add_argument("--gust", action="store_true")
+    p.add_argument("--camera-port", type=int, default=0, help="serve the virtual Kinect here")
+    p.add_argument("--seed", type=int, default=0)
+    a = p.parse_args(argv)
+
+    from offboard.io.mavlink_vehicle import EndpointConfig
+    from offboard.sim.vehicle.runner import SitlRunner
+    from offboard.sim.vehicle.vehicle import VehicleConfig
+
+    dist = None
+    if a.gust:
+        from offboard.config.vehicle import load_vehicle
+        from offboard.core.disturbances import Gust
+
+        dist = AirborneOnly(Gust(load_vehicle("s500").mass_kg))
+    cfg = VehicleConfig(disturbance=dist, seed=a.seed)
+    runner = SitlRunner(cfg, EndpointConfig(instance=a.instance, gcs_port=0), a.speed)
+    if dist is not None:
+        dist.vehicle = runner.vehicle
+    camera = None
+    if a.camera_port:
+        from offboard.sim.vehicle.camera import VehicleCamera
+
+        camera = VehicleCamera(port=a.camera_port, seed=a.seed)
+    out = open(a.trace, "w", encoding="utf-8")  # noqa: SIM115 (closed in finally)
+    runner.camera = Tracer(out, runner.vehicle, camera)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    print("ready", flush=True)
+    try:
+        runner.run(stop)
+    finally:
+        runner.close()
+        out.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,252 @@
+"""End-to-end flights: the flight service against the simulated PX4 vehicle over real UDP on
+loopback (instances 40-59), or against a real PX4 SITL when OFFBOARD_PX4_SITL_URL is set."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from offboard.app.cmd_replay import replay
+from offboard.app.service.service import FlightService, Mode
+from offboard.io.flightlog import read_flight_log
+from sitl_tests.harness import REAL_PX4, ROOT, SPEED, fly, make_service, names, run_config, vehicle
+
+pytestmark = pytest.mark.sitl
+needs_sim = pytest.mark.skipif(REAL_PX4 is not None, reason="needs the simulated vehicle's truth")
+
+
+def tracking(log: Path, phase: str, from_s: float = 0.0) -> tuple[float, float]:
+    """(rms, max) of |estimate - reference| over the ticks of ``phase`` (after ``from_s``)."""
+    _meta, recs = read_flight_log(log)
+    t0 = None
+    errs = []
+    for r in recs:
+        if r["type"] == "tick" and r.get("ctl") and r.get("phase") == phase:
+            t0 = r["t"] if t0 is None else t0
+            if r["t"] - t0 >= from_s:
+                errs.append(np.subtract(r["state"]["p_L"], r["ref"]["p"]))
+    e = np.linalg.norm(np.asarray(errs), axis=1)
+    return float(np.sqrt(np.mean(e**2))), float(np.max(e))
+
+
+def test_takeoff_hover_land_and_the_log_replays_bit_for_bit(tmp_path: Path) -> None:
+    cfg = run_config(tmp_path, "hover", 40)
+    with vehicle(40, tmp_path) as h:
+        res = fly(make_service(cfg, tmp_path))
+    if h is not None:
+        end = h.final()
+        assert abs(end["p_L"][2]) < 0.05 and not end["armed"]
+        assert max(s["p_L"][2] for s in h.trace()) == pytest.approx(1.0, abs=0.1)
+    assert res.ok and res.mission_completed and res.landed, res.reason
+    ev = names(res)
+    assert ev.index("armed") < ev.index("flying") < ev.index("disarmed")
+    rms, mx = tracking(tmp_path / "hover.jsonl", "hover")
+    assert mx < 0.1 and rms < 0.05
+    meta, recs = read_flight_log(tmp_path / "hover.jsonl")
+    rep = replay(meta, recs)
+    assert rep.ticks > 1000 and rep.identical == rep.ticks
+
+
+@needs_sim
+def test_chapter3_circle_under_the_gust(tmp_path: Path) -> None:
+    cfg = run_config(tmp_path, "ch3-circle", 41)
+    with vehicle(41, tmp_path, gust=True) as h:
+        res = fly(make_service(cfg, tmp_path))
+    assert h is not None
+    truth = h.trace()
+    assert res.ok and res.mission_completed, res.reason
+    rms, mx = tracking(tmp_path / "ch3-circle.jsonl", "circle", from_s=5.0)
+    assert mx < 0.2 and rms < 0.08  # the thesis' real flight: within 0.2 m
+    assert not truth[-1]["armed"] and abs(truth[-1]["p_L"][2]) < 0.05
+
+
+def test_chapter5_path(tmp_path: Path) -> None:
+    cfg = run_config(tmp_path, "ch5-path", 42)
+    with vehicle(42, tmp_path):
+        res = fly(make_service(cfg, tmp_path))
+    assert res.ok and res.mission_completed, res.reason
+    rms, mx = tracking(tmp_path / "ch5-path.jsonl", "ch5", from_s=5.0)
+    assert mx < 0.08 and rms < 0.04
+
+
+def dropout(svc: FlightService, start_s: float, length_s: float) -> None:
+    """Camera fixes stop for ``length_s`` from ``start_s`` after the hover phase begins."""
+    inner = svc.on_fix
+    state: dict[str, float] = {}
+
+    def on_fix(t: float, p: Any) -> None:
+        runner = svc.runner
+        if runner is not None and svc.mode == Mode.FLYING and runner.phase.name == "hover":
+            t0 = state.setdefault("t0", t)
+            if start_s <= t - t0 < start_s + length_s:
+                return
+        inner(t, p)
+
+    svc.on_fix = on_fix  # type: ignore[method-assign,assignment]
+
+
+def test_a_half_second_vision_dropout_is_ridden_through(tmp_path: Path) -> None:
+    cfg = run_config(tmp_path, "hover", 43)
+    with vehicle(43, tmp_path):
+        svc = make_service(cfg, tmp_path)
+        dropout(svc, 3.0, 0.5)
+        res = fly(svc)
+    assert res.ok and res.mission_completed, res.reason
+    ev = names(res)
+    assert "safety-hold" in ev and "safety-resume" in ev and "safety-land" not in ev
+
+
+def test_a_three_second_vision_dropout_lands(tmp_path: Path) -> None:
+    cfg = run_config(tmp_path, "hover", 44)
+    with vehicle(44, tmp_path) as h:
+        svc = make_service(cfg, tmp_path)
+        dropout(svc, 3.0, 3.0)
+        res = fly(svc)
+    if h is not None:
+        assert abs(h.final()["p_L"][2]) < 0.05 and not h.final()["armed"]
+    assert res.landed and not res.mission_completed and not res.ok
+    ev = names(res)
+    assert ev.index("safety-hold") < ev.index("safety-land") < ev.index("disarmed")
+    assert "vision stale" in res.reason
+
+
+@needs_sim
+def test_killing_the_control_task_stops_the_stream_and_px4_fails_over(tmp_path: Path) -> None:
+    cfg = run_config(tmp_path, "hover", 45)
+    seen: dict[str, float] = {}
+    with vehicle(45, tmp_path) as h:
+
+        async def kill(svc: FlightService) -> None:
+            while not (  # noqa: ASYNC110 (polling the service)
+                svc.runner is not None
+                and svc.runner.phase.name == "hover"
+                and svc.runner.t_phase > 2.0
+            ):
+                await asyncio.sleep(0.01)
+            (task,) = [t for t in asyncio.all_tasks() if t.get_name() == "control"]
+            task.cancel()
+            await asyncio.sleep(0)
+            seen["sent_at_kill"] = svc.link.setpoints_sent
+            seen["t_kill"] = svc.clock()
+
+        svc = make_service(cfg, tmp_path)
+        res = fly(svc, during=kill)
+    assert h is not None
+    truth = h.trace()
+    loss_t = 1.0  # COM_OF_LOSS_T, PX4's default and the simulated vehicle's
+    # not one setpoint left the companion after the control task died
+    assert res.setpoints_sent == seen["sent_at_kill"]
+    # the vehicle's side, in simulated time: the last setpoint it took, then OFFBOARD lost
+    t_sp = max(s["t_sp"] for s in truth)
+    t_lost = min(s["t"] for s in truth if s["t"] > t_sp and s["mode"] != "OFFBOARD")
+    assert loss_t <= t_lost - t_sp <= loss_t + 0.5, t_lost - t_sp
+    assert "px4-mode" in names(res) and res.landed and not res.ok
+    assert not truth[-1]["armed"] and abs(truth[-1]["p_L"][2]) < 0.05
+
+
+def test_a_geofence_breach_lands(tmp_path: Path) -> None:
+    mission = tmp_path / "breach.yaml"
+    mission.write_text(
+        "schema: offboard.mission/1\nname: breach\ntolerances: {tracking_m: 0.5}\nsegments:\n"
+        "  - name: out\n    trajectory: {type: min_jerk, p0: [0, 0, 1], p1: [1.6, 0, 1], "
+        "duration_s: 6}\n"
+    )
+    cfg = run_config(tmp_path, mission, 46)
+    with vehicle(46, tmp_path) as h:
+        res = fly(make_service(cfg, tmp_path))
+    if h is not None:
+        assert max(s["p_L"][0] for s in h.trace()) < 1.3 and not h.final()["armed"]
+    assert res.landed and not res.mission_completed
+    assert res.reason.startswith("geofence: x =") and "> 1.000 m" in res.reason
+    assert "safety-land" in names(res)
+
+
+def test_a_malformed_config_is_named_and_nothing_starts(tmp_path: Path) -> None:
+    bad = tmp_path / "run.yaml"
+    bad.write_text(
+        f"schema: offboard.service/1\nmission: {ROOT / 'mission_configs/missions/hover.yaml'}\n"
+        "link: {url: 'udpin://127.0.0.1:14587'}\nsafety: {max_tilt_deg: 75}\n"
+    )
+    with vehicle(47, tmp_path) as h:
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "offboard.app.cli",
+                "run",
+                "--config",
+                str(bad),
+                "--no-telemetry",
+            ],
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+            timeout=60,
+        )
+    if h is not None:
+        assert all(not s["armed"] and s["mode"] != "OFFBOARD" for s in h.trace())
+    assert r.returncode == 2
+    assert f"{bad}: safety.max_tilt_deg: must be <= 60" in r.stderr
+
+
+def test_sigterm_mid_flight_lands_then_exits(tmp_path: Path) -> None:
+    cfg = run_config(tmp_path, "hover", 48)
+    with vehicle(48, tmp_path) as h:
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "offboard.app.cli",
+                "run",
+                "--config",
+                str(cfg.path),
+                "--no-telemetry",
+                "--json",
+                "--log",
+                str(tmp_path / "sigterm.jsonl"),
+                "--time-scale",
+                str(1.0 if REAL_PX4 else SPEED),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=ROOT,
+        )
+        try:
+            log = tmp_path / "sigterm.jsonl"
+            t_end = time.monotonic() + 60.0
+            while time.monotonic() < t_end:  # wait until it hovers
+                if log.exists() and "start hover" in log.read_text():
+                    break
+                time.sleep(0.05)
+            proc.send_signal(signal.SIGTERM)
+            out, err = proc.communicate(timeout=90)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    if h is not None:
+        assert abs(h.final()["p_L"][2]) < 0.05 and not h.final()["armed"]
+        assert max(s["p_L"][2] for s in h.trace()) > 0.8
+    assert proc.returncode == 0, err
+    assert '"landed": true' in out and '"mission_completed": false' in out
+    _meta, recs = read_flight_log(tmp_path / "sigterm.jsonl")
+    evs = [r["name"] for r in recs if r["type"] == "event"]
+    assert "land-request" in evs and evs[-1] == "disarmed"
+
+
+@pytest.mark.skipif(os.environ.get("OFFBOARD_SKIP_ZENOH") == "1", reason="zenoh disabled")
+def test_ground_station_land_command_only_with_credentials(tmp_path: Path) -> None:
+    from sitl_tests.ground import command_flight
+
+    landed_by_cmd, refused = command_flight(tmp_path, 49)
+    assert refused  # without credentials the command never arrives: the mission goes on
+    assert landed_by_cmd  # with them the vehicle lands mid-mission
