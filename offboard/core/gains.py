@@ -93,9 +93,10 @@ class KDOGains:
     noise_pos_m: float = 0.0  # position measurement noise sigma: ridge lam_i = sigma^2/prior_i^2
     noise_att_rad: float = 0.0  # attitude measurement noise sigma (rad)
     prior_rad_s: float = 20.0  # prior size of the surrogate's roots (alpha_i ~ (w T)^(n-i))
-    root_max: float = 60.0  # fits with roots beyond root_max / T fall back to alpha = 0
+    root_max: float = 20.0  # fits with roots beyond root_max / T fall back to alpha = 0
     max_gap_frac: float = 0.25  # a window with a gap above this fraction of T is not used
     input_compensation: bool = True  # fit y - (double integral of the model); False: thesis form
+    fit_gain_min: float = 0.9  # keep alpha only if it removes this share of the alpha=0 residual
 
 
 @dataclass(frozen=True, slots=True)

@@ -84,6 +84,8 @@ class KDO:
         self._a_prev: Vec3 | None = None
         self._prev_sample: tuple[float, Vec3] | None = None
         self._rate: Vec3 | None = None
+        self._rate_acc: Vec3 = (0.0, 0.0, 0.0)
+        self._rate_t = 0.0
         self._tau: FloatArray = np.zeros(1)
         # diagnostics: y, y', y'' of each channel at the last evaluation point (SI)
         self.estimate: tuple[tuple[float, ...], ...] = ((0.0,) * 3,) * 3
@@ -128,23 +130,33 @@ class KDO:
     # --- update ----------------------------------------------------------------------------------
 
     def _model_accel(self, meas: Measurement, applied: AppliedInput) -> Vec3:
-        """The known part of the acceleration at this sample (eq. 5.5-5.8 with DESIGN 3.3)."""
-        st = meas.state
+        """The known part of the acceleration over the interval that ends at this sample
+        (eq. 5.5-5.8 with DESIGN 3.3): the held input, the angles at the interval's middle."""
+        e = meas.state.euler
+        prev = self._prev_sample
+        if prev is not None:
+            ep = prev[1]
+            e = (0.5 * (e[0] + ep[0]), 0.5 * (e[1] + ep[1]), 0.5 * (e[2] + ep[2]))
         if self.subsystem == "position":
-            return known_accel(self.params, "position", State(euler=st.euler), applied)
+            return known_accel(self.params, "position", State(euler=e), applied)
         rate = self._rate
-        if rate is None:
+        if rate is not None:
+            # the last estimate, carried to the middle of this interval by its acceleration
+            t_r, acc = self._rate_t, self._rate_acc
+            dt_mid = 0.5 * (meas.t + (prev[0] if prev is not None else meas.t)) - t_r
+            rate = (
+                rate[0] + acc[0] * dt_mid,
+                rate[1] + acc[1] * dt_mid,
+                rate[2] + acc[2] * dt_mid,
+            )
+        else:
             rate = (0.0, 0.0, 0.0)
-            if self._prev_sample is not None:
-                tp, ep = self._prev_sample
-                h = meas.t - tp
+            if prev is not None:
+                h = meas.t - prev[0]
                 if h > 0.0:
-                    rate = (
-                        (st.euler[0] - ep[0]) / h,
-                        (st.euler[1] - ep[1]) / h,
-                        (st.euler[2] - ep[2]) / h,
-                    )
-        return known_accel(self.params, "attitude", State(euler=st.euler, euler_rate=rate), applied)
+                    en, ep = meas.state.euler, prev[1]
+                    rate = ((en[0] - ep[0]) / h, (en[1] - ep[1]) / h, (en[2] - ep[2]) / h)
+        return known_accel(self.params, "attitude", State(euler=e, euler_rate=rate), applied)
 
     def update(self, dt: float, meas: Measurement, applied: AppliedInput) -> Vec3:
         t = meas.t
@@ -158,26 +170,22 @@ class KDO:
             self.n_held += 1
             return self.d_hat  # bad sample: skip it, keep the last estimate
         self._prev_sample = (t, meas.state.euler)
-        # Cumulative double integral Q of the model acceleration (exact for a_m linear per step):
-        # z = y - Q then has z'' = d, the part the surrogate has to fit.
+        # Cumulative double integral Q of the model acceleration: z = y - Q then has z'' = d,
+        # the part the surrogate has to fit. ``applied`` is the input held over the interval
+        # that ends at t (its mean), so the step uses it throughout (exact for a held input).
         q, qd, ap = self._q, self._qd, self._a_prev
         if self._t_last is None or ap is None:
             step = None
         else:
             step = t - self._t_last
             h = step
-            h2 = h * h / 6.0
-            hh = 0.5 * h
+            h2 = 0.5 * h * h
             q = (
-                q[0] + h * qd[0] + h2 * (2.0 * ap[0] + a_m[0]),
-                q[1] + h * qd[1] + h2 * (2.0 * ap[1] + a_m[1]),
-                q[2] + h * qd[2] + h2 * (2.0 * ap[2] + a_m[2]),
+                q[0] + h * qd[0] + h2 * a_m[0],
+                q[1] + h * qd[1] + h2 * a_m[1],
+                q[2] + h * qd[2] + h2 * a_m[2],
             )
-            qd = (
-                qd[0] + hh * (ap[0] + a_m[0]),
-                qd[1] + hh * (ap[1] + a_m[1]),
-                qd[2] + hh * (ap[2] + a_m[2]),
-            )
+            qd = (qd[0] + h * a_m[0], qd[1] + h * a_m[1], qd[2] + h * a_m[2])
         self._q, self._qd, self._a_prev = q, qd, a_m
         self._t_last = t
         row = [t, *y, *q, *qd, *a_m]
@@ -261,9 +269,15 @@ class KDO:
             z = win[:, 1:4] - win[:, 4:7] + (first[4:7] + tau[:, None] * first[7:10])
         else:
             z = win[:, 1:4]
+        # remove the window mean: the surrogate with alpha_0 != 0 is not shift-invariant, and
+        # an offset (x = 3 m) would otherwise leak into the derivatives through alpha
+        offset = z.mean(axis=0)
+        z = z - offset
         g = self.gains
         mu = z.T @ bank.Bt  # every integral of the window: one product (KDO.md 3, step 5)
-        alpha, yk = solve_window(bank, mu, self._lam, g.rho, g.cond_max, root_max=g.root_max)
+        alpha, yk = solve_window(
+            bank, mu, self._lam, g.rho, g.cond_max, root_max=g.root_max, gain_min=g.fit_gain_min
+        )
         self.n_windows += 1
         if not alpha.any():
             self.n_fallback += 1
@@ -271,20 +285,23 @@ class KDO:
         inv_t2 = inv_t * inv_t
         e = ev.tolist()
         f = first.tolist()
+        o = offset.tolist()
         te = tau[k_e]
         if g.input_compensation:
             # y^(k) = T^-k Z^(k) plus the model's response (KDO.md 1); d = z'' (eq. 5.18)
             acc = [yk[c][2] * inv_t2 + e[10 + c] for c in range(3)]
             vel = [yk[c][1] * inv_t + e[7 + c] - f[7 + c] for c in range(3)]
-            pos = [yk[c][0] + e[4 + c] - f[4 + c] - f[7 + c] * te for c in range(3)]
+            pos = [yk[c][0] + o[c] + e[4 + c] - f[4 + c] - f[7 + c] * te for c in range(3)]
         else:
             acc = [yk[c][2] * inv_t2 for c in range(3)]
             vel = [yk[c][1] * inv_t for c in range(3)]
-            pos = [yk[c][0] for c in range(3)]
+            pos = [yk[c][0] + o[c] for c in range(3)]
         self.alpha, self._yk, self._t_win = alpha, yk, t_win
         self.estimate = (tuple(pos), tuple(vel), tuple(acc))
         if self.subsystem == "attitude":
             self._rate = (vel[0], vel[1], vel[2])
+            self._rate_acc = (acc[0], acc[1], acc[2])
+            self._rate_t = float(win[k_e, 0])
         # eq. 5.18: d_hat = (estimated second derivative) - (model terms at the same instant)
         d = (acc[0] - e[10], acc[1] - e[11], acc[2] - e[12])
         if math.isfinite(d[0] + d[1] + d[2]):

@@ -73,6 +73,7 @@ def fit_alpha(
     rho: float,
     cond_max: float,
     root_max: float = math.inf,
+    gain_min: float = 0.0,
 ) -> FloatArray:
     """Regularised least squares (5.14) for every channel: alpha (C, n)."""
     n, nk = bank.n, bank.n_knots
@@ -81,7 +82,17 @@ def fit_alpha(
     gram = x @ x.transpose(0, 2, 1)  # (C, n+1, n+1): [P^T P, P^T q; ., q^T q]
     factor, offset, limit_l = _reg_tables(n, rho, cond_max, root_max, lam_abs.tobytes())
     a = gram[:, :n, :n] * factor + offset  # (1 + rho + 1/cond_max) A_ii + lam_i on the diagonal
-    alpha = _solve(a, gram[:, :n, n])
+    r = gram[:, :n, n]
+    alpha = _solve(a, r)
+    if gain_min > 0.0:
+        # keep alpha only where the surrogate explains the data: it must remove at least
+        # gain_min of the alpha = 0 residual |q|^2 (noise alone removes about n / N of it)
+        q2 = gram[:, n, n]
+        a_al = (gram[:, :n, :n] @ alpha[:, :, None])[:, :, 0]
+        res = q2 + (alpha * (a_al - 2.0 * r)).sum(axis=1)
+        weak = ~(res <= (1.0 - gain_min) * q2)
+        if weak.any():
+            alpha[weak] = 0.0
     # root bound |alpha_i| <= root_max^(n-i); also false for NaN, so non-finite fits drop out
     for ch, row in enumerate(alpha.tolist()):
         for v, lim in zip(row, limit_l):
@@ -124,12 +135,13 @@ def solve_window(
     cond_max: float,
     fit: bool = True,
     root_max: float = math.inf,
+    gain_min: float = 0.0,
 ) -> tuple[FloatArray, list[list[float]]]:
     """alpha (C, n) and Y^(0..n-1)(s*) per channel (C lists of n) from mu = Y^T @ Bt (C, rows).
 
     ``fit=False`` fixes alpha = 0 (the polynomial differentiator)."""
     if fit:
-        alpha = fit_alpha(bank, mu, lam_abs, rho, cond_max, root_max)
+        alpha = fit_alpha(bank, mu, lam_abs, rho, cond_max, root_max, gain_min)
     else:
         alpha = np.zeros((mu.shape[0], bank.n))
     y = reconstruct(bank, mu, alpha)
@@ -151,10 +163,13 @@ def naive_window(
     rho: float,
     cond_max: float,
     root_max: float = math.inf,
+    gain_min: float = 0.0,
 ) -> tuple[FloatArray, list[list[float]]]:
     """The thesis' way: rebuild every kernel and quadrature weight for this window, then solve.
     Same result as the precomputed path; used by the tests and the benchmark."""
     from offboard.core.observers.kdo_kernels import build_bank
 
     bank = build_bank(n, y_window.shape[0], n_knots, eval_point)
-    return solve_window(bank, y_window.T @ bank.Bt, lam_abs, rho, cond_max, root_max=root_max)
+    return solve_window(
+        bank, y_window.T @ bank.Bt, lam_abs, rho, cond_max, root_max=root_max, gain_min=gain_min
+    )

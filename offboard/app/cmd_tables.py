@@ -1,0 +1,123 @@
+"""``offboard tables``: the thesis' observer Tables 5.1-5.4, regenerated beside its values.
+
+offboard tables [--json] [--observers ndo,sto,kdo] [--rate HZ] [--plot DIR | --no-plot]
+                [--sensing noisy --pos-sigma 0.01 --att-sigma 0.002] [--jobs N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from typing import Any
+
+from offboard.config.gains import load_gains
+from offboard.core.gains import Gains
+from offboard.core.observers import OBSERVERS as REGISTRY
+from offboard.core.types import SensingSpec
+from offboard.sim import tables
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.add_argument("--observers", default="ndo,sto,kdo", help="comma-separated observer names")
+    p.add_argument("--rate", type=float, default=1000.0, help="loop rate (both loops), Hz")
+    p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    p.add_argument("--tables", default="5.1,5.2,5.3,5.4", help="which tables")
+    p.add_argument("--gains", help="gains YAML (name under mission_configs/gains/ or path)")
+    p.add_argument("--kdo-window", type=float, help="KDO window length, s")
+    p.add_argument("--sensing", choices=("ideal", "noisy"), default="ideal")
+    p.add_argument("--pos-sigma", type=float, default=0.01, help="noisy: camera sigma, m")
+    p.add_argument("--att-sigma", type=float, default=0.002, help="noisy: attitude sigma, rad")
+    p.add_argument("--camera-rate", type=float, default=30.0, help="noisy: camera rate, Hz")
+    p.add_argument("--seed", type=int, help="noise seed")
+    p.add_argument("--plot", metavar="DIR", default="tables-plots", help="figure directory")
+    p.add_argument("--no-plot", action="store_true", help="no figures")
+    p.add_argument("--jobs", type=int, default=1, help="simulations in parallel (processes)")
+
+
+def _sensing(args: argparse.Namespace) -> SensingSpec | None:
+    if args.sensing == "ideal":
+        return None
+    return SensingSpec(
+        kind="noisy",
+        camera_rate_hz=args.camera_rate,
+        pos_sigma_m=args.pos_sigma,
+        att_sigma_rad=args.att_sigma,
+    )
+
+
+def _gains(args: argparse.Namespace) -> Gains | None:
+    g = load_gains(args.gains) if args.gains else None
+    if args.kdo_window is not None:
+        g = g or Gains()
+        kdo = replace(g.observer.kdo, window_s=args.kdo_window)
+        g = replace(g, observer=replace(g.observer, kdo=kdo))
+    return g
+
+
+def _one(job: tuple[Any, ...]) -> tables.TableRun:
+    spec, obs, rate, sensing, gains, duration, keep, seed = job
+    return tables.run_one(spec, obs, rate, sensing, gains, duration, keep, seed)
+
+
+def run(args: argparse.Namespace) -> int:
+    observers = [o.strip() for o in args.observers.split(",") if o.strip()]
+    unknown = [o for o in observers if o not in REGISTRY]
+    if unknown or not observers:
+        print(
+            f"offboard tables: unknown observer(s) {unknown} (choose from {', '.join(REGISTRY)})",
+            file=sys.stderr,
+        )
+        return 2
+    wanted = [t.strip() for t in args.tables.split(",") if t.strip()]
+    specs = [t for t in tables.TABLES if t.number in wanted]
+    if not specs:
+        print(f"offboard tables: no such table in {args.tables!r}", file=sys.stderr)
+        return 2
+    if args.rate <= 0:
+        print("offboard tables: --rate must be > 0", file=sys.stderr)
+        return 2
+    sensing = _sensing(args)
+    gains = _gains(args)
+    keep = not args.no_plot
+    jobs = [
+        (spec, obs, args.rate, sensing, gains, args.duration, keep, args.seed)
+        for spec in specs
+        for obs in observers
+    ]
+    if args.jobs > 1:
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            runs = list(pool.map(_one, jobs))
+    else:
+        runs = []
+        for job in jobs:
+            if not args.json:
+                print(
+                    f"  Table {job[0].number} ({job[0].disturbance}), {job[1]} ...",
+                    file=sys.stderr,
+                    flush=True,
+                )
+            runs.append(_one(job))
+    label = (
+        "ideal"
+        if sensing is None
+        else (
+            f"noisy: camera {sensing.camera_rate_hz:g} Hz sigma {sensing.pos_sigma_m:g} m, "
+            f"attitude sigma {sensing.att_sigma_rad:g} rad"
+        )
+    )
+    doc = tables.tables_json(runs, args.rate, label)
+    if keep:
+        paths = tables.plot_worst(runs, args.plot, table=specs[0].number)
+        doc["plots"] = [str(p) for p in paths]
+    if args.json:
+        json.dump(doc, sys.stdout, indent=1)
+        print()
+    else:
+        print(tables.tables_text(doc))
+        for p in doc.get("plots", []):
+            print(f"figure: {p}")
+    return 0
