@@ -68,7 +68,7 @@ def test_exact_lti_signal_recovers_parameters_and_derivatives(eval_point: float)
 
 
 def test_with_parameters_fixed_at_zero_a_cubic_is_reproduced_exactly() -> None:
-    T, n_s = 0.1, 101
+    n_s = 101
     bank = build_bank(4, n_s, 20, 1.0)
     s = np.linspace(0.0, 1.0, n_s)
     c = np.array([0.3, -1.2, 2.5, 4.0])  # Y(s) = c0 + c1 s + c2 s^2 + c3 s^3
@@ -135,7 +135,7 @@ def test_generic_kernels_match_the_explicit_n4_formulas_of_kdo_md() -> None:
     af = np.r_[alpha, 1.0]
     mom = _explicit_moments(y, s)
     S = {m: af @ mom[m] for m in (1, 2, 3, 4)}
-    a0, a1, a2, a3 = alpha
+    _, a1, a2, a3 = alpha
     Y0 = -S[4]
     Y1 = -S[3] - (a3 - 12) * Y0
     Y2 = -S[2] - (a3 - 8) * Y1 - (a2 - 8 * a3 + 36) * Y0
