@@ -166,3 +166,19 @@ def test_all_invalid_depth_under_the_marker_is_a_skipped_frame(cam: SyntheticKin
     blank = Frame(f.t, f.seq, f.colour_bgr, np.zeros_like(f.depth_mm))
     det = MarkerTracker(RIG, T_LC).process(blank)
     assert not det.ok and "depth" in det.reason
+
+
+def test_a_marker_in_front_of_the_distractor_is_found_with_a_prediction(
+    cam: SyntheticKinect,
+) -> None:
+    # on the camera ray through the distractor's centre, 1.8 m out: the blobs merge in the image
+    target = np.asarray(cam.scene.distractor_centre_L)
+    ray = (target - T_LC.t) / np.linalg.norm(target - T_LC.t)
+    p = T_LC.t + 1.8 * ray + np.array([0.0, 0.0, 0.02])
+    frame = cam.render(0.0, p)
+    det = MarkerTracker(RIG, T_LC).process(frame, p + 0.01)
+    assert det.ok, det.reason
+    assert np.linalg.norm(np.subtract(det.p_L, p)) < 0.02
+    # without a prediction the merged blob is not round: skipped rather than misplaced
+    blind = MarkerTracker(RIG, T_LC).process(frame)
+    assert not blind.ok or np.linalg.norm(np.subtract(blind.p_L, p)) < 0.02

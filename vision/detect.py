@@ -141,7 +141,13 @@ class MarkerTracker:
         T_LC: Pose,
         spec: DetectorSpec | None = None,
         lost_after: int = 2,
+        cv_threads: int | None = 1,
     ) -> None:
+        # OpenCV's own thread pool costs more than it gains on these small images and makes
+        # the timing erratic on a loaded 2-core machine: one thread (process-wide setting;
+        # None leaves OpenCV's choice alone).
+        if cv_threads is not None:
+            cv2.setNumThreads(cv_threads)
         self.rig = rig
         self.T_LC = T_LC
         self.T_CL = T_LC.inverse()
@@ -253,11 +259,11 @@ class MarkerTracker:
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _K3)
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _K3)
         best: tuple[float, Blob, np.ndarray] | None = None
+        merged: list[np.ndarray] = []
         for b, c in _blobs(mask, sp.min_area_px):
             if b.roundness < sp.min_roundness:
+                merged.append(c)
                 continue
-            if b.u <= 1 or b.v <= 1 or b.u >= mask.shape[1] - 2 or b.v >= mask.shape[0] - 2:
-                pass
             bu, bv = b.u + u0, b.v + v0
             d = math.hypot(bu - near.u, bv - near.v)
             if gate and d > sp.gate_px:
@@ -267,11 +273,52 @@ class MarkerTracker:
                 blob = Blob(bu, bv, b.radius_px, b.area_px, b.roundness)
                 best = (score, blob, c)
         if best is None:
-            return None
+            # only with a prediction (continuity): a flat same-colour object seen alone has
+            # inscribed circles too
+            return self._inscribed(mask, merged, near, (u0, v0)) if gate else None
         one = np.zeros_like(mask)
         cv2.drawContours(one, [best[2]], -1, 255, cv2.FILLED)
         one = cv2.bitwise_and(one, mask)
         return best[1], one, (u0, v0)
+
+    def _inscribed(
+        self,
+        mask: np.ndarray,
+        contours: list[np.ndarray],
+        near: Blob,
+        off: tuple[int, int],
+    ) -> tuple[Blob, np.ndarray, tuple[int, int]] | None:
+        """The marker merged in the image with a same-colour object behind it: the largest
+        circle inscribed in the blob (distance transform), if it is full, near the prediction
+        and of the predicted size."""
+        sp = self.spec
+        best: tuple[float, Blob, np.ndarray] | None = None
+        for c in contours:
+            one = np.zeros_like(mask)
+            cv2.drawContours(one, [c], -1, 255, cv2.FILLED)
+            one = cv2.bitwise_and(one, mask)
+            dist = cv2.distanceTransform(one, cv2.DIST_L2, 5)
+            _, r_in, _, (cu, cv) = cv2.minMaxLoc(dist)
+            r = r_in + 0.5
+            if math.pi * r * r < sp.min_area_px or abs(r / near.radius_px - 1.0) > 0.3:
+                continue
+            yy, xx = np.ogrid[: one.shape[0], : one.shape[1]]
+            disc = ((xx - cu) ** 2 + (yy - cv) ** 2) <= (r + 1.0) ** 2
+            sel = (one > 0) & disc
+            vv, uu = np.nonzero(sel)
+            if len(vv) < 0.9 * math.pi * r * r:
+                continue
+            bu, bv = float(uu.mean()) + off[0], float(vv.mean()) + off[1]
+            d = math.hypot(bu - near.u, bv - near.v)
+            if d > sp.gate_px:
+                continue
+            score = d - 2.0 * r
+            if best is None or score < best[0]:
+                blob = Blob(bu, bv, math.sqrt(len(vv) / math.pi), float(len(vv)), 1.0)
+                best = (score, blob, (sel * 255).astype(np.uint8))
+        if best is None:
+            return None
+        return best[1], best[2], off
 
     def _search_full(
         self, frame: Frame, pred: Blob | None

@@ -39,6 +39,7 @@ HEADER = struct.Struct("<qdii")  # seq, t, registered, valid
 NOTE = struct.Struct("<4sIq")  # b"FRM1", slot, seq
 SUB = b"SUB1"
 UNSUB = b"BYE1"
+_OWN_SEGMENTS: set[str] = set()  # created by servers of this process
 
 
 class TransportError(RuntimeError):
@@ -64,6 +65,7 @@ class FrameServer:
         self.slots = slots
         self._size = _slot_size(colour_shape, depth_shape)
         self._shm = shared_memory.SharedMemory(create=True, size=self._size * slots)
+        _OWN_SEGMENTS.add(self._shm.name)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind(("127.0.0.1", port))
         self._sock.settimeout(0.2)
@@ -193,8 +195,9 @@ class FrameClient:
             raise TransportError(f"frame server's shared memory {name!r} is gone") from exc
         # Python < 3.13 registers attached segments with the resource tracker, which would
         # unlink the server's memory when this process exits.
-        with contextlib.suppress(Exception):
-            resource_tracker.unregister(self._shm._name, "shared_memory")  # type: ignore[attr-defined]
+        if name not in _OWN_SEGMENTS:
+            with contextlib.suppress(Exception):
+                resource_tracker.unregister(self._shm._name, "shared_memory")  # type: ignore[attr-defined]
         self._size = _slot_size(self.colour_shape, self.depth_shape)
         self.skipped = 0
         self.torn = 0
