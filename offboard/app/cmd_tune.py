@@ -1,0 +1,175 @@
+"""``offboard tune SCENARIO[,SCENARIO...]``: search controller and observer gains.
+
+Writes the gains YAML (``--out``), and beside it ``<out>.study.log`` (the optuna journal: run the
+same command again to resume or extend), ``<out>.report.md`` / ``.report.json`` (baseline vs
+tuned on held-out seeds, every scenario) and ``<out>.progress.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from offboard.app.progress import ProgressBar
+from offboard.config.gains import dump_gains, load_gains
+from offboard.config.scenario import load_scenario
+from offboard.tune.evaluate import HELD_OUT_SEED0, TUNE_SEED0, VARIANTS
+from offboard.tune.executors import make_executor
+from offboard.tune.problem import EvalSettings, GainsProblem
+from offboard.tune.report import compare, improvement, markdown, progress_plot, write_json
+from offboard.tune.space import SearchSpace
+from offboard.tune.study import SAMPLERS, completed, open_study, optimise
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenarios", metavar="SCENARIO[,SCENARIO...]",
+                   help="scenario names or paths, comma-separated")
+    p.add_argument("--controller", help="backstepping | bsmc | smc | pid (default: scenario's)")
+    p.add_argument("--observer", help="none | ndo | sto | kdo (default: scenario's)")
+    p.add_argument("--sensing", choices=("ideal", "noisy", "kinect"),
+                   help="measurement model of the search (default: scenario's)")
+    p.add_argument("--seeds", type=int, default=2, help="noise seeds per trial (default 2)")
+    p.add_argument("--variants", type=int, default=1,
+                   help=f"disturbance variants per trial, 1..{len(VARIANTS)} (default 1)")
+    p.add_argument("--trials", type=int, default=60, help="completed trials to reach")
+    p.add_argument("--batch", type=int, default=4,
+                   help="trials asked at once (fixed: results do not depend on --workers)")
+    p.add_argument("--workers", type=int, help="local processes (default: the local cores)")
+    p.add_argument("--ray", metavar="ADDRESS", help="run on Ray: auto | local | host:port")
+    p.add_argument("--out", default="out/tune/gains.yaml", help="gains YAML to write")
+    p.add_argument("--study", help="optuna journal file (default: <out>.study.log)")
+    p.add_argument("--study-name", help="study name in the journal (default: from the args)")
+    p.add_argument("--sampler", choices=SAMPLERS, default="tpe")
+    p.add_argument("--seed", type=int, default=0, help="sampler seed")
+    p.add_argument("--structure", choices=("critical", "free"), default="critical",
+                   help="critical: keep K1 - K2 = 2 (Table 3.2); free: K1, K2 independent")
+    p.add_argument("--rate", type=float, help="outer loop rate, Hz (default: scenario's)")
+    p.add_argument("--inner-rate", type=float, help="inner loop rate, Hz")
+    p.add_argument("--duration", type=float, help="simulated seconds per trial simulation")
+    p.add_argument("--baseline", default="thesis", help="gains the search starts from and the "
+                   "report compares against (default: thesis)")
+    p.add_argument("--report-seeds", type=int, default=5, help="held-out seeds (0: no report)")
+    p.add_argument("--report-sensing", choices=("ideal", "noisy", "kinect"),
+                   help="sensing of the report (default: --sensing)")
+    p.add_argument("--report-duration", type=float,
+                   help="simulated seconds of the report (default: the scenario's)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+
+def _paths(args: argparse.Namespace) -> dict[str, Path]:
+    out = Path(args.out)
+    stem = out.with_suffix("")
+    return {
+        "gains": out,
+        "study": Path(args.study) if args.study else stem.with_name(stem.name + ".study.log"),
+        "report_md": stem.with_name(stem.name + ".report.md"),
+        "report_json": stem.with_name(stem.name + ".report.json"),
+        "progress": stem.with_name(stem.name + ".progress.png"),
+    }
+
+
+def _study_name(args: argparse.Namespace, scenarios: list[str], c: str, o: str) -> str:
+    if args.study_name:
+        return str(args.study_name)
+    parts = [",".join(scenarios), c, o, args.sensing or "scenario", f"rate{args.rate or 0:g}",
+             f"dur{args.duration or 0:g}", f"seeds{args.seeds}", f"var{args.variants}",
+             args.structure, args.sampler, f"seed{args.seed}", f"base-{args.baseline}"]
+    return "/".join(parts)
+
+
+def run(args: argparse.Namespace) -> int:
+    scenarios = [s.strip() for s in args.scenarios.split(",") if s.strip()]
+    if not scenarios:
+        print("offboard tune: no scenario given", file=sys.stderr)
+        return 2
+    first = load_scenario(scenarios[0])
+    for s in scenarios[1:]:
+        load_scenario(s)  # fail early on a bad name
+    c = args.controller or first.controller
+    o = args.observer or first.observer
+    if args.seeds < 1:
+        print("offboard tune: --seeds must be >= 1", file=sys.stderr)
+        return 2
+    base = load_gains(args.baseline)
+    space = SearchSpace(c, o, args.structure)
+    settings = EvalSettings(sensing=args.sensing, rate_hz=args.rate,
+                            inner_rate_hz=args.inner_rate, duration_s=args.duration)
+    problem = GainsProblem(tuple(scenarios), space, base,
+                           seeds=tuple(range(TUNE_SEED0, TUNE_SEED0 + args.seeds)),
+                           variants=args.variants, settings=settings)
+    paths = _paths(args)
+    study = open_study(paths["study"], _study_name(args, scenarios, c, o), args.sampler,
+                       args.seed)
+    n_before = len(completed(study))
+    executor = make_executor(args.workers, args.ray)
+    bar = ProgressBar(f"tune {','.join(scenarios)} {c}/{o}")
+
+    def say(msg: str) -> None:
+        if not args.json:
+            print(msg, file=sys.stderr)
+
+    say(f"study {paths['study']} ({n_before} completed trials), {len(space.params)} gains, "
+        f"{len(problem.tasks(space.from_gains(base)))} simulations per trial, "
+        f"{executor.describe()}")
+    t0 = time.monotonic()
+    try:
+        res = optimise(problem, study, executor, args.trials, batch=args.batch,
+                       sampler=args.sampler, seed=args.seed, start=space.from_gains(base),
+                       progress=lambda d, n: bar.update(d / max(n, 1)))
+        bar.close()
+        tuned = problem.gains(res.best_params)
+        header = (f"offboard tune {args.scenarios} --controller {c} --observer {o} --sensing "
+                  f"{args.sensing or 'scenario'}: best of {res.n_complete} trials, cost "
+                  f"{res.best_value:.5f} (trial 0 = {args.baseline}: "
+                  f"{completed(study)[0].value:.5f})")
+        paths["gains"].parent.mkdir(parents=True, exist_ok=True)
+        dump_gains(tuned, paths["gains"], header)
+        values = [float(t.value or 0.0) for t in completed(study)]
+        progress_plot(values, paths["progress"], f"offboard tune {args.scenarios} {c}/{o}")
+        summary: dict[str, Any] = {
+            "gains": str(paths["gains"]), "study": str(paths["study"]),
+            "trials": res.n_complete, "new_trials": res.n_new,
+            "best_cost": res.best_value, "baseline_cost": values[0],
+            "best_params": res.best_params, "best_figures": res.best_attrs,
+            "search_wall_s": time.monotonic() - t0, "executor": executor.describe(),
+        }
+        if args.report_seeds > 0:
+            rsets = EvalSettings(sensing=args.report_sensing or args.sensing,
+                                 rate_hz=args.rate, inner_rate_hz=args.inner_rate,
+                                 duration_s=args.report_duration)
+            seeds = list(range(HELD_OUT_SEED0, HELD_OUT_SEED0 + args.report_seeds))
+            rbar = ProgressBar("report (held-out seeds)")
+            n_rep = 2 * len(scenarios) * len(seeds)
+            done = [0]
+
+            def tick(_i: int) -> None:
+                done[0] += 1
+                rbar.update(done[0] / n_rep)
+
+            cmp = compare(scenarios, c, o, {args.baseline: base, "tuned": tuned}, seeds,
+                          rsets, executor, on_done=tick)
+            rbar.close()
+            md = markdown(cmp, f"offboard tune {args.scenarios} ({c}/{o})", seeds, rsets)
+            paths["report_md"].write_text(md, encoding="utf-8")
+            write_json({"summary": summary, "comparison": cmp}, paths["report_json"])
+            summary["report"] = {sc: {"reduction": improvement(cmp, sc, args.baseline, "tuned"),
+                                      **cmp["scenarios"][sc]} for sc in scenarios}
+            if not args.json:
+                print(md)
+    except KeyboardInterrupt:
+        bar.close()
+        print(f"offboard tune: interrupted; {len(completed(study))} trials are stored in "
+              f"{paths['study']}: run the same command again to resume", file=sys.stderr)
+        return 130
+    finally:
+        executor.close()
+    if args.json:
+        print(json.dumps(summary, default=float))
+    else:
+        print(f"wrote {paths['gains']} (cost {res.best_value:.5f} vs baseline {values[0]:.5f}), "
+              f"{paths['progress']}" + (f", {paths['report_md']}" if args.report_seeds else ""))
+    return 0

@@ -1,0 +1,169 @@
+"""The search space of ``offboard tune``: which gains move, within which bounds, and how a point
+of the space becomes a :class:`~offboard.core.gains.Gains`.
+
+Every gain stays positive (log-uniform bounds). With ``structure="critical"`` (the default) the
+position and attitude pairs keep the thesis' relation K1 - K2 = 2 (Table 3.2), which is critical
+damping of the chapter-3 position law (DESIGN 4: double pole at -(K1 - 1)): the search moves K2
+per axis and K1 = K2 + 2. With ``structure="free"`` K1 and K2 move independently.
+
+Parameters (``name -> gain``):
+- backstepping/bsmc/smc: ``pos.k2.{x,y,z}`` (and ``pos.k1.{x,y,z}`` when free), attitude
+  ``att.k2`` (and ``att.k1``) shared by roll, pitch and yaw, ``att.a`` (A of the sliding term),
+  ``att.filter_rad_s`` (the command filter of DESIGN 4);
+- pid: ``pid.pos_p.{xy,z}``, ``pid.vel_p.{xy,z}``, ``pid.vel_i.{xy,z}``, ``pid.vel_d.xy``;
+- ndo: ``ndo.l_p``, ``ndo.l_theta``; sto: ``sto.lambda_p``, ``sto.lambda_theta``, ``sto.alpha_p``,
+  ``sto.alpha_theta``; kdo: ``kdo.window_s``; none: nothing.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from typing import Any, Literal
+
+from offboard.core.gains import Gains
+
+Structure = Literal["critical", "free"]
+AXES = ("x", "y", "z")
+
+
+@dataclass(frozen=True, slots=True)
+class Param:
+    name: str
+    low: float
+    high: float
+    log: bool = True
+
+    def clip(self, v: float) -> float:
+        return min(max(float(v), self.low), self.high)
+
+
+@dataclass(frozen=True)
+class SearchSpace:
+    controller: str
+    observer: str
+    structure: Structure = "critical"
+
+    @property
+    def params(self) -> tuple[Param, ...]:
+        out: list[Param] = []
+        c, o = self.controller, self.observer
+        if c == "pid":
+            for g, lo, hi in (("pos_p", 0.2, 5.0), ("vel_p", 0.5, 10.0), ("vel_i", 0.01, 5.0)):
+                out += [Param(f"pid.{g}.xy", lo, hi), Param(f"pid.{g}.z", lo, hi)]
+            out.append(Param("pid.vel_d.xy", 0.01, 2.0))
+        elif c in ("backstepping", "bsmc", "smc"):
+            for a in AXES:
+                out.append(Param(f"pos.k2.{a}", 0.01, 20.0))
+                if self.structure == "free":
+                    out.append(Param(f"pos.k1.{a}", 0.1, 30.0))
+            out.append(Param("att.k2", 1.0, 80.0))
+            if self.structure == "free":
+                out.append(Param("att.k1", 1.0, 80.0))
+            out.append(Param("att.a", 0.02, 5.0))
+            out.append(Param("att.filter_rad_s", 15.0, 100.0))
+        else:
+            raise ValueError(f"controller: unknown {c!r} (backstepping, bsmc, smc, pid)")
+        if o == "ndo":
+            out += [Param("ndo.l_p", 1.0, 100.0), Param("ndo.l_theta", 1.0, 100.0)]
+        elif o == "sto":
+            out += [Param("sto.lambda_p", 1.0, 100.0), Param("sto.lambda_theta", 1.0, 100.0),
+                    Param("sto.alpha_p", 0.5, 100.0), Param("sto.alpha_theta", 0.5, 100.0)]
+        elif o == "kdo":
+            out.append(Param("kdo.window_s", 0.03, 0.5))
+        elif o != "none":
+            raise ValueError(f"observer: unknown {o!r} (none, ndo, sto, kdo)")
+        return tuple(out)
+
+    def names(self) -> list[str]:
+        return [p.name for p in self.params]
+
+    def to_gains(self, values: Mapping[str, float], base: Gains) -> Gains:
+        """``base`` with the searched gains set from ``values`` (all of :attr:`params`)."""
+        missing = [n for n in self.names() if n not in values]
+        if missing:
+            raise ValueError(f"search point: missing {', '.join(missing)}")
+        v = {k: float(x) for k, x in values.items()}
+        ctl, obs = base.controller, base.observer
+        if self.controller == "pid":
+            pid = ctl.pid
+
+            def xyz(g: str) -> tuple[float, float, float]:
+                return (v[f"pid.{g}.xy"], v[f"pid.{g}.xy"], v[f"pid.{g}.z"])
+
+            vd = (v["pid.vel_d.xy"], v["pid.vel_d.xy"], pid.vel_d[2])
+            ctl = replace(ctl, pid=replace(pid, pos_p=xyz("pos_p"), vel_p=xyz("vel_p"),
+                                           vel_i=xyz("vel_i"), vel_d=vd))
+        else:
+            k2 = tuple(v[f"pos.k2.{a}"] for a in AXES)
+            if self.structure == "critical":
+                k1 = tuple(x + 2.0 for x in k2)
+            else:
+                k1 = tuple(v[f"pos.k1.{a}"] for a in AXES)
+            ak2 = v["att.k2"]
+            ak1 = ak2 + 2.0 if self.structure == "critical" else v["att.k1"]
+            pos = replace(ctl.position, k1=(k1[0], k1[1], k1[2]), k2=(k2[0], k2[1], k2[2]))
+            att = replace(ctl.attitude, k1=(ak1, ak1, ak1), k2=(ak2, ak2, ak2),
+                          a=(v["att.a"],) * 3, filter_rad_s=v["att.filter_rad_s"])
+            ctl = replace(ctl, position=pos, attitude=att)
+        if self.observer == "ndo":
+            obs = replace(obs, ndo=replace(obs.ndo, l_p=v["ndo.l_p"], l_theta=v["ndo.l_theta"]))
+        elif self.observer == "sto":
+            obs = replace(obs, sto=replace(
+                obs.sto, lambda_p=v["sto.lambda_p"], lambda_theta=v["sto.lambda_theta"],
+                alpha_p=v["sto.alpha_p"], alpha_theta=v["sto.alpha_theta"]))
+        elif self.observer == "kdo":
+            obs = replace(obs, kdo=replace(obs.kdo, window_s=v["kdo.window_s"]))
+        return Gains(controller=ctl, observer=obs)
+
+    def from_gains(self, g: Gains) -> dict[str, float]:
+        """The point of the space nearest to ``g`` (clipped to the bounds): where the search
+        starts (trial 0 evaluates it)."""
+        c, o = g.controller, g.observer
+        raw: dict[str, float] = {}
+        if self.controller == "pid":
+            for name in ("pos_p", "vel_p", "vel_i"):
+                vec = getattr(c.pid, name)
+                raw[f"pid.{name}.xy"] = vec[0]
+                raw[f"pid.{name}.z"] = vec[2]
+            raw["pid.vel_d.xy"] = c.pid.vel_d[0]
+        else:
+            for i, a in enumerate(AXES):
+                raw[f"pos.k2.{a}"] = c.position.k2[i]
+                raw[f"pos.k1.{a}"] = c.position.k1[i]
+            raw["att.k2"] = c.attitude.k2[0]
+            raw["att.k1"] = c.attitude.k1[0]
+            raw["att.a"] = c.attitude.a[0]
+            raw["att.filter_rad_s"] = c.attitude.filter_rad_s
+        raw.update({"ndo.l_p": o.ndo.l_p, "ndo.l_theta": o.ndo.l_theta,
+                    "sto.lambda_p": o.sto.lambda_p, "sto.lambda_theta": o.sto.lambda_theta,
+                    "sto.alpha_p": o.sto.alpha_p, "sto.alpha_theta": o.sto.alpha_theta,
+                    "kdo.window_s": o.kdo.window_s})
+        return {p.name: p.clip(raw[p.name]) for p in self.params}
+
+    def suggest(self, trial: Any) -> dict[str, float]:
+        """Draw a point through an optuna trial."""
+        return {p.name: float(trial.suggest_float(p.name, p.low, p.high, log=p.log))
+                for p in self.params}
+
+    def distributions(self) -> dict[str, Any]:
+        import optuna
+
+        return {p.name: optuna.distributions.FloatDistribution(p.low, p.high, log=p.log)
+                for p in self.params}
+
+
+def poles_ch3(k1: float, k2: float) -> tuple[complex, complex]:
+    """Roots of s^2 + (K1 + K2) s + (1 + K1 K2): the chapter-3 position error dynamics."""
+    b, c = k1 + k2, 1.0 + k1 * k2
+    disc = complex(b * b - 4.0 * c)
+    r = disc**0.5
+    return ((-b + r) / 2.0, (-b - r) / 2.0)
+
+
+def is_finite_point(values: Mapping[str, float]) -> bool:
+    return all(math.isfinite(float(x)) for x in values.values())
+
+
+__all__ = ["AXES", "Param", "SearchSpace", "Structure", "poles_ch3"]

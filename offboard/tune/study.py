@@ -1,0 +1,167 @@
+"""The optimiser loop: an optuna study in a journal file, asked and told in fixed-size batches.
+
+Why batches of a fixed size: the trials of a batch are evaluated together on the executor (each
+trial is several simulations: scenarios x seeds x variants), and the sequence of asks and tells
+does not depend on the number of workers, so 1 and N workers give the same study. The sampler is
+re-seeded before each batch from (seed, number of completed trials); an interrupted run's
+unfinished trials are marked failed and their points queued again, so a resumed study continues
+where the interrupted one stopped, with the same points.
+
+A :class:`Problem` turns a search point into tasks, names the worker function that runs one task
+(module level: it travels to other processes), and folds the task results into the trial's cost.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import optuna
+from optuna.storages import JournalStorage
+from optuna.storages.journal import JournalFileBackend
+from optuna.trial import TrialState
+
+from offboard.tune.space import Param
+
+ProgressFn = Callable[[int, int], None]  # (tasks done, tasks total)
+SAMPLERS = ("tpe", "cmaes", "random")
+
+
+class Problem(Protocol):
+    @property
+    def params(self) -> tuple[Param, ...]: ...
+
+    def tasks(self, values: dict[str, float]) -> list[Any]: ...
+
+    worker: Callable[..., dict[str, Any]]
+
+    def aggregate(self, values: dict[str, float],
+                  results: Sequence[dict[str, Any]]) -> tuple[float, dict[str, Any]]: ...
+
+
+def make_sampler(name: str, seed: int) -> optuna.samplers.BaseSampler:
+    if name == "tpe":
+        return optuna.samplers.TPESampler(seed=seed, multivariate=True, constant_liar=True,
+                                          n_startup_trials=10)
+    if name == "cmaes":
+        try:
+            import cmaes  # noqa: F401  (optuna's CmaEsSampler needs it)
+        except ImportError as exc:
+            raise RuntimeError("--sampler cmaes needs the 'cmaes' package") from exc
+        return optuna.samplers.CmaEsSampler(seed=seed, n_startup_trials=5)
+    if name == "random":
+        return optuna.samplers.RandomSampler(seed=seed)
+    raise ValueError(f"sampler: unknown {name!r} (choose from {', '.join(SAMPLERS)})")
+
+
+def open_study(path: str | Path, name: str, sampler: str = "tpe",
+               seed: int = 0) -> optuna.Study:
+    """Create or load the study ``name`` stored in the journal file ``path``."""
+    optuna.logging.set_verbosity(logging.WARNING)
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    storage = JournalStorage(JournalFileBackend(str(p)))
+    return optuna.create_study(study_name=name, storage=storage, direction="minimize",
+                               load_if_exists=True, sampler=make_sampler(sampler, seed))
+
+
+def completed(study: optuna.Study) -> list[optuna.trial.FrozenTrial]:
+    return [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE]
+
+
+def requeue_unfinished(study: optuna.Study) -> int:
+    """Mark trials left RUNNING/WAITING by an interrupted run as failed and queue their points
+    again (in order). Returns how many were queued."""
+    stale = [(t._trial_id, t.state, dict(t.params))
+             for t in study.get_trials(deepcopy=False)
+             if t.state in (TrialState.RUNNING, TrialState.WAITING)]
+    storage = study._storage
+    queued = 0
+    for trial_id, state, params in stale:
+        if state == TrialState.RUNNING:
+            storage.set_trial_state_values(trial_id, TrialState.FAIL)
+            if params:
+                study.enqueue_trial(params, skip_if_exists=False)
+                queued += 1
+    return queued
+
+
+@dataclass
+class OptimiseResult:
+    study: optuna.Study
+    best_value: float
+    best_params: dict[str, float]
+    best_attrs: dict[str, Any]
+    n_complete: int
+    n_new: int
+
+
+def optimise(
+    problem: Problem,
+    study: optuna.Study,
+    executor: Any,
+    n_trials: int,
+    batch: int = 4,
+    sampler: str = "tpe",
+    seed: int = 0,
+    start: dict[str, float] | None = None,
+    progress: ProgressFn | None = None,
+) -> OptimiseResult:
+    """Run ``study`` until it holds ``n_trials`` completed trials. ``start`` (a point of the
+    space) is evaluated first in a new study."""
+    if n_trials < 1 or batch < 1:
+        raise ValueError("trials and batch must be >= 1")
+    dists: dict[str, optuna.distributions.BaseDistribution] = {
+        p.name: optuna.distributions.FloatDistribution(p.low, p.high, log=p.log)
+        for p in problem.params}
+    requeue_unfinished(study)
+    if start is not None and not study.get_trials(deepcopy=False):
+        study.enqueue_trial(start)
+    n_done = len(completed(study))
+    remaining = max(0, n_trials - n_done)
+    per_trial = len(problem.tasks(start or {p.name: p.low for p in problem.params}))
+    total_tasks = remaining * per_trial
+    done_tasks = 0
+    n_new = 0
+
+    def tick(_i: int) -> None:
+        nonlocal done_tasks
+        done_tasks += 1
+        if progress is not None:
+            progress(done_tasks, total_tasks)
+
+    while n_done < n_trials:
+        k = min(batch, n_trials - n_done)
+        study.sampler = make_sampler(sampler, seed + n_done)
+        trials = [study.ask(dists) for _ in range(k)]
+        points = [{name: float(t.params[name]) for name in dists} for t in trials]
+        task_lists = [problem.tasks(v) for v in points]
+        flat = [task for tl in task_lists for task in tl]
+        results = executor.map(problem.worker, flat, on_done=tick)
+        i = 0
+        for trial, v, tl in zip(trials, points, task_lists):
+            value, attrs = problem.aggregate(v, results[i : i + len(tl)])
+            i += len(tl)
+            for key, val in attrs.items():
+                trial.set_user_attr(key, val)
+            study.tell(trial, value)
+        n_done += k
+        n_new += k
+    best = study.best_trial
+    return OptimiseResult(study, float(best.value or 0.0), dict(best.params),
+                          dict(best.user_attrs), len(completed(study)), n_new)
+
+
+__all__ = [
+    "SAMPLERS",
+    "OptimiseResult",
+    "Problem",
+    "completed",
+    "make_sampler",
+    "open_study",
+    "optimise",
+    "requeue_unfinished",
+]

@@ -1,0 +1,222 @@
+"""offboard tune: the cost, the search space, the optimiser loop (toy optimum, resume, workers)
+and the CLI end to end on short simulations."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from offboard.app import cli
+from offboard.config.gains import load_gains
+from offboard.tune.cost import CostWeights, cost, cost_terms
+from offboard.tune.evaluate import SimTask, run_task
+from offboard.tune.executors import ProcessExecutor, SerialExecutor, make_executor
+from offboard.tune.problem import EvalSettings, GainsProblem, ToyProblem, toy_worker
+from offboard.tune.space import SearchSpace, poles_ch3
+from offboard.tune.study import completed, open_study, optimise
+
+REPO = Path(__file__).resolve().parents[1]
+SHORT = {"rate_hz": 100.0, "duration_s": 6.0}
+
+
+def _task(seed: int, sensing: str = "noisy", **kw: Any) -> SimTask:
+    return SimTask("ch3-circle-gust", "bsmc", "ndo", load_gains("thesis"), seed,
+                   sensing={"kind": sensing}, **SHORT, **kw)
+
+
+def test_cost_is_deterministic_for_a_fixed_seed_and_moves_with_the_seed() -> None:
+    a, b, c = run_task(_task(7)), run_task(_task(7)), run_task(_task(8))
+    assert a["cost"] == b["cost"]
+    assert a["pos_rms_m"] == b["pos_rms_m"]
+    assert a["cost"] != c["cost"]
+    assert math.isfinite(a["cost"]) and a["cost"] > a["pos_rms_norm"] > 0.0
+
+
+def test_cost_terms_weigh_saturation_feasibility_and_divergence() -> None:
+    figs = {"pos_rms_norm": 0.05, "pos_max_norm": 0.1, "effort": 0.1,
+            "saturation_fraction": 0.0, "infeasible_fraction": 0.0, "diverged": False}
+    w = CostWeights()
+    base = cost(figs)
+    assert base == pytest.approx(0.05 + w.w_max * 0.1 + w.w_effort * 0.1)
+    assert cost({**figs, "saturation_fraction": 0.01}) == pytest.approx(base + w.w_sat * 0.01)
+    assert cost({**figs, "infeasible_fraction": 0.02}) == pytest.approx(base + w.w_feas * 0.02)
+    assert cost({**figs, "diverged": True}) == w.divergence_cost
+    assert cost({**figs, "pos_rms_norm": None}) == w.divergence_cost
+    assert cost({**figs, "pos_rms_norm": 1e6}) == w.divergence_cost  # capped
+    assert cost_terms(figs)["divergence"] == 0.0
+
+
+def test_critical_structure_keeps_k1_minus_k2_equal_two_and_a_double_pole() -> None:
+    space = SearchSpace("bsmc", "ndo", "critical")
+    thesis = load_gains("thesis")
+    start = space.from_gains(thesis)
+    assert start["pos.k2.x"] == pytest.approx(0.0313)
+    assert start["ndo.l_p"] == 15.0
+    point = {**start, "pos.k2.x": 3.0, "pos.k2.z": 0.5, "att.k2": 20.0, "ndo.l_p": 30.0}
+    g = space.to_gains(point, thesis)
+    pos = g.controller.position
+    assert pos.k1[0] == pytest.approx(5.0) and pos.k2[0] == 3.0
+    assert pos.k1[2] - pos.k2[2] == pytest.approx(2.0)
+    assert g.controller.attitude.k1 == (22.0, 22.0, 22.0)
+    assert g.observer.ndo.l_p == 30.0
+    assert g.observer.sto == thesis.observer.sto  # untouched families stay
+    p1, p2 = poles_ch3(pos.k1[0], pos.k2[0])
+    assert p1 == pytest.approx(p2) and p1.real == pytest.approx(-(pos.k1[0] - 1.0))
+    free = SearchSpace("bsmc", "ndo", "free")
+    assert "pos.k1.x" in free.names() and len(free.params) == len(space.params) + 4
+    with pytest.raises(ValueError, match="missing"):
+        space.to_gains({"pos.k2.x": 1.0}, thesis)
+    with pytest.raises(ValueError, match="controller"):
+        _ = SearchSpace("lqr", "ndo").params
+
+
+def test_every_controller_observer_pair_has_a_space_that_round_trips() -> None:
+    g0 = load_gains("thesis")
+    for c in ("backstepping", "bsmc", "smc", "pid"):
+        for o in ("none", "ndo", "sto", "kdo"):
+            space = SearchSpace(c, o)
+            start = space.from_gains(g0)
+            assert set(start) == set(space.names())
+            again = space.from_gains(space.to_gains(start, g0))
+            assert again == pytest.approx(start)
+
+
+def _toy_study(tmp_path: Path, name: str, executor: Any, trials: int, seed: int = 3) -> Any:
+    study = open_study(tmp_path / f"{name}.log", "toy", "tpe", seed)
+    return optimise(ToyProblem(), study, executor, trials, batch=4, seed=seed)
+
+
+def test_a_known_optimal_toy_problem_is_found(tmp_path: Path) -> None:
+    res = _toy_study(tmp_path, "toy", SerialExecutor(), 150)
+    assert res.n_complete == 150
+    assert res.best_value < 0.01  # sum of squared decades from the optimum
+    for i, c in enumerate(ToyProblem().optimum):
+        assert abs(math.log10(res.best_params[f"x{i}"] / c)) < 0.1
+
+
+class _Interrupt(Exception):
+    pass
+
+
+class _Stopping:
+    """toy_worker that interrupts the run at its n-th call (as a Ctrl-C would)."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.calls = 0
+
+    def __call__(self, task: Any) -> dict[str, Any]:
+        self.calls += 1
+        if self.calls == self.n:
+            raise KeyboardInterrupt
+        return toy_worker(task)
+
+
+def test_an_interrupted_study_resumes_from_its_file_with_the_same_points(
+        tmp_path: Path) -> None:
+    straight = _toy_study(tmp_path, "straight", SerialExecutor(), 16)
+    study = open_study(tmp_path / "broken.log", "toy", "tpe", 3)
+    problem = ToyProblem()
+    stopping = _Stopping(2 * 9 + 1)  # two tasks per trial: stop inside trial 9 (batch 3)
+    object.__setattr__(problem, "worker", stopping)
+    with pytest.raises(KeyboardInterrupt):
+        optimise(problem, study, SerialExecutor(), 16, batch=4, seed=3)
+    assert len(completed(study)) == 8
+    # a new process would open the file again: do the same
+    resumed_study = open_study(tmp_path / "broken.log", "toy", "tpe", 3)
+    resumed = optimise(ToyProblem(), resumed_study, SerialExecutor(), 16, batch=4, seed=3)
+    assert resumed.n_complete == 16 and resumed.n_new == 8
+    a = [t.params for t in completed(straight.study)]
+    b = [t.params for t in completed(resumed.study)]
+    assert a == b
+    assert resumed.best_value == straight.best_value
+
+
+def test_one_and_two_workers_give_the_same_study(tmp_path: Path) -> None:
+    one = _toy_study(tmp_path, "one", SerialExecutor(), 12)
+    pool = ProcessExecutor(2)
+    try:
+        two = _toy_study(tmp_path, "two", pool, 12)
+    finally:
+        pool.close()
+    assert [t.params for t in completed(one.study)] == [t.params for t in completed(two.study)]
+    assert [t.value for t in completed(one.study)] == [t.value for t in completed(two.study)]
+
+
+def test_gains_problem_tasks_cover_scenarios_seeds_and_variants() -> None:
+    space = SearchSpace("bsmc", "ndo")
+    g0 = load_gains("thesis")
+    prob = GainsProblem(("ch3-circle-gust", "circle"), space, g0, seeds=(1, 2), variants=3,
+                        settings=EvalSettings(sensing="noisy", **SHORT))
+    ts = prob.tasks(space.from_gains(g0))
+    assert len(ts) == 2 * 2 * 3
+    assert {(t.scenario, t.seed, t.tag["variant"]) for t in ts} == {
+        (s, seed, v) for s in ("ch3-circle-gust", "circle") for seed in (1, 2) for v in range(3)}
+    assert all(t.sensing == {"kind": "noisy"} and t.duration_s == 6.0 for t in ts)
+    assert {t.dist_scale for t in ts} == {1.0, 1.25}
+    assert {t.turbulence_sigma for t in ts} == {0.0, 0.3}
+
+
+def test_disturbance_variants_change_the_flight() -> None:
+    nominal = run_task(_task(1, "ideal"))
+    stronger = run_task(_task(1, "ideal", dist_scale=1.5))
+    assert stronger["pos_rms_norm"] > nominal["pos_rms_norm"]
+
+
+def _tune(tmp_path: Path, workers: int, capsys: pytest.CaptureFixture[str]) -> dict[str, Any]:
+    out = tmp_path / f"w{workers}" / "gains.yaml"
+    rc = cli.main(["tune", "ch3-circle-gust", "--controller", "bsmc", "--observer", "ndo",
+                   "--sensing", "ideal", "--rate", "100", "--duration", "6", "--seeds", "1",
+                   "--trials", "3", "--batch", "3", "--workers", str(workers),
+                   "--out", str(out), "--report-seeds", "1", "--report-duration", "6",
+                   "--json"])
+    assert rc == 0
+    summary: dict[str, Any] = json.loads(capsys.readouterr().out)
+    return summary
+
+
+def test_tune_cli_writes_loadable_gains_a_report_and_a_plot_the_same_for_1_and_2_workers(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    s1 = _tune(tmp_path, 1, capsys)
+    s2 = _tune(tmp_path, 2, capsys)
+    assert s1["best_params"] == s2["best_params"]
+    assert s1["best_cost"] == s2["best_cost"]
+    assert s1["trials"] == 3 and s1["best_cost"] <= s1["baseline_cost"]
+    g = load_gains(s1["gains"])
+    space = SearchSpace("bsmc", "ndo")
+    assert g == space.to_gains(s1["best_params"], load_gains("thesis"))
+    d = tmp_path / "w1"
+    assert (d / "gains.progress.png").read_bytes()[:4] == b"\x89PNG"
+    md = (d / "gains.report.md").read_text()
+    assert "| ch3-circle-gust | thesis |" in md and "| ch3-circle-gust | tuned |" in md
+    rep = s1["report"]["ch3-circle-gust"]
+    assert rep["thesis"]["n"] == 1 and "reduction" in rep
+    # run again: the study is complete, nothing new is simulated
+    s3 = _tune(tmp_path, 1, capsys)
+    assert s3["new_trials"] == 0 and s3["best_params"] == s1["best_params"]
+
+
+def test_make_executor_picks_serial_pool_or_refuses() -> None:
+    assert isinstance(make_executor(1), SerialExecutor)
+    pool = make_executor(2)
+    try:
+        assert isinstance(pool, ProcessExecutor)
+        assert pool.map(toy_worker, []) == []
+    finally:
+        pool.close()
+    with pytest.raises(ValueError, match="workers"):
+        make_executor(0)
+
+
+def test_tuned_gains_files_load_and_keep_the_structure() -> None:
+    files = sorted((REPO / "mission_configs" / "gains").glob("*.yaml"))
+    tuned = [f for f in files if f.stem != "thesis"]
+    for f in tuned:
+        g = load_gains(f)
+        pos, att = g.controller.position, g.controller.attitude
+        assert all(k > 0 for k in (*pos.k1, *pos.k2, *att.k1, *att.k2, *att.a))
+        assert g.observer.ndo.l_p > 0 and g.observer.ndo.l_theta > 0
