@@ -56,9 +56,10 @@ def _update_vel(s: _Axis, z: float, r: float) -> _Axis:
 class EvEstimator:
     """Vision + IMU position/velocity estimate (lab frame)."""
 
-    def __init__(self, horizon_s: float = 0.5, q_acc: float = 0.5) -> None:
+    def __init__(self, horizon_s: float = 0.5, q_acc: float = 0.5, reset_after: int = 10) -> None:
         self.horizon_s = horizon_s
         self.q_acc = q_acc
+        self.reset_after = reset_after
         self.reset(0.0, (0.0, 0.0, 0.0))
 
     def reset(self, t: float, p: Vec3, v: Vec3 = (0.0, 0.0, 0.0)) -> None:
@@ -69,7 +70,17 @@ class EvEstimator:
         self.t_last_fused = -math.inf
         self.fused = 0
         self.rejected = 0
+        self.resets = 0
+        self._gate_fails = 0
         self.initialised = False
+
+    def _reset_to(self, p: Vec3, v: Vec3 | None) -> None:
+        vel = v if v is not None else self.estimate()[1]
+        self.x = [(p[i], vel[i], 0.01, 0.0, self.x[i][4]) for i in range(3)]
+        self._hist.clear()
+        self.resets += 1
+        self._gate_fails = 0
+        self.t_last_fused = self.t
 
     def predict(self, t: float, accel_L: Vec3) -> None:
         dt = t - self.t
@@ -104,6 +115,10 @@ class EvEstimator:
             return True
         if t_meas > self.t:
             t_meas = self.t
+        oldest = self._hist[0][0] if self._hist else self.t
+        if t_meas < oldest - 1e-9:  # older than the delayed horizon: useless, as in EKF2
+            self.rejected += 1
+            return False
         # roll back to the buffered state at t_meas
         k = None
         for j, (t0, _x, _a, _dt) in enumerate(self._hist):
@@ -125,7 +140,12 @@ class EvEstimator:
                 innov = p[i] - s[0]
                 if innov * innov > 25.0 * (s[2] + pos_var[i]) and s[2] < 1.0:
                     self.rejected += 1
-                    return False
+                    self._gate_fails += 1
+                    if self._gate_fails < self.reset_after:
+                        return False
+                    # EKF2 resets to the vision position after repeated rejections
+                    self._reset_to(p, v)
+                    return True
                 s = _update_pos(s, p[i], max(pos_var[i], 1e-8))
             if v is not None:
                 s = _update_vel(s, v[i], max(vel_var[i], 1e-8))
@@ -141,6 +161,7 @@ class EvEstimator:
         self.x = x
         self.t_last_fused = self.t
         self.fused += 1
+        self._gate_fails = 0
         return True
 
     def estimate(self) -> tuple[Vec3, Vec3]:
