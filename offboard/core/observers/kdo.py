@@ -23,13 +23,14 @@ from functools import lru_cache
 
 import numpy as np
 
+from offboard.core import model
 from offboard.core.gains import KDOGains, ObserverGains
 from offboard.core.observers.base import Subsystem
-from offboard.core.observers.common import clamp3, known_accel
+from offboard.core.observers.common import clamp3
 from offboard.core.observers.kdo_core import FloatArray, solve_window
 from offboard.core.observers.kdo_kernels import KernelBank, build_bank
 from offboard.core.observers.kdo_window import SampleRing, lagrange_resample
-from offboard.core.types import AppliedInput, Measurement, State, Vec3, VehicleParams
+from offboard.core.types import AppliedInput, Measurement, Vec3, VehicleParams
 
 _REGULAR_TOL = 1e-4  # a step within this fraction of the nominal period counts as on-grid
 _RATE_PROBE = 16  # consecutive off-nominal steps that agree -> a new sample period
@@ -87,6 +88,8 @@ class KDO:
         self._rate_acc: Vec3 = (0.0, 0.0, 0.0)
         self._rate_t = 0.0
         self._tau: FloatArray = np.zeros(1)
+        self._bt_e: FloatArray = np.zeros((1, 1))
+        self._r_tau: FloatArray = np.zeros(1)
         # diagnostics: y, y', y'' of each channel at the last evaluation point (SI)
         self.estimate: tuple[tuple[float, ...], ...] = ((0.0,) * 3,) * 3
         self.alpha: FloatArray = np.zeros((3, self.gains.order))
@@ -121,6 +124,11 @@ class KDO:
         t_win = (n_s - 1) * dt
         n = g.order
         self._tau = np.arange(n_s, dtype=np.float64) * dt
+        bt = self.bank.Bt
+        self._bt_e = np.ascontiguousarray(
+            np.hstack([bt - bt.mean(axis=0, keepdims=True), np.full((n_s, 1), 1.0 / n_s)])
+        )
+        self._r_tau = self._tau @ self._bt_e
         if self.sigma > 0.0:
             prior = (g.prior_rad_s * t_win) ** (n - np.arange(n))  # alpha_i ~ (w T)^(n-i)
             self._lam = np.asarray((self.sigma / prior) ** 2, dtype=np.float64)
@@ -138,7 +146,9 @@ class KDO:
             ep = prev[1]
             e = (0.5 * (e[0] + ep[0]), 0.5 * (e[1] + ep[1]), 0.5 * (e[2] + ep[2]))
         if self.subsystem == "position":
-            return known_accel(self.params, "position", State(euler=e), applied)
+            ez = model.thrust_direction(e)
+            a = applied.thrust_n / self.params.mass_kg
+            return (ez[0] * a, ez[1] * a, ez[2] * a - self.params.gravity_m_s2)
         rate = self._rate
         if rate is not None:
             # the last estimate, carried to the middle of this interval by its acceleration
@@ -156,7 +166,9 @@ class KDO:
                 if h > 0.0:
                     en, ep = meas.state.euler, prev[1]
                     rate = ((en[0] - ep[0]) / h, (en[1] - ep[1]) / h, (en[2] - ep[2]) / h)
-        return known_accel(self.params, "attitude", State(euler=e, euler_rate=rate), applied)
+        phi = model.phi_term(self.params, e, rate, applied.rotor_speed_sum)
+        u = model.psi_apply(self.params, e, applied.torque_b)
+        return (phi[0] + u[0], phi[1] + u[1], phi[2] + u[2])
 
     def update(self, dt: float, meas: Measurement, applied: AppliedInput) -> Vec3:
         t = meas.t
@@ -166,7 +178,7 @@ class KDO:
                 self._drop_history()
             return self.d_hat
         a_m = self._model_accel(meas, applied)
-        if not math.isfinite(t + math.fsum(y) + math.fsum(a_m)):
+        if not math.isfinite(t + y[0] + y[1] + y[2] + a_m[0] + a_m[1] + a_m[2]):
             self.n_held += 1
             return self.d_hat  # bad sample: skip it, keep the last estimate
         self._prev_sample = (t, meas.state.euler)
@@ -188,7 +200,10 @@ class KDO:
             qd = (qd[0] + h * a_m[0], qd[1] + h * a_m[1], qd[2] + h * a_m[2])
         self._q, self._qd, self._a_prev = q, qd, a_m
         self._t_last = t
-        row = [t, *y, *q, *qd, *a_m]
+        if self.gains.input_compensation:
+            row = [t, y[0] - q[0], y[1] - q[1], y[2] - q[2], *q, *qd, *a_m]
+        else:
+            row = [t, *y, *q, *qd, *a_m]
 
         if self.dt_nominal is None:
             self._pre.append(row)
@@ -225,8 +240,11 @@ class KDO:
         data = self._ring.data
         ref = self._ring.last(1)[0].copy()
         dtau = data[:, 0] - ref[0]
-        data[:, 4:7] -= ref[4:7] + dtau[:, None] * ref[7:10]
+        shift = ref[4:7] + dtau[:, None] * ref[7:10]
+        data[:, 4:7] -= shift
         data[:, 7:10] -= ref[7:10]
+        if self.gains.input_compensation:
+            data[:, 1:4] += shift  # w = y - Q
         self._q = (0.0, 0.0, 0.0)
         self._qd = (0.0, 0.0, 0.0)
 
@@ -264,17 +282,21 @@ class KDO:
             self.n_resampled += 1
         k_e = bank.eval_index
         first, ev = win[0], win[k_e]
+        # One product gives every integral of the window (KDO.md 3, step 5). The ring holds
+        # w = y - Q; the fitted signal is z = w + Q(a) + Q'(a)(tau - a) (the output minus the
+        # model's own response since the window start), less its window mean: the surrogate
+        # with alpha_0 != 0 is not shift-invariant, so an offset (x = 3 m) would leak into the
+        # derivatives. Both the mean removal and the anchor's constant part are folded into
+        # Bt_e (whose last column gives the mean); its linear part is one outer product.
+        mu_e = win[:, 1:4].T @ self._bt_e
+        f = first.tolist()
         if self.gains.input_compensation:
-            # z = y - (Q - Q(a) - Q'(a)(tau - a)): the output minus the model's own response
-            z = win[:, 1:4] - win[:, 4:7] + (first[4:7] + tau[:, None] * first[7:10])
+            mu_e += first[7:10, None] * self._r_tau
+            offset = [mu_e[c, -1] + f[4 + c] for c in range(3)]
         else:
-            z = win[:, 1:4]
-        # remove the window mean: the surrogate with alpha_0 != 0 is not shift-invariant, and
-        # an offset (x = 3 m) would otherwise leak into the derivatives through alpha
-        offset = z.mean(axis=0)
-        z = z - offset
+            offset = mu_e[:, -1].tolist()
+        mu = mu_e[:, :-1]
         g = self.gains
-        mu = z.T @ bank.Bt  # every integral of the window: one product (KDO.md 3, step 5)
         alpha, yk = solve_window(
             bank, mu, self._lam, g.rho, g.cond_max, root_max=g.root_max, gain_min=g.fit_gain_min
         )
@@ -284,9 +306,8 @@ class KDO:
         inv_t = 1.0 / t_win
         inv_t2 = inv_t * inv_t
         e = ev.tolist()
-        f = first.tolist()
-        o = offset.tolist()
-        te = tau[k_e]
+        o = offset
+        te = float(tau[k_e])
         if g.input_compensation:
             # y^(k) = T^-k Z^(k) plus the model's response (KDO.md 1); d = z'' (eq. 5.18)
             acc = [yk[c][2] * inv_t2 + e[10 + c] for c in range(3)]

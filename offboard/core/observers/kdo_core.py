@@ -57,13 +57,14 @@ def _solve(a: FloatArray, b: FloatArray) -> FloatArray:
 @lru_cache(maxsize=64)
 def _reg_tables(
     n: int, rho: float, cond_max: float, root_max: float, lam_bytes: bytes
-) -> tuple[FloatArray, FloatArray, list[float]]:
-    """Diagonal factor and offset of the regularised normal matrix, and the root-bound limits."""
+) -> tuple[FloatArray, FloatArray, list[float], list[float]]:
+    """Diagonal factor and offset of the regularised normal matrix, the root-bound limits and
+    the absolute ridge weights as floats."""
     lam = np.frombuffer(lam_bytes, dtype=np.float64)
     factor = np.ones((n, n)) + np.eye(n) * (rho + 1.0 / cond_max)
     offset = np.diag(np.broadcast_to(lam, (n,)) + 1e-300)
     limit = [float(root_max) ** (n - i) for i in range(n)]
-    return factor, offset, limit
+    return factor, offset, limit, [float(v) for v in np.broadcast_to(lam, (n,))]
 
 
 def fit_alpha(
@@ -80,26 +81,38 @@ def fit_alpha(
     c = mu.shape[0]
     x = mu[:, : (n + 1) * nk].reshape(c, n + 1, nk)  # rows g_0..g_{n-1}, q
     gram = x @ x.transpose(0, 2, 1)  # (C, n+1, n+1): [P^T P, P^T q; ., q^T q]
-    factor, offset, limit_l = _reg_tables(n, rho, cond_max, root_max, lam_abs.tobytes())
+    factor, offset, limit_l, lam_list = _reg_tables(n, rho, cond_max, root_max, lam_abs.tobytes())
     a = gram[:, :n, :n] * factor + offset  # (1 + rho + 1/cond_max) A_ii + lam_i on the diagonal
-    r = gram[:, :n, n]
-    alpha = _solve(a, r)
-    if gain_min > 0.0:
-        # keep alpha only where the surrogate explains the data: it must remove at least
-        # gain_min of the alpha = 0 residual |q|^2 (noise alone removes about n / N of it)
-        q2 = gram[:, n, n]
-        a_al = (gram[:, :n, :n] @ alpha[:, :, None])[:, :, 0]
-        res = q2 + (alpha * (a_al - 2.0 * r)).sum(axis=1)
-        weak = ~(res <= (1.0 - gain_min) * q2)
-        if weak.any():
-            alpha[weak] = 0.0
-    # root bound |alpha_i| <= root_max^(n-i); also false for NaN, so non-finite fits drop out
-    for ch, row in enumerate(alpha.tolist()):
-        for v, lim in zip(row, limit_l):
-            if not abs(v) <= lim:
-                alpha[ch] = 0.0
+    alpha = _solve(a, gram[:, :n, n])
+    # Per channel (plain floats: 3 x 4 numbers): the root bound |alpha_i| <= root_max^(n-i)
+    # (false for NaN too) and the explained share of the residual. With M alpha = r,
+    # M = A + diag(dg), the fitted residual is |q|^2 - alpha.r - sum dg_i alpha_i^2; the fit is
+    # kept only if it removes at least gain_min of the alpha = 0 residual |q|^2 (noise alone
+    # removes about n / N of it).
+    fac = rho + 1.0 / cond_max
+    lam = lam_list
+    for ch, (al, gm) in enumerate(zip(alpha.tolist(), gram.tolist())):
+        ok = True
+        ar = 0.0
+        da = 0.0
+        for i in range(n):
+            v = al[i]
+            if not abs(v) <= limit_l[i]:
+                ok = False
                 break
+            ar += v * gm[i][n]
+            da += (fac * gm[i][i] + lam[i]) * v * v
+        if ok and gain_min > 0.0:
+            q2 = gm[n][n]
+            ok = q2 - ar - da <= (1.0 - gain_min) * q2
+        if not ok:
+            alpha[ch] = 0.0
     return alpha
+
+
+@lru_cache(maxsize=8)
+def _ones(c: int) -> FloatArray:
+    return np.ones((c, 1))
 
 
 def reconstruct(bank: KernelBank, mu: FloatArray, alpha: FloatArray) -> list[list[float]]:
@@ -107,9 +120,7 @@ def reconstruct(bank: KernelBank, mu: FloatArray, alpha: FloatArray) -> list[lis
     D Y^(k) = -sum_{l<k} beta_kl(alpha) Y^(l) - sum_i alpha_i V[k, i] Y."""
     n = bank.n
     c = mu.shape[0]
-    af = np.empty((c, n + 1))
-    af[:, :n] = alpha
-    af[:, n] = 1.0  # alpha_n = 1
+    af = np.concatenate((alpha, _ones(c)), axis=1)  # alpha_n = 1
     v = mu[:, (n + 1) * bank.n_knots :].reshape(c, n, n + 1)
     s_all = (v @ af[:, :, None])[:, :, 0].tolist()  # (C, n)
     b_all = (af @ bank.beta_flat).tolist()  # (C, n*n)
