@@ -84,10 +84,17 @@ class Command:
 
     def to_json(self) -> bytes:
         return json.dumps(
-            {"schema": CMD_SCHEMA, "name": self.name, "arg": self.arg, "id": self.id,
-             "seq": self.seq, "t_unix": self.t_unix, "sender": self.sender},
+            {
+                "schema": CMD_SCHEMA,
+                "name": self.name,
+                "arg": self.arg,
+                "id": self.id,
+                "seq": self.seq,
+                "t_unix": self.t_unix,
+                "sender": self.sender,
+            },
             separators=(",", ":"),
-        ).encode()  # fmt: skip
+        ).encode()
 
 
 @dataclass(frozen=True, slots=True)
@@ -106,10 +113,16 @@ class Ack:
 
     def to_json(self) -> bytes:
         return json.dumps(
-            {"schema": ACK_SCHEMA, "id": self.id, "name": self.name, "ok": self.ok,
-             "reason": self.reason, "t_unix": self.t_unix},
+            {
+                "schema": ACK_SCHEMA,
+                "id": self.id,
+                "name": self.name,
+                "ok": self.ok,
+                "reason": self.reason,
+                "t_unix": self.t_unix,
+            },
             separators=(",", ":"),
-        ).encode()  # fmt: skip
+        ).encode()
 
     @classmethod
     def from_json(cls, payload: bytes) -> Ack:
@@ -120,8 +133,9 @@ class Ack:
         if not isinstance(d, dict) or d.get("schema") != ACK_SCHEMA:
             raise CommandError(f"ack: expected schema {ACK_SCHEMA}")
         try:
-            return cls(str(d["id"]), str(d["name"]), bool(d["ok"]), str(d["reason"]),
-                       float(d["t_unix"]))  # fmt: skip
+            return cls(
+                str(d["id"]), str(d["name"]), bool(d["ok"]), str(d["reason"]), float(d["t_unix"])
+            )
         except (KeyError, TypeError, ValueError) as exc:
             raise CommandError(f"ack: bad field ({exc})") from exc
 
@@ -293,8 +307,12 @@ class CommandServer:
             self.stats.executed += 1
         if self._on_event is not None:
             level = "info" if v.ok else "warning"
-            self._on_event("command", f"{cmd.name} {cmd.arg} from {cmd.sender}: "
-                           f"{'ok' if v.ok else 'refused'} {v.reason}".strip(), level)  # fmt: skip
+            self._on_event(
+                "command",
+                f"{cmd.name} {cmd.arg} from {cmd.sender}: "
+                f"{'ok' if v.ok else 'refused'} {v.reason}".strip(),
+                level,
+            )
         self._ack(Ack(cmd.id, cmd.name, v.ok, v.reason, self._wall()))
 
     def _ack(self, ack: Ack) -> None:

@@ -233,36 +233,61 @@ def sample_to_dict(sample: Sample) -> dict[str, Any]:
     if isinstance(sample, StateSample):
         s = sample.state
         return {
-            "t": _f(sample.t), "p_L": _v(s.p_L), "v_L": _v(s.v_L), "euler": _v(s.euler),
-            "euler_rate": _v(s.euler_rate), "armed": sample.armed, "mode": sample.mode,
-        }  # fmt: skip
+            "t": _f(sample.t),
+            "p_L": _v(s.p_L),
+            "v_L": _v(s.v_L),
+            "euler": _v(s.euler),
+            "euler_rate": _v(s.euler_rate),
+            "armed": sample.armed,
+            "mode": sample.mode,
+        }
     if isinstance(sample, SetpointSample):
         r, c = sample.ref, sample.cmd
         return {
-            "t": _f(sample.t), "ref_p": _v(r.p), "ref_v": _v(r.v), "ref_a": _v(r.a),
-            "ref_yaw": _f(r.yaw), "ref_yaw_rate": _f(r.yaw_rate), "ref_yaw_acc": _f(r.yaw_acc),
-            "euler_r": _v(c.euler_r), "thrust_n": _f(c.thrust_n), "u_zd": _f(c.u_zd),
-            "thrust_norm": _f(sample.thrust_norm), "feasible": c.feasible,
-        }  # fmt: skip
+            "t": _f(sample.t),
+            "ref_p": _v(r.p),
+            "ref_v": _v(r.v),
+            "ref_a": _v(r.a),
+            "ref_yaw": _f(r.yaw),
+            "ref_yaw_rate": _f(r.yaw_rate),
+            "ref_yaw_acc": _f(r.yaw_acc),
+            "euler_r": _v(c.euler_r),
+            "thrust_n": _f(c.thrust_n),
+            "u_zd": _f(c.u_zd),
+            "thrust_norm": _f(sample.thrust_norm),
+            "feasible": c.feasible,
+        }
     if isinstance(sample, ObserverSample):
         tr = sample.truth
         return {
-            "t": _f(sample.t), "d_p": _v(sample.estimate.d_p),
+            "t": _f(sample.t),
+            "d_p": _v(sample.estimate.d_p),
             "d_euler": _v(sample.estimate.d_euler),
-            "d_p_true": _v(tr.d_p if tr else NAN3), "d_euler_true": _v(tr.d_euler if tr else NAN3),
-        }  # fmt: skip
+            "d_p_true": _v(tr.d_p if tr else NAN3),
+            "d_euler_true": _v(tr.d_euler if tr else NAN3),
+        }
     if isinstance(sample, HealthSample):
         return {
-            "t": _f(sample.t), "loop_rate_hz": _f(sample.loop_rate_hz),
-            "jitter_p99_s": _f(sample.jitter_p99_s), "jitter_max_s": _f(sample.jitter_max_s),
-            "overruns": int(sample.overruns), "link_age_s": _f(sample.link_age_s),
-            "vision_age_s": _f(sample.vision_age_s), "armed": sample.armed, "mode": sample.mode,
-            "estimate_ok": sample.estimate_ok, "telemetry_dropped": int(sample.telemetry_dropped),
+            "t": _f(sample.t),
+            "loop_rate_hz": _f(sample.loop_rate_hz),
+            "jitter_p99_s": _f(sample.jitter_p99_s),
+            "jitter_max_s": _f(sample.jitter_max_s),
+            "overruns": int(sample.overruns),
+            "link_age_s": _f(sample.link_age_s),
+            "vision_age_s": _f(sample.vision_age_s),
+            "armed": sample.armed,
+            "mode": sample.mode,
+            "estimate_ok": sample.estimate_ok,
+            "telemetry_dropped": int(sample.telemetry_dropped),
             "extra": {k: (_f(v) if isinstance(v, float) else v) for k, v in sample.extra.items()},
-        }  # fmt: skip
+        }
     if isinstance(sample, Event):
-        return {"t": _f(sample.t), "name": sample.name, "detail": sample.detail,
-                "level": sample.level}  # fmt: skip
+        return {
+            "t": _f(sample.t),
+            "name": sample.name,
+            "detail": sample.detail,
+            "level": sample.level,
+        }
     raise TypeError(f"not a telemetry sample: {type(sample).__name__}")
 
 
@@ -313,14 +338,19 @@ def sample_from_dict(stream: str, d: Mapping[str, Any], where: str = "telemetry"
         return StateSample(t, st, _bool(g("armed"), w("armed")), _str(g("mode"), w("mode")))
     if stream == "setpoint":
         ref = TrajectoryPoint(
-            _unv(g("ref_p"), w("ref_p")), _unv(g("ref_v"), w("ref_v")),
-            _unv(g("ref_a"), w("ref_a")), _unf(g("ref_yaw"), w("ref_yaw")),
-            _unf(g("ref_yaw_rate"), w("ref_yaw_rate")), _unf(g("ref_yaw_acc"), w("ref_yaw_acc")),
-        )  # fmt: skip
+            _unv(g("ref_p"), w("ref_p")),
+            _unv(g("ref_v"), w("ref_v")),
+            _unv(g("ref_a"), w("ref_a")),
+            _unf(g("ref_yaw"), w("ref_yaw")),
+            _unf(g("ref_yaw_rate"), w("ref_yaw_rate")),
+            _unf(g("ref_yaw_acc"), w("ref_yaw_acc")),
+        )
         cmd = AttitudeCommand(
-            _unv(g("euler_r"), w("euler_r")), _unf(g("thrust_n"), w("thrust_n")),
-            _unf(g("u_zd"), w("u_zd")), _bool(g("feasible"), w("feasible")),
-        )  # fmt: skip
+            _unv(g("euler_r"), w("euler_r")),
+            _unf(g("thrust_n"), w("thrust_n")),
+            _unf(g("u_zd"), w("u_zd")),
+            _bool(g("feasible"), w("feasible")),
+        )
         return SetpointSample(t, ref, cmd, _unf(g("thrust_norm"), w("thrust_norm")))
     if stream == "observer":
         est = DisturbanceEstimate(_unv(g("d_p"), w("d_p")), _unv(g("d_euler"), w("d_euler")))
@@ -333,13 +363,19 @@ def sample_from_dict(stream: str, d: Mapping[str, Any], where: str = "telemetry"
         if not isinstance(extra, Mapping):
             raise TelemetryDecodeError(f"{w('extra')}: expected an object")
         return HealthSample(
-            t, _unf(g("loop_rate_hz"), w("loop_rate_hz")),
-            _unf(g("jitter_p99_s"), w("jitter_p99_s")), _unf(g("jitter_max_s"), w("jitter_max_s")),
-            _int(g("overruns"), w("overruns")), _unf(g("link_age_s"), w("link_age_s")),
-            _unf(g("vision_age_s"), w("vision_age_s")), _bool(g("armed"), w("armed")),
-            _str(g("mode"), w("mode")), _bool(g("estimate_ok"), w("estimate_ok")),
-            _int(g("telemetry_dropped"), w("telemetry_dropped")), dict(extra),
-        )  # fmt: skip
+            t,
+            _unf(g("loop_rate_hz"), w("loop_rate_hz")),
+            _unf(g("jitter_p99_s"), w("jitter_p99_s")),
+            _unf(g("jitter_max_s"), w("jitter_max_s")),
+            _int(g("overruns"), w("overruns")),
+            _unf(g("link_age_s"), w("link_age_s")),
+            _unf(g("vision_age_s"), w("vision_age_s")),
+            _bool(g("armed"), w("armed")),
+            _str(g("mode"), w("mode")),
+            _bool(g("estimate_ok"), w("estimate_ok")),
+            _int(g("telemetry_dropped"), w("telemetry_dropped")),
+            dict(extra),
+        )
     if stream == "events":
         level = _str(g("level"), w("level"))
         if level not in ("debug", "info", "warning", "error"):
@@ -375,19 +411,33 @@ def encode(sample: Sample, seq: int = 0, t_send_ns: int = 0) -> bytes:
     head = HEADER.pack(MAGIC, VERSION, _KIND[stream], seq, int(t_send_ns), sample.t)
     if isinstance(sample, StateSample):
         s = sample.state
-        body = _BODY["state"].pack(*s.p_L, *s.v_L, *s.euler, *s.euler_rate, sample.armed,
-                                   _mode_bytes(sample.mode))  # fmt: skip
+        body = _BODY["state"].pack(
+            *s.p_L, *s.v_L, *s.euler, *s.euler_rate, sample.armed, _mode_bytes(sample.mode)
+        )
     elif isinstance(sample, SetpointSample):
         r, c = sample.ref, sample.cmd
-        body = _BODY["setpoint"].pack(*r.p, *r.v, *r.a, r.yaw, r.yaw_rate, r.yaw_acc,
-                                      *c.euler_r, c.thrust_n, c.u_zd, sample.thrust_norm,
-                                      c.feasible)  # fmt: skip
+        body = _BODY["setpoint"].pack(
+            *r.p,
+            *r.v,
+            *r.a,
+            r.yaw,
+            r.yaw_rate,
+            r.yaw_acc,
+            *c.euler_r,
+            c.thrust_n,
+            c.u_zd,
+            sample.thrust_norm,
+            c.feasible,
+        )
     else:
         assert isinstance(sample, ObserverSample)
         tr = sample.truth
-        body = _BODY["observer"].pack(*sample.estimate.d_p, *sample.estimate.d_euler,
-                                      *(tr.d_p if tr else NAN3),
-                                      *(tr.d_euler if tr else NAN3))  # fmt: skip
+        body = _BODY["observer"].pack(
+            *sample.estimate.d_p,
+            *sample.estimate.d_euler,
+            *(tr.d_p if tr else NAN3),
+            *(tr.d_euler if tr else NAN3),
+        )
     return head + body
 
 

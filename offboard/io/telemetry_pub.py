@@ -73,8 +73,12 @@ class StreamRates:
                 raise ValueError(f"telemetry rate {name}={v!r}: must be in [0, 1000] Hz")
 
     def period(self, stream: Stream) -> float:
-        hz = {"state": self.state_hz, "setpoint": self.setpoint_hz,
-              "observer": self.observer_hz, "health": self.health_hz}.get(stream, 0.0)  # fmt: skip
+        hz = {
+            "state": self.state_hz,
+            "setpoint": self.setpoint_hz,
+            "observer": self.observer_hz,
+            "health": self.health_hz,
+        }.get(stream, 0.0)
         return math.inf if hz <= 0.0 else 1.0 / hz
 
 
@@ -102,19 +106,26 @@ class PublisherStats:
 
 
 class _Decimator:
-    """Keeps samples at a target rate despite jitter in the offered times (phase accumulator)."""
+    """Keeps samples at a target rate despite jitter in the offered times: a phase accumulator
+    whose tolerance is half the smaller of the period and the spacing of the offers."""
 
-    __slots__ = ("due", "period")
+    __slots__ = ("due", "last", "period", "spacing")
 
     def __init__(self, period: float) -> None:
         self.period = period
         self.due = -math.inf
+        self.last = -math.inf
+        self.spacing = period
 
     def keep(self, t: float) -> bool:
         p = self.period
         if p == math.inf:
             return False
-        if t < self.due - 0.5 * p:
+        gap = t - self.last
+        if 0.0 < gap < math.inf:
+            self.spacing = gap
+        self.last = t
+        if t < self.due - 0.5 * min(p, self.spacing):
             return False
         # next due one period after this one; resynchronise after a gap or a clock jump
         self.due = self.due + p if abs(t - self.due) < p else t + p
@@ -162,9 +173,13 @@ class TelemetryPublisher:
     def start(self) -> TelemetryPublisher:
         if self._thread is not None:
             return self
-        prio = {"state": ("realtime", True), "setpoint": ("data_high", True),
-                "observer": ("data_high", True), "health": ("data", False),
-                "events": ("interactive", False)}  # fmt: skip
+        prio = {
+            "state": ("realtime", True),
+            "setpoint": ("data_high", True),
+            "observer": ("data_high", True),
+            "health": ("data", False),
+            "events": ("interactive", False),
+        }
         for s in tm.STREAMS:
             p, express = prio[s]
             self._pubs[s] = self._session.declare_publisher(
@@ -288,5 +303,10 @@ class TelemetryPublisher:
         except Exception as exc:  # bad sample or a closed session: count, log, go on
             c.errors += 1
             if c.errors <= 5 or c.errors % 1000 == 0:
-                log.warning("telemetry %s/%s not sent (%d errors): %s",
-                            self.vehicle_id, item.stream, c.errors, exc)  # fmt: skip
+                log.warning(
+                    "telemetry %s/%s not sent (%d errors): %s",
+                    self.vehicle_id,
+                    item.stream,
+                    c.errors,
+                    exc,
+                )

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import re
 import threading
 from collections.abc import Callable, Sequence
@@ -33,6 +34,8 @@ from typing import Any, Literal
 
 import yaml
 import zenoh
+
+log = logging.getLogger(__name__)
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 _ENDPOINT_RE = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/.+$")
@@ -99,6 +102,7 @@ class LinkConfig:
     config_file: Path | None = None
     multicast_scouting: bool = False
     gossip: bool = False
+    drop_wait_us: int = 1000  # how long a put waits on a full link queue before dropping
 
     def __post_init__(self) -> None:
         if self.mode not in ("peer", "client"):
@@ -110,6 +114,8 @@ class LinkConfig:
                         f"zenoh {name} endpoint {ep!r}: expected PROTO/ADDRESS, e.g. "
                         f"{DEFAULT_ENDPOINT}"
                     )
+        if not 0 <= self.drop_wait_us <= 1_000_000:
+            raise LinkConfigError(f"zenoh drop_wait_us={self.drop_wait_us}: 0..1000000")
         if self.mode == "client" and not self.connect:
             raise LinkConfigError("zenoh client mode needs a router endpoint to connect to")
 
@@ -145,6 +151,7 @@ def build_config(link: LinkConfig) -> zenoh.Config:
     put("mode", link.mode)
     put("scouting/multicast/enabled", link.multicast_scouting)
     put("scouting/gossip/enabled", link.gossip)
+    put("transport/link/tx/queue/congestion_control/drop/wait_before_drop", link.drop_wait_us)
     if link.listen:
         put("listen/endpoints", list(link.listen))
     elif link.config_file is None:
@@ -236,7 +243,10 @@ class Session:
         for s in subs:
             with contextlib.suppress(Exception):  # the session may already be closed
                 s.undeclare()
-        self._z.close()  # type: ignore[no-untyped-call]
+        try:
+            self._z.close()  # type: ignore[no-untyped-call]
+        except zenoh.ZError as exc:  # e.g. a callback still blocked: the runtime goes anyway
+            log.warning("zenoh session close: %s", exc)
 
     def __enter__(self) -> Session:
         return self

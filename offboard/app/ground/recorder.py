@@ -28,23 +28,54 @@ from offboard.io.telemetry import Message
 PROFILE = "offboard"
 _NUM = {"type": ["number", "null", "string"]}
 _VEC = {"type": "array", "items": _NUM, "minItems": 3, "maxItems": 3}
-_COMMON = {"vehicle_id": {"type": "string"}, "seq": {"type": "integer"},
-           "t_send_ns": {"type": "integer"}, "t": _NUM}  # fmt: skip
+_COMMON = {
+    "vehicle_id": {"type": "string"},
+    "seq": {"type": "integer"},
+    "t_send_ns": {"type": "integer"},
+    "t": _NUM,
+}
 _FIELDS: dict[str, dict[str, Any]] = {
-    "state": {"p_L": _VEC, "v_L": _VEC, "euler": _VEC, "euler_rate": _VEC,
-              "armed": {"type": "boolean"}, "mode": {"type": "string"}},
-    "setpoint": {"ref_p": _VEC, "ref_v": _VEC, "ref_a": _VEC, "ref_yaw": _NUM,
-                 "ref_yaw_rate": _NUM, "ref_yaw_acc": _NUM, "euler_r": _VEC, "thrust_n": _NUM,
-                 "u_zd": _NUM, "thrust_norm": _NUM, "feasible": {"type": "boolean"}},
+    "state": {
+        "p_L": _VEC,
+        "v_L": _VEC,
+        "euler": _VEC,
+        "euler_rate": _VEC,
+        "armed": {"type": "boolean"},
+        "mode": {"type": "string"},
+    },
+    "setpoint": {
+        "ref_p": _VEC,
+        "ref_v": _VEC,
+        "ref_a": _VEC,
+        "ref_yaw": _NUM,
+        "ref_yaw_rate": _NUM,
+        "ref_yaw_acc": _NUM,
+        "euler_r": _VEC,
+        "thrust_n": _NUM,
+        "u_zd": _NUM,
+        "thrust_norm": _NUM,
+        "feasible": {"type": "boolean"},
+    },
     "observer": {"d_p": _VEC, "d_euler": _VEC, "d_p_true": _VEC, "d_euler_true": _VEC},
-    "health": {"loop_rate_hz": _NUM, "jitter_p99_s": _NUM, "jitter_max_s": _NUM,
-               "overruns": {"type": "integer"}, "link_age_s": _NUM, "vision_age_s": _NUM,
-               "armed": {"type": "boolean"}, "mode": {"type": "string"},
-               "estimate_ok": {"type": "boolean"}, "telemetry_dropped": {"type": "integer"},
-               "extra": {"type": "object"}},
-    "events": {"name": {"type": "string"}, "detail": {"type": "string"},
-               "level": {"type": "string"}},
-}  # fmt: skip
+    "health": {
+        "loop_rate_hz": _NUM,
+        "jitter_p99_s": _NUM,
+        "jitter_max_s": _NUM,
+        "overruns": {"type": "integer"},
+        "link_age_s": _NUM,
+        "vision_age_s": _NUM,
+        "armed": {"type": "boolean"},
+        "mode": {"type": "string"},
+        "estimate_ok": {"type": "boolean"},
+        "telemetry_dropped": {"type": "integer"},
+        "extra": {"type": "object"},
+    },
+    "events": {
+        "name": {"type": "string"},
+        "detail": {"type": "string"},
+        "level": {"type": "string"},
+    },
+}
 
 
 def schema_of(stream: str) -> dict[str, Any]:

@@ -1,0 +1,229 @@
+"""Ground -> drone commands over real Zenoh sessions on loopback (ports 7520-7539)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+from offboard.io.commands import (
+    Command,
+    CommandClient,
+    CommandError,
+    CommandPathClosed,
+    CommandServer,
+    Verdict,
+    parse_command,
+)
+from offboard.io.zenoh_link import Session, ZenohAuth, ground_link, open_session, service_link
+
+
+def wait_for(pred: Callable[[], bool], timeout_s: float = 5.0) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.01)
+    return pred()
+
+
+@pytest.fixture
+def dictionary(tmp_path: Path) -> Path:
+    p = tmp_path / "zenoh-users.txt"
+    p.write_text("ground-1:correct-horse\n")
+    return p
+
+
+@pytest.fixture
+def vehicle(dictionary: Path) -> Iterator[tuple[Session, list[Command], CommandServer]]:
+    port = 7521
+    session = open_session(
+        service_link(f"tcp/127.0.0.1:{port}", ZenohAuth(dictionary_file=dictionary))
+    )
+    executed: list[Command] = []
+
+    def handler(cmd: Command) -> Verdict:
+        executed.append(cmd)
+        return Verdict(True, f"executing {cmd.name}")
+
+    server = CommandServer(session, "uav1", handler).start()
+    yield session, executed, server
+    server.close()
+    session.close()
+
+
+def _ground(port: int, auth: ZenohAuth | None) -> Session:
+    return open_session(ground_link(f"tcp/127.0.0.1:{port}", auth))
+
+
+def test_no_command_path_opens_on_an_unauthenticated_session() -> None:
+    with (
+        open_session(service_link("tcp/127.0.0.1:7520")) as s,
+        pytest.raises(CommandPathClosed, match="authentication"),
+    ):
+        CommandServer(s, "uav1", lambda c: Verdict(True))
+
+
+def test_an_unauthenticated_command_is_refused_and_an_authenticated_one_executes(
+    vehicle: tuple[Session, list[Command], CommandServer],
+) -> None:
+    _session, executed, _server = vehicle
+    with _ground(7521, None) as anon, _ground(7521, ZenohAuth("ground-1", "wrong")) as wrong:
+        for s in (anon, wrong):
+            ack = CommandClient(s, "intruder").send("uav1", "land", timeout_s=1.0)
+            assert ack is None
+        assert executed == []
+        assert anon.peers() == [] and wrong.peers() == []  # never even connected
+    with _ground(7521, ZenohAuth("ground-1", "correct-horse")) as g:
+        assert wait_for(lambda: len(g.peers()) == 1)
+        client = CommandClient(g, "ground-1")
+        client.prepare("uav1")
+        time.sleep(0.3)
+        ack = client.send("uav1", "land")
+        assert ack is not None and ack.ok and ack.reason == "executing land"
+        ack2 = client.send("uav1", "start-mission", "figure8")
+        assert ack2 is not None and ack2.ok
+    assert [(c.name, c.arg, c.sender) for c in executed] == [
+        ("land", "", "ground-1"),
+        ("start-mission", "figure8", "ground-1"),
+    ]
+
+
+def test_replayed_stale_and_malformed_commands_are_rejected_and_logged(
+    vehicle: tuple[Session, list[Command], CommandServer], caplog: pytest.LogCaptureFixture
+) -> None:
+    _session, executed, server = vehicle
+    caplog.set_level(logging.WARNING, logger="offboard.io.commands")
+    with _ground(7521, ZenohAuth("ground-1", "correct-horse")) as g:
+        client = CommandClient(g, "ground-1")
+        client.prepare("uav1")
+        assert wait_for(lambda: len(g.peers()) == 1)
+        time.sleep(0.3)
+        cmd = Command("hold", sender="ground-1")
+        first = client.send_raw("uav1", "hold", cmd.to_json(), cmd.id, 3.0)
+        assert first is not None and first.ok
+        again = client.send_raw("uav1", "hold", cmd.to_json(), cmd.id, 3.0)
+        assert again is not None and not again.ok and again.reason == "replayed"
+        old_seq = Command("hold", seq=cmd.seq - 1, sender="ground-1")
+        back = client.send_raw("uav1", "hold", old_seq.to_json(), old_seq.id, 3.0)
+        assert back is not None and back.reason == "replayed"
+        stale = Command("land", t_unix=time.time() - 60.0, sender="ground-1")
+        s_ack = client.send_raw("uav1", "land", stale.to_json(), stale.id, 3.0)
+        assert s_ack is not None and not s_ack.ok and s_ack.reason == "stale"
+        wrong_key = Command("land", sender="ground-1")
+        client.send_raw("uav1", "hold", wrong_key.to_json(), wrong_key.id, 0.5)
+        client.send_raw("uav1", "land", b"{not json", "0" * 32, 0.5)
+        assert wait_for(lambda: server.stats.rejected["malformed"] == 2)
+    assert [c.name for c in executed] == ["hold"]
+    assert server.stats.rejected["replayed"] == 2 and server.stats.rejected["stale"] == 1
+    text = caplog.text
+    assert "command rejected (replayed)" in text and "command rejected (malformed)" in text
+
+
+def test_handlers_run_on_the_asyncio_loop(dictionary: Path) -> None:
+    port = 7522
+    threads: list[str] = []
+
+    async def main() -> tuple[bool, str]:
+        loop = asyncio.get_running_loop()
+        done = asyncio.Event()
+
+        async def handler(cmd: Command) -> Verdict:
+            threads.append(threading.current_thread().name)
+            await asyncio.sleep(0)
+            done.set()
+            return Verdict(True, "abort accepted")
+
+        link = service_link(f"tcp/127.0.0.1:{port}", ZenohAuth(dictionary_file=dictionary))
+        with open_session(link) as s:
+            server = CommandServer(s, "uav9", handler, loop=loop).start()
+            g = _ground(port, ZenohAuth("ground-1", "correct-horse"))
+            client = CommandClient(g, "ground-1")
+            client.prepare("uav9")
+            await asyncio.sleep(0.4)
+            ack = await loop.run_in_executor(None, client.send, "uav9", "abort-mission")
+            await asyncio.wait_for(done.wait(), 5.0)
+            server.close()
+            g.close()
+        assert ack is not None
+        return ack.ok, ack.reason
+
+    assert asyncio.run(main()) == (True, "abort accepted")
+    assert threads == ["MainThread"]
+
+
+@pytest.mark.parametrize(
+    ("doc", "match"),
+    [
+        ({"name": "land"}, "schema"),
+        (
+            {
+                "schema": "offboard.cmd/1",
+                "name": "fly-away",
+                "arg": "",
+                "id": "a" * 32,
+                "seq": 1,
+                "t_unix": 1.0,
+                "sender": "g",
+            },
+            "unknown",
+        ),
+        (
+            {
+                "schema": "offboard.cmd/1",
+                "name": "start-mission",
+                "arg": "",
+                "id": "a" * 32,
+                "seq": 1,
+                "t_unix": 1.0,
+                "sender": "g",
+            },
+            "mission NAME",
+        ),
+        (
+            {
+                "schema": "offboard.cmd/1",
+                "name": "land",
+                "arg": "now",
+                "id": "a" * 32,
+                "seq": 1,
+                "t_unix": 1.0,
+                "sender": "g",
+            },
+            "takes no argument",
+        ),
+        (
+            {
+                "schema": "offboard.cmd/1",
+                "name": "land",
+                "arg": "",
+                "id": "xyz",
+                "seq": 1,
+                "t_unix": 1.0,
+                "sender": "g",
+            },
+            "32 lowercase hex",
+        ),
+        (
+            {
+                "schema": "offboard.cmd/1",
+                "name": "land",
+                "arg": "",
+                "id": "a" * 32,
+                "seq": "1",
+                "t_unix": 1.0,
+                "sender": "g",
+            },
+            "'seq'",
+        ),
+    ],
+)
+def test_malformed_command_documents_name_what_is_wrong(doc: dict[str, object], match: str) -> None:
+    with pytest.raises(CommandError, match=match):
+        parse_command(json.dumps(doc).encode())
