@@ -55,7 +55,7 @@ class SitlRunner:
         endpoint: EndpointConfig | None = None,
         speed: float = 1.0,
         camera: Any = None,
-        max_lag_s: float = 0.25,
+        max_lag_s: float = 0.5,
     ) -> None:
         if speed <= 0.0:
             raise ValueError(f"speed must be > 0, got {speed}")
