@@ -3,7 +3,7 @@ PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: venv demo test lint bench clean
+.PHONY: venv demo test lint bench clean sysdeps
 
 $(BIN)/offboard: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -16,7 +16,17 @@ venv: $(BIN)/offboard
 demo: venv
 	$(BIN)/offboard sim ch3-circle-gust --plot out/demo
 
-test: venv
+# System packages the tests need (Debian): headless Chromium + its driver for the dashboard's
+# browser test. Installed only when missing and when run as root; otherwise that test skips.
+sysdeps:
+	@if ! command -v chromium >/dev/null || ! command -v chromedriver >/dev/null; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+	      chromium chromium-driver >/dev/null; \
+	  else echo "sysdeps: chromium/chromium-driver missing (not root): browser test skips"; fi; \
+	fi
+
+test: sysdeps venv
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 	$(BIN)/pytest -q

@@ -152,6 +152,8 @@ def build_config(link: LinkConfig) -> zenoh.Config:
     put("scouting/multicast/enabled", link.multicast_scouting)
     put("scouting/gossip/enabled", link.gossip)
     put("transport/link/tx/queue/congestion_control/drop/wait_before_drop", link.drop_wait_us)
+    for prio in ("real_time", "interactive_high", "data_high", "data"):
+        put(f"transport/link/tx/queue/size/{prio}", 8)  # batches: rides out short CPU stalls
     if link.listen:
         put("listen/endpoints", list(link.listen))
     elif link.config_file is None:

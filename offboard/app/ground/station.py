@@ -71,10 +71,15 @@ class VehicleView:
         return (len(ts) - 1) / max(ts[-1] - ts[0], 1e-6)
 
     def error(self) -> Vec3 | None:
-        """Tracking error p - p_ref (m), from the latest state and setpoint."""
+        """Tracking error p - p_ref (m) at the latest state's time: the latest reference is
+        carried to that time along its velocity (the streams have different rates)."""
         if self.state is None or self.setpoint is None:
             return None
-        p, r = self.state.state.p_L, self.setpoint.ref.p
+        p, ref = self.state.state.p_L, self.setpoint.ref
+        dt = self.state.t - self.setpoint.t
+        if not abs(dt) < 0.2:
+            dt = 0.0
+        r = (ref.p[0] + ref.v[0] * dt, ref.p[1] + ref.v[1] * dt, ref.p[2] + ref.v[2] * dt)
         return (p[0] - r[0], p[1] - r[1], p[2] - r[2])
 
 
