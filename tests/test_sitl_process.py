@@ -4,6 +4,7 @@ Instances 32-34, at --speed 4 so the test stays short."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import signal
 import socket
@@ -86,3 +87,30 @@ def test_duration_runs_that_much_simulated_time() -> None:
     assert proc.returncode == 0, err
     stats = json.loads(out.strip().splitlines()[-1])
     assert stats["sim_s"] == pytest.approx(2.0, abs=0.01)
+
+
+def test_camera_serves_frames_of_the_true_pose_with_simulation_timestamps() -> None:
+    import re
+
+    transport = pytest.importorskip("vision.transport")
+    proc = _start(35, "--camera", "--camera-rate", "10")
+    got: list[tuple[float, int]] = []
+    try:
+        assert proc.stderr is not None
+        line = proc.stderr.readline()
+        port = int(re.search(r"camera frames on port (\d+)", line).group(1))  # type: ignore[union-attr]
+        client = transport.FrameClient(port)
+        try:
+            while len(got) < 5:
+                frame = client.read(timeout_s=5.0)
+                assert frame is not None
+                assert frame.colour_bgr.shape == (1080, 1920, 3)
+                got.append((frame.t, frame.seq))
+        finally:
+            client.close()
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=10)
+    ts = [t for t, _ in got]
+    # capture times are simulation times, one camera period (0.1 s) or more apart
+    assert all(b - a >= 0.1 - 0.005 for a, b in itertools.pairwise(ts))

@@ -36,7 +36,9 @@ class VehicleCamera:
         self._thread.start()
 
     def maybe_render(self, t: float, state: State) -> None:
-        self.server.poll()
+        poll = getattr(self.server, "poll", None)  # older transports served requests here
+        if poll is not None:
+            poll()
         if t + 1e-9 < self.next_t:
             return
         self.next_t = max(self.next_t + self.period, t)

@@ -66,6 +66,7 @@ class SitlRunner:
         self.camera = camera
         self.max_lag_s = max_lag_s
         self.stats = RunStats()
+        self.camera_errors = 0
         self._fds = self.endpoint.filenos()
 
     @property
@@ -77,7 +78,10 @@ class SitlRunner:
         self.vehicle.step()
         self.endpoint.after_step()
         if self.camera is not None:
-            self.camera.maybe_render(self.vehicle.t, self.vehicle.true_state)
+            try:
+                self.camera.maybe_render(self.vehicle.t, self.vehicle.true_state)
+            except Exception:  # the camera is optional: it never stops the vehicle
+                self.camera_errors += 1
         self.stats.ticks += 1
 
     def advance(self, seconds: float) -> None:
