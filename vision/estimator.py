@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
+from offboard.core.estimation import PositionEstimator
 from offboard.core.frames import apply, rotation_from_euler
 from offboard.core.types import ZERO3, Vec3
 
@@ -401,3 +402,8 @@ def make_estimator(
     if name == "cv":
         return ConstantVelocityEstimator(CvKalmanSpec(pos_sigma_m=pos_sigma_m))
     raise ValueError(f"estimator: unknown name {name!r} (choose 'imu' or 'cv')")
+
+
+def _conforms(a: ImuKalmanEstimator, b: ConstantVelocityEstimator) -> list[PositionEstimator]:
+    """Static check (mypy): both classes implement the estimator protocol."""
+    return [a, b]

@@ -30,6 +30,7 @@ import numpy as np
 from offboard.core.frames import apply, rotation_from_euler, transpose
 from offboard.core.model import State12
 from offboard.core.types import SensingSpec, State, Vec3, VehicleParams
+from offboard.sim.sensing import Sensing
 from vision.estimator import (
     ConstantVelocityEstimator,
     ImuKalmanEstimator,
@@ -41,7 +42,7 @@ from vision.estimator import (
 class NoisySensing:
     """Camera + IMU noise model fused by the vision estimator (see the module docstring)."""
 
-    name: ClassVar[str] = "noisy"
+    name: str = "noisy"
 
     def __init__(self, spec: SensingSpec, params: VehicleParams) -> None:
         if spec.camera_rate_hz <= 0 or spec.imu_rate_hz <= 0:
@@ -168,7 +169,7 @@ class NoisySensing:
 class KinectSensing(NoisySensing):
     """Camera fixes from rendered synthetic Kinect frames and the blob detector."""
 
-    name: ClassVar[str] = "kinect"
+    name: str = "kinect"
     marker_offset_B: ClassVar[Vec3] = (0.0, 0.0, 0.07)
 
     def __init__(self, spec: SensingSpec, params: VehicleParams) -> None:
@@ -219,6 +220,13 @@ class KinectSensing(NoisySensing):
         m = super().metrics()
         m["vision_ms_mean"] = 1000.0 * self._vision_s / max(self._n_frames, 1)
         return m
+
+
+
+
+def _conforms(a: NoisySensing, b: KinectSensing) -> list[Sensing]:
+    """Static check (mypy): both models implement the simulator's sensing protocol."""
+    return [a, b]
 
 
 __all__ = ["KinectSensing", "NoisySensing"]
