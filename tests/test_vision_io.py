@@ -188,3 +188,32 @@ def test_worker_thread_survives_a_broken_source_and_publishes_fixes() -> None:
     assert worker.frames == 7 and worker.detections == 6
     assert "USB hiccup" in worker.last_error
     assert not worker.running
+
+
+def test_synthetic_source_through_the_transport_to_the_worker_end_to_end() -> None:
+    def path(t: float) -> tuple[float, float, float]:
+        return (0.5 * np.sin(t), 0.5 * np.cos(t), 1.0)
+
+    cam = SyntheticKinect(RIG, T_LC, seed=2, trajectory=path, rate_hz=30.0)
+    fixes = []
+    with FrameServer() as server:
+        client = FrameClient(server.port)
+        worker = VisionWorker(client, MarkerTracker(RIG, T_LC), predictor=lambda t: path(t),
+                              on_fix=fixes.append)
+        worker.start()
+        try:
+            for _ in range(10):
+                frame = cam.read()
+                assert frame is not None
+                server.publish(frame)
+                deadline = time.monotonic() + 5.0
+                while time.monotonic() < deadline and len(fixes) < frame.seq + 1:
+                    time.sleep(0.002)
+        finally:
+            worker.stop()
+            client.close()
+    assert len(fixes) == 10
+    for fix in fixes:
+        assert fix.ok and fix.p_L is not None
+        assert fix.t_capture == pytest.approx(fix.seq / 30.0)
+        assert np.linalg.norm(np.subtract(fix.p_L, path(fix.t_capture))) < 0.02
