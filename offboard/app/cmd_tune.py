@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import time
 from pathlib import Path
@@ -17,6 +18,7 @@ from typing import Any
 from offboard.app.progress import ProgressBar
 from offboard.config.gains import dump_gains, load_gains
 from offboard.config.scenario import load_scenario
+from offboard.tune.cost import CostWeights
 from offboard.tune.evaluate import HELD_OUT_SEED0, TUNE_SEED0, VARIANTS
 from offboard.tune.executors import make_executor
 from offboard.tune.problem import EvalSettings, GainsProblem
@@ -57,6 +59,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="sensing of the report (default: --sensing)")
     p.add_argument("--report-duration", type=float,
                    help="simulated seconds of the report (default: the scenario's)")
+    w = CostWeights()
+    p.add_argument("--w-max", type=float, default=w.w_max, help="weight of the max error")
+    p.add_argument("--w-effort", type=float, default=w.w_effort, help="weight of the effort")
+    p.add_argument("--w-sat", type=float, default=w.w_sat,
+                   help="weight of the saturated fraction of inner ticks")
+    p.add_argument("--w-feas", type=float, default=w.w_feas,
+                   help="weight of the infeasible fraction of outer ticks")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
@@ -77,8 +86,13 @@ def _study_name(args: argparse.Namespace, scenarios: list[str], c: str, o: str) 
         return str(args.study_name)
     parts = [",".join(scenarios), c, o, args.sensing or "scenario", f"rate{args.rate or 0:g}",
              f"dur{args.duration or 0:g}", f"seeds{args.seeds}", f"var{args.variants}",
-             args.structure, args.sampler, f"seed{args.seed}", f"base-{args.baseline}"]
+             args.structure, args.sampler, f"seed{args.seed}", f"base-{args.baseline}",
+             f"w{args.w_max:g},{args.w_effort:g},{args.w_sat:g},{args.w_feas:g}"]
     return "/".join(parts)
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def run(args: argparse.Namespace) -> int:
@@ -96,8 +110,11 @@ def run(args: argparse.Namespace) -> int:
         return 2
     base = load_gains(args.baseline)
     space = SearchSpace(c, o, args.structure)
+    weights = CostWeights(w_max=args.w_max, w_effort=args.w_effort, w_sat=args.w_sat,
+                          w_feas=args.w_feas)
     settings = EvalSettings(sensing=args.sensing, rate_hz=args.rate,
-                            inner_rate_hz=args.inner_rate, duration_s=args.duration)
+                            inner_rate_hz=args.inner_rate, duration_s=args.duration,
+                            weights=weights)
     problem = GainsProblem(tuple(scenarios), space, base,
                            seeds=tuple(range(TUNE_SEED0, TUNE_SEED0 + args.seeds)),
                            variants=args.variants, settings=settings)
@@ -116,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
         f"{len(problem.tasks(space.from_gains(base)))} simulations per trial, "
         f"{executor.describe()}")
     t0 = time.monotonic()
+    previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         res = optimise(problem, study, executor, args.trials, batch=args.batch,
                        sampler=args.sampler, seed=args.seed, start=space.from_gains(base),
@@ -140,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
         if args.report_seeds > 0:
             rsets = EvalSettings(sensing=args.report_sensing or args.sensing,
                                  rate_hz=args.rate, inner_rate_hz=args.inner_rate,
-                                 duration_s=args.report_duration)
+                                 duration_s=args.report_duration, weights=weights)
             seeds = list(range(HELD_OUT_SEED0, HELD_OUT_SEED0 + args.report_seeds))
             rbar = ProgressBar("report (held-out seeds)")
             n_rep = 2 * len(scenarios) * len(seeds)
@@ -166,6 +184,7 @@ def run(args: argparse.Namespace) -> int:
               f"{paths['study']}: run the same command again to resume", file=sys.stderr)
         return 130
     finally:
+        signal.signal(signal.SIGTERM, previous)
         executor.close()
     if args.json:
         print(json.dumps(summary, default=float))

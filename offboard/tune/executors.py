@@ -10,6 +10,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing as mp
 import os
+import signal
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol, TypeVar
 
@@ -60,6 +61,8 @@ class SerialExecutor:
 
 
 def _init_worker() -> None:
+    # Ctrl-C reaches the whole process group: the parent handles it, workers finish their task
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         import cv2
 
