@@ -299,3 +299,68 @@ def plot_worst(runs: Sequence[TableRun], out_dir: str | Path, table: str = "5.1"
         plt.close(fig)
         paths.append(p)
     return paths
+
+
+# --- noise study: the KDO on noisy copies of a clean flight's outputs ----------------------------
+
+
+def replay_kdo(
+    series: dict[str, np.ndarray],
+    gains: Gains,
+    params: Any,
+    camera_hz: float = 30.0,
+    pos_sigma_m: float = 0.01,
+    att_sigma_rad: float = 0.002,
+    seed: int = 1,
+) -> dict[str, dict[str, float | None]]:
+    """Run the position and attitude KDOs open loop on a logged clean flight with Kinect-like
+    noise injected: positions only at the camera rate (``camera_hz``, white ``pos_sigma_m``),
+    angles at every plant step with white ``att_sigma_rad``; the input of each interval is the
+    mean of the logged rotor forces over it (as the simulator gives it). Returns the observer
+    figures per channel (convergence, max after convergence, max after 5 s)."""
+    from offboard.core.observers.kdo import KDO
+    from offboard.core.types import AppliedInput, Measurement, State
+    from offboard.sim.metrics import observer_figures
+    from offboard.sim.plant import Plant
+
+    rng = np.random.default_rng(seed)
+    t, p, e, f, d = (series[k] for k in ("t", "p", "euler", "forces", "d_true"))
+    h = float(t[1] - t[0])
+    plant = Plant(params)
+    f_mean = 0.5 * (f[:-1] + f[1:])  # mean force over each plant step
+    cum = np.vstack([np.zeros((1, 4)), np.cumsum(f_mean, axis=0)])
+
+    def applied(i0: int, i1: int) -> AppliedInput:
+        m = f[i1] if i1 <= i0 else (cum[i1] - cum[i0]) / (i1 - i0)
+        return AppliedInput(*plant.wrench((float(m[0]), float(m[1]), float(m[2]), float(m[3]))))
+
+    e_noisy = e + rng.normal(0.0, att_sigma_rad, e.shape)
+    kp = KDO(params, gains.observer, "position")
+    ka = KDO(params, gains.observer, "attitude")
+    kp.reset(0.45)
+    ka.reset(0.45)
+    cam = np.unique(np.round(np.arange(0.0, t[-1], 1.0 / camera_hz) / h).astype(int))
+    cam = cam[cam < t.size]
+    dp = []
+    prev = 0
+    for i in cam.tolist():
+        pm = p[i] + rng.normal(0.0, pos_sigma_m, 3)
+        st = State(
+            p_L=(float(pm[0]), float(pm[1]), float(pm[2])),
+            euler=(float(e_noisy[i, 0]), float(e_noisy[i, 1]), float(e_noisy[i, 2])),
+        )
+        dp.append(kp.update(t[i] - t[prev], Measurement(float(t[i]), st), applied(prev, i)))
+        prev = i
+    da = []
+    for i in range(t.size):
+        st = State(euler=(float(e_noisy[i, 0]), float(e_noisy[i, 1]), float(e_noisy[i, 2])))
+        da.append(
+            ka.update(h, Measurement(float(t[i]), st), applied(i - 1, i) if i else applied(0, 0))
+        )
+    zeros_p = np.zeros((cam.size, 3))
+    zeros_a = np.zeros((t.size, 3))
+    fp = observer_figures(
+        t[cam], np.hstack([np.asarray(dp), zeros_p]), np.hstack([d[cam, :3], zeros_p])
+    )
+    fa = observer_figures(t, np.hstack([zeros_a, np.asarray(da)]), np.hstack([zeros_a, d[:, 3:]]))
+    return {**{k: fp[k] for k in CHANNELS[:3]}, **{k: fa[k] for k in CHANNELS[3:]}}
