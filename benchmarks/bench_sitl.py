@@ -6,6 +6,8 @@ and an offboard attitude hover's drift."""
 from __future__ import annotations
 
 import math
+import os
+import resource
 import signal
 import socket
 import struct
@@ -66,6 +68,21 @@ def _flying_speed(speed: float, wall_s: float = 10.0) -> float:
         pilot.close()
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=10)
+
+
+def _cpu_capacity(sim_s: float = 30.0) -> float:
+    """Simulated seconds per CPU second of the CLI vehicle flying (take-off to 1 m, hold) with
+    its default streams, unpaced: what one free core sustains, whatever the machine's load."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    subprocess.run(
+        [sys.executable, "-m", "offboard.app.cli", "sitl", "--instance", str(INSTANCE),
+         "--gcs-port", "0", "--no-persist", "--speed", "1000", "--takeoff", "1.0",
+         "--duration", str(sim_s)],
+        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return sim_s / cpu
 
 
 def _setpoint_latency_ms(n: int = 100) -> tuple[float, float]:
@@ -151,6 +168,10 @@ def run() -> list[dict[str, Any]]:
     rows.append({"name": "offboard sitl --speed 100, flying: real-time factor (the ceiling)",
                  "value": _flying_speed(100.0, 5.0), "unit": "x", "budget": "-",
                  "command": CMD})
+    rows.append({"name": "flying, unpaced: simulated s per CPU s (includes process start)",
+                 "value": _cpu_capacity(), "unit": "x", "budget": "-", "command": CMD})
+    rows.append({"name": "machine load average (1 min) during the speed rows",
+                 "value": os.getloadavg()[0], "unit": "", "budget": "-", "command": CMD})
     med, p95 = _setpoint_latency_ms()
     rows.append({"name": "SET_ATTITUDE_TARGET -> ATTITUDE_TARGET latency, median",
                  "value": med, "unit": "ms", "budget": "PX4 SITL: 1-4 ms", "command": CMD})

@@ -50,6 +50,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--camera", action="store_true", help="render and serve the virtual Kinect")
     p.add_argument("--camera-rate", type=float, default=30.0, help="camera frame rate (Hz)")
     p.add_argument("--camera-port", type=int, default=0, help="frame transport port (0: any)")
+    p.add_argument("--takeoff", type=float, default=None, metavar="ALT_M",
+                   help="take off to ALT_M at boot and hold (demos, benchmarks)")
     p.add_argument("--stats", action="store_true", help="print run figures (JSON) on exit")
 
 
@@ -132,6 +134,15 @@ def run(args: argparse.Namespace) -> int:
         if camera is not None:
             camera.close()
         return 1
+    if args.takeoff is not None:
+        import math
+
+        from offboard.io.px4 import MavCmd
+
+        v = runner.vehicle
+        v.params.set("MIS_TAKEOFF_ALT", args.takeoff, persist=False)
+        v.command(MavCmd.NAV_TAKEOFF, (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, math.nan))
+        v.command(MavCmd.COMPONENT_ARM_DISARM, (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     stop = threading.Event()
 
     def _on_signal(signum: int, _frame: FrameType | None) -> None:

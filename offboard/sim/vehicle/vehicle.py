@@ -152,6 +152,7 @@ class SimVehicle:
         self._accel_L: Vec3 = ZERO3
         self._meas_state = State()
         self._meas_omega: Vec3 = ZERO3
+        self._gt_noisy: tuple[Vec3, Vec3] = (cfg.start_p_L, ZERO3)
         self.reset()
 
     # --- setup ----------------------------------------------------------------------------------
@@ -186,9 +187,13 @@ class SimVehicle:
         return Health(local, local and self.gps_origin_set, False)
 
     def position_estimate_L(self) -> tuple[Vec3, Vec3]:
-        """The vehicle's own position and velocity (lab frame)."""
+        """The vehicle's own position and velocity (lab frame), as of the last tick."""
         if self.ev_enabled:
             return self.est.estimate()
+        return self._gt_noisy
+
+    def _ground_truth_noisy(self) -> tuple[Vec3, Vec3]:
+        """Ground truth with noise (what PX4 SIH reports without external vision)."""
         x = self.plant.x
         g = self.rng.gauss
         sp, sv = self.cfg.pos_sigma_m, self.cfg.vel_sigma_m_s
@@ -488,10 +493,16 @@ class SimVehicle:
             f_B[2] + ab[2] + af[2] + g(0, s),
         )
         self.imu = ImuSample(self.t, frames.flu_to_frd(f_meas), frames.flu_to_frd(omega))
-        # estimator input: measured specific force rotated to the lab (estimated attitude)
-        Rm = frames.rotation_from_euler(euler)
-        fL = frames.apply(Rm, f_meas)
-        self.est.predict(self.t, (fL[0], fL[1], fL[2] - gz))
+        self._gt_noisy = self._ground_truth_noisy()
+        if self.ev_enabled:
+            # estimator input: measured specific force rotated to the lab (estimated attitude)
+            Rm = frames.rotation_from_euler(euler)
+            fL = frames.apply(Rm, f_meas)
+            self.est.predict(self.t, (fL[0], fL[1], fL[2] - gz))
+        else:  # keep the filter at the truth, ready for EKF2_EV_CTRL to be switched on
+            p, v = self._gt_noisy
+            self.est.t = self.t
+            self.est.x = [(p[i], v[i], 0.01, 0.0, 0.01) for i in range(3)]
 
     def _on_ground(self) -> bool:
         x = self.plant.x
@@ -592,6 +603,8 @@ class SimVehicle:
             self.say(0, "Simulation diverged: reset on the ground")
             self.commander.armed = False
             self.reset()
-        self._accel_L = self.plant.accel()
+        # the accelerometer feels the disturbance force too (a gust pushes the airframe)
+        d_end = self._disturbance(2 * self.plant_per_inner)[0] if self._dist_block else ZERO3
+        self._accel_L = self.plant.accel(d_end)
         self._sense()
         self.battery_used_mah += self._current_a() * self.dt / 3.6
