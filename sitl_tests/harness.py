@@ -68,7 +68,16 @@ log: {{dir: {tmp}}}
 class Vehicle:
     """A simulated vehicle process (``offboard.app.service.sim_vehicle``) and its truth trace."""
 
-    def __init__(self, instance: int, speed: float, trace: Path, gust: bool, camera_port: int):
+    def __init__(
+        self,
+        instance: int,
+        speed: float,
+        trace: Path,
+        gust: bool,
+        camera_port: int,
+        inner: str = "px4",
+        inner_rate_hz: float = 250.0,
+    ) -> None:
         cmd = [
             sys.executable,
             "-m",
@@ -82,6 +91,7 @@ class Vehicle:
         ]
         if gust:
             cmd.append("--gust")
+        cmd += ["--inner", inner, "--inner-rate", str(inner_rate_hz)]
         if camera_port:
             cmd += ["--camera-port", str(camera_port)]
         self.trace_path = trace
@@ -117,13 +127,21 @@ class Vehicle:
 
 @contextmanager
 def vehicle(
-    instance: int, tmp: Path, speed: float = SPEED, gust: bool = False, camera_port: int = 0
+    instance: int,
+    tmp: Path,
+    speed: float = SPEED,
+    gust: bool = False,
+    camera_port: int = 0,
+    inner: str = "px4",
+    inner_rate_hz: float = 250.0,
 ) -> Iterator[Vehicle | None]:
     """A simulated vehicle paced at ``speed`` x real time (None when flying real PX4)."""
     if REAL_PX4:
         yield None
         return
-    v = Vehicle(instance, speed, tmp / f"truth-{instance}.jsonl", gust, camera_port)
+    v = Vehicle(
+        instance, speed, tmp / f"truth-{instance}.jsonl", gust, camera_port, inner, inner_rate_hz
+    )
     try:
         yield v
     finally:

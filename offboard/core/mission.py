@@ -118,7 +118,7 @@ def plan(mission: Mission, p_start_L: Vec3, yaw_start: float | None = None) -> t
         phases.append(
             Phase(
                 "takeoff",
-                Takeoff((x0, y0, z0), alt, mission.takeoff_s, mission.yaw),
+                Takeoff((x0, y0, z0), alt, mission.takeoff_s, yaw),
                 mission.takeoff_s,
                 mission.takeoff_tolerance_m,
                 mission.end_tolerance_m,

@@ -7,8 +7,8 @@ plant never competes with the service for the GIL), with a truth trace in simula
 The trace has one JSON line per change of mode/armed and one every 20 ms of simulated time:
 ``{"t", "p_L", "v_L", "mode", "armed", "landed", "t_sp"}`` (``t_sp``: simulated time of the last
 offboard setpoint the vehicle took). ``--gust`` applies the chapter-3 gust (section 3.8) from
-the moment the vehicle leaves the ground. Prints ``ready`` once its sockets are open; exits
-cleanly on SIGTERM.
+the moment the vehicle climbs above 0.8 m (near the end of its take-off). Prints ``ready`` once
+its sockets are open; exits cleanly on SIGTERM.
 """
 
 from __future__ import annotations
@@ -24,18 +24,19 @@ import numpy as np
 
 
 class AirborneOnly:
-    """A disturbance that acts once the vehicle has left the ground (no wind in the hangar),
-    in the disturbance's own time from that moment."""
+    """A disturbance that acts once the vehicle has climbed above ``z_on_m`` (no wind on the
+    floor: the thesis' runs start hovering), in the disturbance's own time from that moment."""
 
-    def __init__(self, inner: Any) -> None:
+    def __init__(self, inner: Any, z_on_m: float = 0.8) -> None:
         self.inner = inner
+        self.z_on_m = z_on_m
         self.t_on: float | None = None
         self.vehicle: Any = None
 
     def sample(self, ts: Any) -> Any:
         ts = np.asarray(ts, dtype=float)
         v = self.vehicle
-        if self.t_on is None and v is not None and v.true_state.p_L[2] > 0.1:
+        if self.t_on is None and v is not None and v.true_state.p_L[2] > self.z_on_m:
             self.t_on = float(ts[0])
         if self.t_on is None:
             return np.zeros((len(ts), 6))
@@ -90,6 +91,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--gust", action="store_true")
     p.add_argument("--camera-port", type=int, default=0, help="serve the virtual Kinect here")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--inner", choices=("px4", "smc"), default="px4", help="attitude inner loop")
+    p.add_argument("--inner-rate", type=float, default=250.0, help="inner loop rate (Hz)")
     a = p.parse_args(argv)
 
     from offboard.io.mavlink_vehicle import EndpointConfig
@@ -102,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
         from offboard.core.disturbances import Gust
 
         dist = AirborneOnly(Gust(load_vehicle("s500").mass_kg))
-    cfg = VehicleConfig(disturbance=dist, seed=a.seed)
+    cfg = VehicleConfig(disturbance=dist, seed=a.seed, inner=a.inner, inner_rate_hz=a.inner_rate)
     runner = SitlRunner(cfg, EndpointConfig(instance=a.instance, gcs_port=0), a.speed)
     if dist is not None:
         dist.vehicle = runner.vehicle
