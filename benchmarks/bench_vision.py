@@ -6,6 +6,7 @@ the noise model on, the distractor present.
 
 from __future__ import annotations
 
+import os
 import time
 from typing import Any
 
@@ -33,13 +34,19 @@ def _positions(n: int, seed: int) -> list[np.ndarray]:
     return out
 
 
-def _median_ms(fn: Any, n: int) -> float:
+def _median_ms(fn: Any, n: int, clock: Any = time.perf_counter) -> float:
     ts = []
     for _ in range(n):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        ts.append(time.perf_counter() - t0)
+        ts.append(clock() - t0)
     return 1000.0 * float(np.median(ts))
+
+
+def _wall_and_cpu(fn: Any, n: int) -> tuple[float, float]:
+    """Median wall time and median CPU time of this thread (the latter is what the work costs
+    when other jobs share the 2 cores)."""
+    return _median_ms(fn, n), _median_ms(fn, n, time.thread_time)
 
 
 def run() -> list[dict[str, Any]]:
@@ -49,12 +56,15 @@ def run() -> list[dict[str, Any]]:
     pts = _positions(60, 2)
     frames = [cam.render(0.3 * i, p) for i, p in enumerate(pts)]
     blobs = [tracker.detect_blob_full(f.colour_bgr) for f in frames]
-    full_ms = float(np.median([_median_ms(lambda f=f: tracker.detect_blob_full(f.colour_bgr), 5)
-                               for f in frames[:30]]))
-    roi_ms = float(np.median([
-        _median_ms(lambda f=f, b=b: tracker.detect_blob_roi(f.colour_bgr, b), 20)
+    full = np.array([_wall_and_cpu(lambda f=f: tracker.detect_blob_full(f.colour_bgr), 7)
+                     for f in frames[:30]])
+    roi = np.array([
+        _wall_and_cpu(lambda f=f, b=b: tracker.detect_blob_roi(f.colour_bgr, b), 21)
         for f, b in zip(frames[:30], blobs[:30]) if b is not None
-    ]))
+    ])
+    full_ms, full_cpu = float(np.median(full[:, 0])), float(np.median(full[:, 1]))
+    roi_ms, roi_cpu = float(np.median(roi[:, 0])), float(np.median(roi[:, 1]))
+    load = os.getloadavg()[0]
     proc_ms = float(np.median([_median_ms(lambda f=f, p=p: tracker.process(f, p), 5)
                                for f, p in zip(frames[:30], pts[:30])]))
     render_ms = _median_ms(lambda: cam.render(0.0, pts[0]), 30)
@@ -99,6 +109,7 @@ def run() -> list[dict[str, Any]]:
             server.publish(f)
         time.sleep(0.2)
         worker.stop()
+        skipped, torn, missed = client.skipped, client.torn, worker.frames - worker.detections
         client.close()
     lat_ms = 1000.0 * np.array(lat)
     return [
@@ -106,6 +117,11 @@ def run() -> list[dict[str, Any]]:
          "command": CMD},
         {"name": "detect_roi_median", "value": roi_ms, "unit": "ms", "budget": "<= 1 ms",
          "command": CMD},
+        {"name": "detect_full_frame_median_cpu", "value": full_cpu, "unit": "ms",
+         "budget": "<= 5 ms", "command": CMD},
+        {"name": "detect_roi_median_cpu", "value": roi_cpu, "unit": "ms", "budget": "<= 1 ms",
+         "command": CMD},
+        {"name": "load_average_1min_during_run", "value": load, "unit": "", "command": CMD},
         {"name": "tracker_process_roi_median (blob + depth + lab)", "value": proc_ms,
          "unit": "ms", "command": CMD},
         {"name": "synthetic_render_median", "value": render_ms, "unit": "ms", "command": CMD},
@@ -117,6 +133,10 @@ def run() -> list[dict[str, Any]]:
          "value": float(np.median(lat_ms)), "unit": "ms", "command": CMD},
         {"name": "pipeline_latency_p95", "value": float(np.percentile(lat_ms, 95)), "unit": "ms",
          "command": CMD},
-        {"name": "pipeline_frames_delivered", "value": 100.0 * len(lat) / 90.0, "unit": "%",
+        {"name": "pipeline_frames_fused", "value": 100.0 * len(lat) / 90.0, "unit": "%",
          "command": CMD},
+        {"name": "pipeline_frames_skipped_newest_only", "value": float(skipped), "unit": "",
+         "command": CMD},
+        {"name": "pipeline_frames_torn_or_undetected", "value": float(torn + missed),
+         "unit": "", "command": CMD},
     ]
