@@ -88,14 +88,14 @@ def test_offboard_tables_json_runs_the_simulator_for_each_table_and_observer() -
                 "--duration",
                 "0.4",
                 "--rate",
-                "500",
+                "1000",
                 "--no-plot",
             ]
         )
     assert code == 0
     doc = json.loads(out.getvalue())
     assert doc["rows_per_observer"] == {"kdo": 12, "ndo": 12}
-    assert doc["rate_hz"] == 500.0
+    assert doc["rate_hz"] == 1000.0
     kdo_rows = [r for t in doc["tables"] for r in t["rows"] if r["observer"] == "kdo"]
     # deadbeat: one window (0.1 s) after the start the KDO is inside +-0.1 for good
     assert all(r["convergence_s"] is not None and r["convergence_s"] <= 0.12 for r in kdo_rows)
