@@ -84,9 +84,11 @@ def feed(
     flight: SimulatedFlight | None = None,
     stop: threading.Event | None = None,
     mode: str = "offboard",
+    offer_times: list[float] | None = None,
 ) -> list[float]:
     """Run the simulated vehicle's loop for ``duration_s`` on absolute deadlines, offering
-    state, setpoint, observer and health each tick; returns the per-tick jitter (s)."""
+    state, setpoint, observer and health each tick; returns the per-tick jitter (s).
+    ``offer_times`` (if given) receives the time (s) each tick spent in the ``offer_*`` calls."""
     fl = flight or SimulatedFlight()
     period = 1.0 / rate_hz
     t0 = time.monotonic()
@@ -110,6 +112,7 @@ def feed(
         window.append(j)
         t = deadline - t0
         st, ref, cmd, d_hat, d_true = fl.step(t)
+        t_offer = time.perf_counter()
         pub.offer_state(t, st, armed=True, mode=mode)
         pub.offer_setpoint(t, ref, cmd, thrust_norm=0.5)
         pub.offer_observer(
@@ -131,4 +134,6 @@ def feed(
                 )
             )
             window = []
+        if offer_times is not None:
+            offer_times.append(time.perf_counter() - t_offer)
     return jit
