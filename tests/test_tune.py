@@ -15,7 +15,13 @@ from offboard.config.gains import load_gains
 from offboard.tune.cost import CostWeights, cost, cost_terms
 from offboard.tune.evaluate import SimTask, run_task
 from offboard.tune.executors import ProcessExecutor, SerialExecutor, make_executor
-from offboard.tune.problem import EvalSettings, GainsProblem, ToyProblem, toy_worker
+from offboard.tune.problem import (
+    EvalSettings,
+    GainsProblem,
+    ToyProblem,
+    ToyTask,
+    toy_worker,
+)
 from offboard.tune.space import SearchSpace, poles_ch3
 from offboard.tune.study import completed, open_study, optimise
 
@@ -98,8 +104,16 @@ def test_a_known_optimal_toy_problem_is_found(tmp_path: Path) -> None:
         assert abs(math.log10(res.best_params[f"x{i}"] / c)) < 0.1
 
 
-class _Interrupt(Exception):
-    pass
+def test_a_constrained_toy_problem_keeps_to_the_feasible_side(tmp_path: Path) -> None:
+    study = open_study(tmp_path / "c.log", "toy", "tpe", 2)
+    start = {"x0": 0.5, "x1": 1.0, "x2": 1.0}  # trial 0: feasible
+    res = optimise(ToyProblem(), study, SerialExecutor(), 60, batch=4, seed=2, start=start,
+                   constraint=lambda a, base: a["x0"] - 1.0)  # optimum x0 = 3 is infeasible
+    assert res.best_params["x0"] <= 1.0
+    assert res.best_params["x0"] > 0.5  # pushed against the bound
+    assert res.best_value < toy_worker(ToyTask((0.5, 1.0, 1.0), ToyProblem().optimum))["cost"]
+    unconstrained = min(completed(study), key=lambda t: t.value or 0.0)
+    assert unconstrained.params["x0"] > 1.0 or unconstrained.number == res.study.best_trial.number
 
 
 class _Stopping:

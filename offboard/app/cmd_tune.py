@@ -21,7 +21,7 @@ from offboard.config.scenario import load_scenario
 from offboard.tune.cost import CostWeights
 from offboard.tune.evaluate import HELD_OUT_SEED0, TUNE_SEED0, VARIANTS
 from offboard.tune.executors import make_executor
-from offboard.tune.problem import EvalSettings, GainsProblem
+from offboard.tune.problem import EvalSettings, GainsProblem, saturation_constraint
 from offboard.tune.report import compare, improvement, markdown, progress_plot, write_json
 from offboard.tune.space import SearchSpace
 from offboard.tune.study import SAMPLERS, completed, open_study, optimise
@@ -66,6 +66,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="weight of the saturated fraction of inner ticks")
     p.add_argument("--w-feas", type=float, default=w.w_feas,
                    help="weight of the infeasible fraction of outer ticks")
+    p.add_argument("--sat-limit", type=float, metavar="REL",
+                   help="constraint: mean saturated fraction <= REL x the baseline's "
+                   "(e.g. 1: no more rotor saturation than the thesis gains)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
@@ -88,6 +91,8 @@ def _study_name(args: argparse.Namespace, scenarios: list[str], c: str, o: str) 
              f"dur{args.duration or 0:g}", f"seeds{args.seeds}", f"var{args.variants}",
              args.structure, args.sampler, f"seed{args.seed}", f"base-{args.baseline}",
              f"w{args.w_max:g},{args.w_effort:g},{args.w_sat:g},{args.w_feas:g}"]
+    if args.sat_limit is not None:
+        parts.append(f"satlimit{args.sat_limit:g}")
     return "/".join(parts)
 
 
@@ -137,7 +142,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         res = optimise(problem, study, executor, args.trials, batch=args.batch,
                        sampler=args.sampler, seed=args.seed, start=space.from_gains(base),
-                       progress=lambda d, n: bar.update(d / max(n, 1)))
+                       progress=lambda d, n: bar.update(d / max(n, 1)),
+                       constraint=(None if args.sat_limit is None
+                                   else saturation_constraint(args.sat_limit)))
         bar.close()
         tuned = problem.gains(res.best_params)
         header = (f"offboard tune {args.scenarios} --controller {c} --observer {o} --sensing "

@@ -68,11 +68,23 @@ def summarise(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "pos_rms_norm_mean": float(np.mean(rms)) if rms else None,
         "pos_max_norm_max": float(np.max(mx)) if mx else None,
         "saturation_ticks": int(sum(r["saturation_ticks"] for r in results)),
+        "saturation_fraction_mean": float(np.mean([r["saturation_fraction"] for r in results])),
         "feasibility_violations": int(sum(r["feasibility_violations"] for r in results)),
         "diverged": int(sum(bool(r["diverged"]) for r in results)),
         "cost_by_scenario": {k: float(np.mean(v)) for k, v in by_sc.items()},
         "n_sims": len(results),
     }
+
+
+def saturation_constraint(rel: float) -> Any:
+    """Feasible (<= 0) when a trial's mean saturated fraction of inner ticks is at most ``rel``
+    times trial 0's (the baseline gains): "no more rotor saturation than the thesis gains"."""
+
+    def constraint(attrs: dict[str, Any], base: dict[str, Any]) -> float:
+        return float(attrs["saturation_fraction_mean"]) - rel * float(
+            base["saturation_fraction_mean"])
+
+    return constraint
 
 
 @dataclass(frozen=True)
@@ -135,8 +147,8 @@ class ToyProblem:
     def aggregate(self, values: dict[str, float],
                   results: Sequence[dict[str, Any]]) -> tuple[float, dict[str, Any]]:
         c = float(np.mean([r["cost"] for r in results]))
-        return c, {"cost": c}
+        return c, {"cost": c, **values}
 
 
-__all__ = ["EvalSettings", "GainsProblem", "ToyProblem", "make_tasks", "summarise",
-           "toy_worker"]
+__all__ = ["EvalSettings", "GainsProblem", "ToyProblem", "make_tasks", "saturation_constraint",
+           "summarise", "toy_worker"]

@@ -27,6 +27,11 @@ from optuna.trial import TrialState
 from offboard.tune.space import Param
 
 ProgressFn = Callable[[int, int], None]  # (tasks done, tasks total)
+# constraint(trial figures, trial-0 figures) -> value, feasible when <= 0
+ConstraintFn = Callable[[dict[str, Any], dict[str, Any]], float]
+CONSTRAINT_ATTR = "constraint"
+# optuna >= 5 takes constraints per trial (Trial.set_constraint); older ones via the sampler
+_HAS_SET_CONSTRAINT = hasattr(optuna.trial.Trial, "set_constraint")
 SAMPLERS = ("tpe", "cmaes", "random")
 
 
@@ -42,10 +47,20 @@ class Problem(Protocol):
                   results: Sequence[dict[str, Any]]) -> tuple[float, dict[str, Any]]: ...
 
 
-def make_sampler(name: str, seed: int) -> optuna.samplers.BaseSampler:
+def _constraints(t: optuna.trial.FrozenTrial) -> list[float]:
+    return [float(t.user_attrs.get(CONSTRAINT_ATTR, 0.0))]
+
+
+def make_sampler(name: str, seed: int,
+                 constrained: bool = False) -> optuna.samplers.BaseSampler:
+    """TPE (multivariate, constant liar; with ``constrained`` it reads each trial's constraint
+    value: feasible when <= 0), CMA-ES (needs the cmaes package; no constraints) or random."""
     if name == "tpe":
-        return optuna.samplers.TPESampler(seed=seed, multivariate=True, constant_liar=True,
-                                          n_startup_trials=10)
+        return optuna.samplers.TPESampler(
+            seed=seed, multivariate=True, constant_liar=True, n_startup_trials=10,
+            constraints_func=_constraints if constrained and not _HAS_SET_CONSTRAINT else None)
+    if constrained and name == "cmaes":
+        raise ValueError("sampler cmaes: constraints are not supported (use tpe)")
     if name == "cmaes":
         try:
             import cmaes  # noqa: F401  (optuna's CmaEsSampler needs it)
@@ -89,6 +104,16 @@ def requeue_unfinished(study: optuna.Study) -> int:
     return queued
 
 
+def best_trial(study: optuna.Study) -> optuna.trial.FrozenTrial:
+    """The completed trial of least cost among the feasible ones (constraint <= 0; trials
+    without a constraint value count as feasible)."""
+    done = completed(study)
+    if not done:
+        raise ValueError("the study has no completed trial")
+    feasible = [t for t in done if float(t.user_attrs.get(CONSTRAINT_ATTR, 0.0)) <= 0.0]
+    return min(feasible or done, key=lambda t: (float(t.value or 0.0), t.number))
+
+
 @dataclass
 class OptimiseResult:
     study: optuna.Study
@@ -109,9 +134,11 @@ def optimise(
     seed: int = 0,
     start: dict[str, float] | None = None,
     progress: ProgressFn | None = None,
+    constraint: ConstraintFn | None = None,
 ) -> OptimiseResult:
     """Run ``study`` until it holds ``n_trials`` completed trials. ``start`` (a point of the
-    space) is evaluated first in a new study."""
+    space) is evaluated first in a new study. ``constraint`` compares a trial's figures with
+    trial 0's (the start point): the best trial is the best feasible one."""
     if n_trials < 1 or batch < 1:
         raise ValueError("trials and batch must be >= 1")
     dists: dict[str, optuna.distributions.BaseDistribution] = {
@@ -135,7 +162,7 @@ def optimise(
 
     while n_done < n_trials:
         k = min(batch, n_trials - n_done)
-        study.sampler = make_sampler(sampler, seed + n_done)
+        study.sampler = make_sampler(sampler, seed + n_done, constraint is not None)
         trials = [study.ask(dists) for _ in range(k)]
         points = [{name: float(t.params[name]) for name in dists} for t in trials]
         task_lists = [problem.tasks(v) for v in points]
@@ -147,10 +174,17 @@ def optimise(
             i += len(tl)
             for key, val in attrs.items():
                 trial.set_user_attr(key, val)
+            if constraint is not None:
+                done = completed(study)
+                ref = dict(done[0].user_attrs) if done else attrs
+                c = float(constraint(attrs, ref))
+                trial.set_user_attr(CONSTRAINT_ATTR, c)
+                if _HAS_SET_CONSTRAINT:
+                    trial.set_constraint(CONSTRAINT_ATTR, c)
             study.tell(trial, value)
         n_done += k
         n_new += k
-    best = study.best_trial
+    best = best_trial(study)
     return OptimiseResult(study, float(best.value or 0.0), dict(best.params),
                           dict(best.user_attrs), len(completed(study)), n_new)
 
@@ -159,6 +193,7 @@ __all__ = [
     "SAMPLERS",
     "OptimiseResult",
     "Problem",
+    "best_trial",
     "completed",
     "make_sampler",
     "open_study",
