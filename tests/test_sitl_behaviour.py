@@ -463,3 +463,25 @@ def test_scenario_disturbance_is_applied() -> None:
         assert s.pilot.armed and s.pilot.landed_state == LandedState.IN_AIR
     finally:
         s.close()
+
+
+@pytest.mark.parametrize("sitl", [20], indirect=True)
+def test_inject_failure_needs_sys_failure_en_then_drives_the_faults(sitl: Sitl) -> None:
+    p, v = sitl.pilot, sitl.v
+    inject = MavCmd.INJECT_FAILURE
+    assert p.command(inject, 101, 1, 2) == MavResult.DENIED  # SYS_FAILURE_EN 0
+    assert p.set_param("SYS_FAILURE_EN", 1, is_int=True) == 1
+    assert p.command(inject, 101, 1, 2) == MavResult.ACCEPTED  # motor 2 off
+    assert v.plant.efficiency == (1.0, 0.0, 1.0, 1.0)
+    assert p.command(inject, 101, 0, 0) == MavResult.ACCEPTED  # all motors OK again
+    assert v.plant.efficiency == (1.0, 1.0, 1.0, 1.0)
+    assert p.command(inject, 0, 4, 0) == MavResult.ACCEPTED  # gyro wrong: biased
+    p.wait(lambda: False, 0.5)
+    assert abs(p.latest["HIGHRES_IMU"].xgyro - 0.05) < 0.03
+    assert p.command(inject, 105, 6, 0) == MavResult.ACCEPTED  # MAVLink signal delayed
+    p.wait(lambda: False, 0.1)
+    assert all(link.delay_s == pytest.approx(0.2) for link in sitl.handle.runner.endpoint.links)
+    t0 = v.t
+    assert p.command(inject, 105, 0, 0, timeout_s=3.0) == MavResult.ACCEPTED
+    assert v.t - t0 >= 0.4 - 1e-6  # the request and its ACK both waited 0.2 s
+    assert p.command(inject, 8, 1, 0) == MavResult.UNSUPPORTED  # airspeed: not simulated

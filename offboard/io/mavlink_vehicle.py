@@ -7,10 +7,11 @@ Two links (PX4 ``mavlink start`` lines of ``px4-rc.mavlink``):
   LOCAL_POSITION_NED and ODOMETRY 30 Hz, EXTENDED_SYS_STATE 5 Hz, ...);
 - ground-station link: bound to 127.0.0.1:(18570 + instance), sending to 14550 ("normal" set).
 
-Each link sends to its configured port until a client talks to it, then to that first partner and keeps its own
-stream rates (SET_MESSAGE_INTERVAL applies to the link it came in on), its own sequence numbers
-and its own parser. Every datagram is parsed on its own: a corrupt or truncated frame costs that
-frame only. Bad input is counted in the vehicle's ``counters`` and never raises.
+Each link sends to its configured port until a client talks to it, then to that first partner,
+and keeps its own stream rates (SET_MESSAGE_INTERVAL applies to the link it came in on), its
+own sequence numbers and its own parser. Every datagram is parsed on its own: a corrupt or
+truncated frame costs that frame only. Bad input is counted in the vehicle's ``counters`` and
+never raises.
 
 The vehicle behind it is any object with the ``VehicleModel`` interface (the simulated vehicle of
 ``offboard.sim.vehicle``); NED/FRD <-> lab conversions go through ``offboard.core.frames``.
@@ -340,13 +341,16 @@ class MavlinkVehicleEndpoint:
             raise
         self._last_reject_text = -math.inf
         self._wall0 = time.time()
+        self._faults_seen: Any = None
         self.apply_faults()
 
     def _now(self) -> float:
         return self.vehicle.t
 
     def apply_faults(self) -> None:
+        """Take the vehicle's link faults (delay, loss) into the links."""
         f = self.vehicle.faults
+        self._faults_seen = f
         for link in self.links:
             link.delay_s = float(getattr(f, "link_delay_s", 0.0))
             link.loss = float(getattr(f, "link_loss", 0.0))
@@ -642,6 +646,8 @@ class MavlinkVehicleEndpoint:
     def after_step(self) -> None:
         """Status texts, due streams, delayed datagrams: call once per simulation tick."""
         v = self.vehicle
+        if v.faults is not self._faults_seen:  # injected at run time (API or INJECT_FAILURE)
+            self.apply_faults()
         for sev, text in v.drain_messages():
             for link in self.links:
                 link.send(link.tx.statustext_encode(sev, text.encode()[:50]))

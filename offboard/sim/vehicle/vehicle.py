@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import random
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +23,16 @@ from offboard.io.px4 import (
     EV_CTRL_HPOS,
     EV_CTRL_VEL,
     EV_CTRL_VPOS,
+    FAILURE_TYPE_DELAYED,
+    FAILURE_TYPE_INTERMITTENT,
+    FAILURE_TYPE_OFF,
+    FAILURE_TYPE_OK,
+    FAILURE_TYPE_WRONG,
+    FAILURE_UNIT_SENSOR_ACCEL,
+    FAILURE_UNIT_SENSOR_GYRO,
+    FAILURE_UNIT_SENSOR_VIO,
+    FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL,
+    FAILURE_UNIT_SYSTEM_MOTOR,
     POS_IGNORE_AX,
     POS_IGNORE_AY,
     POS_IGNORE_AZ,
@@ -134,6 +144,7 @@ class SimVehicle:
         self.t = 0.0
         self.ticks = 0
         self.gps_origin_set = False
+        self.vision_failed = False  # failure injection: SENSOR_VIO OFF
         self.home_p_L: Vec3 = cfg.start_p_L
         self.hold_p_L: Vec3 = cfg.start_p_L
         self.hold_yaw_L = cfg.start_yaw_L
@@ -295,7 +306,49 @@ class SimVehicle:
             c.request_mode(Px4Mode.TERMINATION, self.t, h)
             self.say(0, "Flight termination active")
             return MavResult.ACCEPTED
+        if cmd == MavCmd.INJECT_FAILURE:
+            return self._inject_failure(p)
         return MavResult.UNSUPPORTED
+
+    def _inject_failure(self, p: tuple[float, ...]) -> MavResult:
+        """MAV_CMD_INJECT_FAILURE as PX4 SITL's failure injection (needs SYS_FAILURE_EN 1)."""
+        if self.params.get_int("SYS_FAILURE_EN") != 1:
+            self.say(4, "Failure injection disabled")
+            return MavResult.DENIED
+        if not all(math.isfinite(c) for c in p[:3]):
+            return MavResult.DENIED
+        unit, kind, inst = int(p[0]), int(p[1]), int(p[2])
+        f = self.faults
+        if unit == FAILURE_UNIT_SYSTEM_MOTOR and kind in (
+            FAILURE_TYPE_OK, FAILURE_TYPE_OFF, FAILURE_TYPE_WRONG
+        ):
+            eff = {FAILURE_TYPE_OK: 1.0, FAILURE_TYPE_OFF: 0.0, FAILURE_TYPE_WRONG: 0.5}[kind]
+            if not 0 <= inst <= 4:
+                return MavResult.DENIED
+            e = list(f.motor_efficiency)
+            for i in range(4):
+                if inst in (0, i + 1):
+                    e[i] = eff
+            f = replace(f, motor_efficiency=(e[0], e[1], e[2], e[3]))
+        elif unit == FAILURE_UNIT_SENSOR_GYRO and kind in (FAILURE_TYPE_OK, FAILURE_TYPE_WRONG):
+            b = 0.0 if kind == FAILURE_TYPE_OK else 0.05
+            f = replace(f, gyro_bias_rad_s=(b, b, b))
+        elif unit == FAILURE_UNIT_SENSOR_ACCEL and kind in (FAILURE_TYPE_OK, FAILURE_TYPE_WRONG):
+            b = 0.0 if kind == FAILURE_TYPE_OK else 0.5
+            f = replace(f, accel_bias_m_s2=(b, b, b))
+        elif unit == FAILURE_UNIT_SENSOR_VIO and kind in (FAILURE_TYPE_OK, FAILURE_TYPE_OFF):
+            self.vision_failed = kind == FAILURE_TYPE_OFF
+        elif unit == FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL and kind in (
+            FAILURE_TYPE_OK, FAILURE_TYPE_OFF, FAILURE_TYPE_INTERMITTENT, FAILURE_TYPE_DELAYED
+        ):
+            loss = {FAILURE_TYPE_OFF: 1.0, FAILURE_TYPE_INTERMITTENT: 0.5}.get(kind, 0.0)
+            delay = 0.2 if kind == FAILURE_TYPE_DELAYED else 0.0
+            f = replace(f, link_loss=loss, link_delay_s=delay)
+        else:
+            return MavResult.UNSUPPORTED
+        self.set_faults(f)
+        self.say(4, f"Failure injected: unit {unit} type {kind} instance {inst}")
+        return MavResult.ACCEPTED
 
     def home_amsl_m(self) -> float:
         return 0.0
@@ -413,7 +466,7 @@ class SimVehicle:
     ) -> str | None:
         """VISION_POSITION_ESTIMATE / ODOMETRY (position NED, optional velocity NED)."""
         ev = self.params.get_int("EKF2_EV_CTRL")
-        if not ev:
+        if not ev or self.vision_failed:
             return None  # not fused: ignored silently, as PX4 does
         if not all(math.isfinite(c) and abs(c) < MAX_ABS_M for c in p_ned):
             return "vision position not finite"
