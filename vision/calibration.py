@@ -91,10 +91,8 @@ def find_board(colour_bgr: np.ndarray, board: BoardSpec) -> np.ndarray:
         )
     crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-3)
     corners = cv2.cornerSubPix(gray, corners, (5, 5), (-1, -1), crit)
-    pts = corners.reshape(-1, 2)
-    # OpenCV may return the grid reversed: orient it so that it starts nearest the top-left
-    # of the row-major order implied by the board (checked against the first/last corner)
-    return np.asarray(pts)
+    # row-major like BoardSpec.points_L, possibly from the other end (board_extrinsic resolves it)
+    return np.asarray(corners.reshape(-1, 2))
 
 
 def board_extrinsic(colour_bgr: np.ndarray, board: BoardSpec, K: Intrinsics) -> Extrinsic:
