@@ -345,7 +345,7 @@ def test_offboard_body_rate_setpoints_are_followed(sitl: Sitl) -> None:
     p = sitl.pilot
     sitl.stream(1.0)
     assert p.set_mode(Px4Mode.OFFBOARD) == MavResult.ACCEPTED
-    for _ in range(25):  # yaw at 0.5 rad/s for 0.5 s, attitude ignored
+    for _ in range(75):  # yaw at 0.5 rad/s for 1.5 s, attitude ignored (yaw is slow: tau 0.4 s)
         p.conn.mav.set_attitude_target_send(0, p.target_system, 1, 128, [1, 0, 0, 0], 0, 0,
                                             0.5, sitl.hover)
         p.step(0.02)

@@ -57,10 +57,10 @@ def quat_between(u: Vec3, v: Vec3) -> Quat:
 class Px4AttitudeGains:
     """SI gains of the PX4-style cascade (tuned against DESIGN 5's measured SIH response)."""
 
-    att_p: Vec3 = (7.5, 7.5, 2.5)  # (rad/s) per rad
+    att_p: Vec3 = (7.5, 7.5, 3.0)  # (rad/s) per rad
     yaw_weight: float = 0.4  # MC_YAW_WEIGHT
-    rate_p: Vec3 = (16.5, 16.5, 3.0)  # (rad/s^2) per (rad/s)
-    rate_i: Vec3 = (12.0, 12.0, 6.0)
+    rate_p: Vec3 = (16.5, 16.5, 2.5)  # (rad/s^2) per (rad/s)
+    rate_i: Vec3 = (12.0, 12.0, 1.0)
     rate_d: Vec3 = (0.35, 0.35, 0.0)
     rate_i_limit: float = 8.0  # rad/s^2
     rate_d_cutoff_hz: float = 30.0
