@@ -227,3 +227,59 @@ def test_handlers_run_on_the_asyncio_loop(dictionary: Path) -> None:
 def test_malformed_command_documents_name_what_is_wrong(doc: dict[str, object], match: str) -> None:
     with pytest.raises(CommandError, match=match):
         parse_command(json.dumps(doc).encode())
+
+
+def test_the_cli_sends_commands_only_with_credentials(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    (tmp_path / "users.txt").write_text("ground:pw-123\n")
+    auth = tmp_path / "ground.yaml"
+    auth.write_text("user: ground\npassword: pw-123\n")
+    ep = "tcp/127.0.0.1:7525"
+    cli = [sys.executable, "-m", "offboard.app.cli", "ground"]
+    feeder = subprocess.Popen(
+        [
+            *cli,
+            "feed",
+            "--listen",
+            ep,
+            "--vehicle",
+            "uav1",
+            "--duration",
+            "20",
+            "--accept-commands",
+            str(tmp_path / "users.txt"),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        assert feeder.stderr is not None and b"feeding" in feeder.stderr.readline()
+        ok = subprocess.run(
+            [
+                *cli,
+                "send",
+                "start-mission",
+                "figure8",
+                "--vehicle",
+                "uav1",
+                "--connect",
+                ep,
+                "--auth",
+                str(auth),
+            ],
+            capture_output=True,
+            timeout=60,
+        )
+        assert ok.returncode == 0, ok.stderr.decode()
+        assert "start-mission accepted" in ok.stdout.decode()
+        anon = subprocess.run(
+            [*cli, "send", "land", "--vehicle", "uav1", "--connect", ep, "--timeout", "1"],
+            capture_output=True,
+            timeout=60,
+        )
+        assert anon.returncode == 1 and "no acknowledgement" in anon.stderr.decode()
+    finally:
+        feeder.terminate()
+        feeder.wait(timeout=10)

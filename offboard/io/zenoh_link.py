@@ -53,6 +53,7 @@ class ZenohAuth:
     user: str | None = None
     password: str | None = field(default=None, repr=False)
     dictionary_file: Path | None = None
+    router_requires_auth: bool = False  # client mode: the router holds the dictionary
 
     def __post_init__(self) -> None:
         if (self.user is None) != (self.password is None):
@@ -76,16 +77,19 @@ class ZenohAuth:
             raise LinkConfigError(f"{p}: bad YAML: {exc}") from exc
         if not isinstance(doc, dict):
             raise LinkConfigError(f"{p}: expected a mapping with user, password, dictionary_file")
-        unknown = set(doc) - {"user", "password", "dictionary_file"}
+        unknown = set(doc) - {"user", "password", "dictionary_file", "router_requires_auth"}
         if unknown:
             raise LinkConfigError(f"{p}: unknown key(s) {sorted(unknown)}")
         for k in ("user", "password", "dictionary_file"):
             if k in doc and doc[k] is not None and not isinstance(doc[k], str):
                 raise LinkConfigError(f"{p}: {k} must be a string")
+        rra = doc.get("router_requires_auth", False)
+        if not isinstance(rra, bool):
+            raise LinkConfigError(f"{p}: router_requires_auth must be true or false")
         dic = doc.get("dictionary_file")
         dic_path = None if dic is None else (p.parent / dic).resolve()
         try:
-            return cls(doc.get("user"), doc.get("password"), dic_path)
+            return cls(doc.get("user"), doc.get("password"), dic_path, rra)
         except LinkConfigError as exc:
             raise LinkConfigError(f"{p}: {exc}") from None
 
@@ -185,8 +189,15 @@ class Session:
 
     @property
     def authenticated(self) -> bool:
-        """True when this session accepts only peers with credentials in its dictionary."""
-        return self.link.auth is not None and self.link.auth.accepts_only_authenticated
+        """True when everything that reaches this session was authenticated: a peer with a
+        dictionary (it accepts only peers whose credentials are in it), or a client with
+        credentials whose router is declared to require them (``router_requires_auth``)."""
+        a = self.link.auth
+        if a is None:
+            return False
+        if self.link.mode == "peer":
+            return a.accepts_only_authenticated
+        return a.user is not None and a.router_requires_auth
 
     @property
     def zid(self) -> str:

@@ -109,13 +109,16 @@ class GroundStation:
         self._listeners: list[Any] = []
 
     @property
-    def key_expr(self) -> str:
-        return f"{tm.ROOT}/{'*' if self.vehicle == 'all' else self.vehicle}/**"
+    def key_exprs(self) -> list[str]:
+        """One subscription per stream (a router's access control grants exactly these)."""
+        v = "*" if self.vehicle == "all" else self.vehicle
+        return [f"{tm.ROOT}/{v}/{s}" for s in tm.STREAMS]
 
     def start(self) -> GroundStation:
         if self.link is not None and self.session is None:
             self.session = open_session(self.link)
-            self.session.subscribe(self.key_expr, self.ingest)
+            for k in self.key_exprs:
+                self.session.subscribe(k, self.ingest)
         return self
 
     def close(self) -> None:
