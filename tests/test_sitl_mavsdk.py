@@ -1,8 +1,8 @@
 """The acceptance flight (issue 5) with the real MAVSDK (``mavsdk`` 4.x, the native binding: no
 mavsdk_server, it connects itself with ``udpin://127.0.0.1:PORT``) against ``offboard sitl`` in
-its own process at real time: connect, telemetry at requested rates, arm, take off to 1 m,
-offboard attitude set-points holding a hover for 10 s (hover drift <= 5 cm with the default
-PX4-style inner loop), land, auto-disarm. Instance 31."""
+its own process at real time: connect, parameters, telemetry at requested rates, arm, take off
+to 1 m, offboard attitude set-points holding a hover for 10 s (hover drift <= 5 cm with the
+default PX4-style inner loop), land, auto-disarm. Instance 31."""
 
 from __future__ import annotations
 
@@ -50,6 +50,7 @@ async def _flight() -> dict[str, float]:
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.action import ActionAsync
     from mavsdk.asyncio.plugins.offboard import Attitude, OffboardAsync
+    from mavsdk.asyncio.plugins.param import ParamAsync
     from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync
 
     vp = load_vehicle("s500")
@@ -69,6 +70,12 @@ async def _flight() -> dict[str, float]:
         assert await tel.flight_mode() == FlightMode.HOLD  # AUTO.LOITER at boot
         assert await tel.landed_state() == LandedState.ON_GROUND
         assert not await tel.armed()
+
+        # the parameter protocol (PX4's bytewise INT32) through MAVSDK's param plugin
+        par = ParamAsync(drone)
+        assert await par.get_param_float("COM_OF_LOSS_T") == pytest.approx(1.0)
+        await par.set_param_int("COM_OBL_RC_ACT", 4)  # Land on offboard loss: no RC here
+        assert await par.get_param_int("COM_OBL_RC_ACT") == 4
 
         # telemetry at the requested rate (the default LOCAL_POSITION_NED is 30 Hz)
         await tel.set_rate_position_velocity_ned(100.0)
