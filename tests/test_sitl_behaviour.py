@@ -485,3 +485,32 @@ def test_inject_failure_needs_sys_failure_en_then_drives_the_faults(sitl: Sitl) 
     assert p.command(inject, 105, 0, 0, timeout_s=3.0) == MavResult.ACCEPTED
     assert v.t - t0 >= 0.4 - 1e-6  # the request and its ACK both waited 0.2 s
     assert p.command(inject, 8, 1, 0) == MavResult.UNSUPPORTED  # airspeed: not simulated
+
+
+@pytest.mark.parametrize("sitl", [21], indirect=True)
+def test_velocity_setpoints_in_local_and_body_ned(sitl: Sitl) -> None:
+    sitl.fly_to_loiter()
+    p = sitl.pilot
+    only_vel = 0b1001_1100_0111  # ignore position, acceleration, yaw rate (bits 0-2, 6-8, 11)
+
+    def send(frame: int, vel: tuple[float, float, float], yaw: float = 0.0) -> None:
+        p.conn.mav.set_position_target_local_ned_send(0, p.target_system, 1, frame, only_vel,
+                                                      0, 0, 0, *vel, 0, 0, 0, yaw, 0)
+
+    for _ in range(30):
+        send(1, (0.0, 0.0, 0.0))
+        p.step(0.02)
+    assert p.set_mode(Px4Mode.OFFBOARD) == MavResult.ACCEPTED
+    for _ in range(100):  # 0.4 m/s North in LOCAL_NED
+        send(1, (0.4, 0.0, 0.0))
+        p.step(0.02)
+    lp = p.latest["LOCAL_POSITION_NED"]
+    assert abs(lp.vx - 0.4) < 0.08 and abs(lp.vy) < 0.08
+    for _ in range(100):  # nose East (yaw 90 deg), then 0.4 m/s forward in BODY_NED = East
+        send(1, (0.0, 0.0, 0.0), math.pi / 2)
+        p.step(0.02)
+    for _ in range(100):
+        send(8, (0.4, 0.0, 0.0), math.pi / 2)
+        p.step(0.02)
+    lp = p.latest["LOCAL_POSITION_NED"]
+    assert abs(lp.vy - 0.4) < 0.08 and abs(lp.vx) < 0.08

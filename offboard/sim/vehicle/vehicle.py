@@ -421,8 +421,8 @@ class SimVehicle:
         yaw_rate_ned: float,
     ) -> str | None:
         """SET_POSITION_TARGET_LOCAL_NED (MAV_FRAME_LOCAL_NED). None when taken."""
-        if frame not in (1,):
-            return f"frame {frame} not supported (LOCAL_NED only)"
+        if frame not in (1, 8):
+            return f"frame {frame} not supported (LOCAL_NED or BODY_NED)"
 
         def pick(v: Vec3, bits: tuple[int, int, int]) -> Vec3:
             return (
@@ -437,6 +437,13 @@ class SimVehicle:
         vals = [*p, *v, *a]
         if any(math.isinf(c) or (math.isfinite(c) and abs(c) > MAX_ABS_M) for c in vals):
             return "set-point out of range"
+        if frame == 8:  # MAV_FRAME_BODY_NED: velocity/acceleration in the yaw-rotated frame
+            if any(math.isfinite(c) for c in p):
+                return "position set-points in BODY_NED not supported"
+            psi = frames.yaw_lab_to_ned(self._meas_state.euler[2])
+            c, s_ = math.cos(psi), math.sin(psi)
+            v = (c * v[0] - s_ * v[1], s_ * v[0] + c * v[1], v[2])
+            a = (c * a[0] - s_ * a[1], s_ * a[0] + c * a[1], a[2])
         if not any(math.isfinite(c) for c in vals):
             return "no finite set-point component"
         yaw = math.nan if type_mask & POS_IGNORE_YAW else yaw_ned
