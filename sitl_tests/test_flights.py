@@ -83,13 +83,13 @@ def dropout(svc: FlightService, start_s: float, length_s: float) -> None:
     inner = svc.on_fix
     state: dict[str, float] = {}
 
-    def on_fix(t: float, p: Any) -> None:
+    def on_fix(t: float, p: Any, t_rx: float | None = None) -> None:
         runner = svc.runner
         if runner is not None and svc.mode == Mode.FLYING and runner.phase.name == "hover":
             t0 = state.setdefault("t0", t)
             if start_s <= t - t0 < start_s + length_s:
                 return
-        inner(t, p)
+        inner(t, p, t_rx)
 
     svc.on_fix = on_fix  # type: ignore[method-assign,assignment]
 

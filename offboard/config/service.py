@@ -13,7 +13,7 @@ the dotted key and the rule. Paths inside the file are relative to the file.
     controller: {name: bsmc}                          # offboard.core.controllers
     observer: {name: ndo}                             # offboard.core.observers
     gains: null                                       # or a gains file
-    loop: {rate_hz: 100}                              # 50..250
+    loop: {rate_hz: 100, realtime_priority: 50}       # 50..250 Hz; SCHED_FIFO 1..99, 0 off
     mission: ../missions/ch3-circle.yaml
     safety: {geofence_min_m: [-1, -1, -0.05], geofence_max_m: [1, 1, 2.5], max_tilt_deg: 35,
              thrust_min_n: 0.5, thrust_max_n: 28, hold_after_s: 0.3, land_after_s: 2.0}
@@ -108,6 +108,7 @@ class ServiceConfig:
     controller: str = "bsmc"
     observer: str = "ndo"
     rate_hz: float = 100.0
+    realtime_priority: int = 0  # SCHED_FIFO priority of the loop thread (0: normal scheduling)
     safety: SafetyLimits = field(default_factory=SafetyLimits)
     telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
     commands: CommandsConfig = field(default_factory=CommandsConfig)
@@ -209,7 +210,7 @@ def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
     est = _section(m, "estimator", ("name",))
     ctl = _section(m, "controller", ("name",))
     obs = _section(m, "observer", ("name",))
-    loop = _section(m, "loop", ("rate_hz",))
+    loop = _section(m, "loop", ("rate_hz", "realtime_priority"))
     sf = _section(
         m,
         "safety",
@@ -300,6 +301,9 @@ def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
         controller=get_str(ctl, "name", "controller", default="bsmc", choices=list(CONTROLLERS)),
         observer=get_str(obs, "name", "observer", default="ndo", choices=list(OBSERVERS)),
         rate_hz=get_float(loop, "rate_hz", "loop", default=100.0, min=50.0, max=250.0),
+        realtime_priority=int(
+            get_int(loop, "realtime_priority", "loop", default=0, min=0, max=99) or 0
+        ),
         safety=safety,
         telemetry=TelemetryConfig(
             enabled=get_bool(tel, "enabled", "telemetry", default=True),

@@ -24,6 +24,7 @@ import dataclasses
 import enum
 import logging
 import math
+import os
 import signal
 import time
 from collections.abc import Callable
@@ -215,8 +216,9 @@ class FlightService:
                 }
             )
 
-    def on_fix(self, t_capture: float, p_L: Vec3) -> None:
-        """A camera (or PX4) position fix, captured at t_capture on the service clock."""
+    def on_fix(self, t_capture: float, p_L: Vec3, t_received: float | None = None) -> None:
+        """A camera (or PX4) position fix, captured at t_capture on the service clock; the frame
+        reached the companion at t_received."""
         if not all(math.isfinite(c) for c in p_L):
             return
         ok = True
@@ -231,7 +233,7 @@ class FlightService:
             ok = bool(self.estimator.update_position(t_capture, p_L))
         if ok:
             self.t_fix = max(self.t_fix, t_capture)
-            self._fix_pending_t = t_capture
+            self._fix_pending_t = t_capture if t_received is None else t_received
         if self.writer is not None:
             self.writer.write(
                 {"type": "vision", "t": self.clock(), "t_capture": t_capture, "p_L": p_L, "ok": ok}
@@ -335,10 +337,13 @@ class FlightService:
             self._fix_pending_t = math.nan
         self.last_u_zd = out.raw.u_zd
         if self.writer is not None:
+            att = self.link.attitude
+            t_px4 = (att.value.t_boot_ms * 1e-3 + (t - att.t)) if att.value is not None else None
             self.writer.write(
                 {
                     "type": "tick",
                     "t": t,
+                    "t_px4": t_px4,
                     "k": k,
                     "dt": dt,
                     "mode": mode.value,
@@ -665,6 +670,7 @@ class FlightService:
         if self.handle_signals:
             for sig in (signal.SIGTERM, signal.SIGINT):
                 loop.add_signal_handler(sig, self._on_signal, sig)
+        self._raise_priority()
         try:
             async with asyncio.TaskGroup() as tg:
                 tg.create_task(self._heartbeat_task(), name="heartbeat")
@@ -698,6 +704,22 @@ class FlightService:
             setpoints_sent=self.link.setpoints_sent,
             events=list(self.events),
         )
+
+    def _raise_priority(self) -> None:
+        """SCHED_FIFO for the event-loop thread (the control loop), after the helper threads
+        (vision bridge, telemetry, Zenoh) exist, so they keep normal scheduling."""
+        prio = self.cfg.realtime_priority
+        if prio <= 0:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+            self.event("scheduling", f"SCHED_FIFO priority {prio}")
+        except (OSError, AttributeError) as exc:
+            self.event(
+                "scheduling",
+                f"SCHED_FIFO {prio} refused ({exc}); normal scheduling",
+                level="warning",
+            )
 
     def _on_signal(self, sig: int) -> None:
         name = signal.Signals(sig).name

@@ -50,7 +50,7 @@ class Tracer:
         self.out = out
         self.vehicle = vehicle
         self.camera = camera
-        self.period = period_s
+        self.period = period_s  # 50 Hz of simulated time
         self.next_t = 0.0
         self.last: tuple[str, bool] | None = None
 

@@ -1,6 +1,7 @@
 """Position fixes for the estimator, off the control loop's critical path.
 
-A fix is ``(t_capture, p_L)`` on the service's monotonic clock. Sources:
+A fix is ``(t_capture, p_L, t_received)`` on the service's monotonic clock (``t_received``:
+when the frame reached the companion, the start of the camera-to-setpoint latency). Sources:
 
 - :class:`VisionBridge`: a worker thread reads frames from a ``vision.frames.FrameSource``,
   runs the colour-blob tracker (OpenCV releases the GIL), maps the frame's capture time to the
@@ -21,7 +22,7 @@ from typing import Any
 from offboard.core import frames
 from offboard.core.types import Vec3
 
-FixCallback = Callable[[float, Vec3], None]
+FixCallback = Callable[[float, Vec3, float], None]  # (t_capture, p_L, t_received)
 
 
 class ClockMap:
@@ -86,7 +87,7 @@ class VisionBridge:
                     self.detections += 1
                     p = (float(det.p_L[0]), float(det.p_L[1]), float(det.p_L[2]))
                     try:
-                        loop.call_soon_threadsafe(on_fix, t_cap, p)
+                        loop.call_soon_threadsafe(on_fix, t_cap, p, t_rx)
                     except RuntimeError:  # the loop is closed: shutting down
                         return
 
@@ -119,7 +120,7 @@ class Px4PositionSource:
             p = frames.ned_to_lab((msg.x, msg.y, msg.z))
             if all(math.isfinite(c) for c in p):
                 self.fixes += 1
-                self._on_fix(t, p)
+                self._on_fix(t, p, t)
 
     def stop(self) -> None:
         self._on_fix = None

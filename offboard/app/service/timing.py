@@ -33,14 +33,14 @@ class TimingStats:
 
 
 class Ticker:
-    """``async for k, t_deadline in ticker`` yields at each deadline (asyncio sleep, then a
-    short spin for the last ``spin_s`` to cut the wake-up jitter of the event loop)."""
+    """``await ticker.wait_next()`` returns at each deadline: an asyncio sleep of whole
+    milliseconds (epoll's resolution), then a spin of about ``spin_s`` + 1-2 ms to the deadline."""
 
     def __init__(
         self,
         rate_hz: float,
         clock: Callable[[], float] = time.monotonic,
-        spin_s: float = 0.0008,
+        spin_s: float = 0.0002,
         window: int = 100_000,
         time_scale: float = 1.0,
     ) -> None:
@@ -84,8 +84,14 @@ class Ticker:
             else:
                 self.recent_overruns.append(0)
         now = self.clock()
-        if due - now > self.spin_s * self.time_scale:
-            await asyncio.sleep((due - now) / self.time_scale - self.spin_s)
+        rem_wall = (due - now) / self.time_scale
+        if rem_wall > self.spin_s + 2e-3:
+            # asyncio's epoll waits whole milliseconds, rounded UP (and float round-off in the
+            # seconds -> ns -> ms conversion can add one more): ask for whole ms ending at least
+            # spin_s + 1 ms before the deadline, then spin the rest (at most about 2.2 ms).
+            await asyncio.sleep(math.floor((rem_wall - self.spin_s - 1e-3) * 1e3) * 1e-3)
+        elif rem_wall > self.spin_s:
+            await asyncio.sleep(0)
         while self.clock() < due:  # the last fraction of a millisecond: spin
             pass
         t = self.clock()
