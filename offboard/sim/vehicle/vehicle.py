@@ -647,9 +647,11 @@ class SimVehicle:
             _u1, _tau, wr = self.plant.wrench()
             f_cmd = self.inner.step(sp, self._meas_state, self._meas_omega, wr, c.landed)
         self._refresh_disturbance()
+        # a resting vehicle is held by friction: disturbances act once it is off the floor
+        airborne = self.plant.x[2] > 0.005 or not c.landed
         h = self.h
         for k in range(self.plant_per_inner):
-            if self._dist_block:
+            if self._dist_block and airborne:
                 dp, de = self._disturbance(2 * k)
                 dpm, dem = self._disturbance(2 * k + 1)
                 dpe, dee = self._disturbance(2 * k + 2)
