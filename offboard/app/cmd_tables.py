@@ -36,6 +36,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", metavar="DIR", default="tables-plots", help="figure directory")
     p.add_argument("--no-plot", action="store_true", help="no figures")
     p.add_argument("--jobs", type=int, default=1, help="simulations in parallel (processes)")
+    p.add_argument(
+        "--replay-noise",
+        metavar="SIGMA,SIGMA",
+        help="noise study: the KDO open loop on a clean Table 5.1 flight with camera-rate "
+        "positions of these sigmas (m) and --att-sigma angles",
+    )
 
 
 def _sensing(args: argparse.Namespace) -> SensingSpec | None:
@@ -63,7 +69,62 @@ def _one(job: tuple[Any, ...]) -> tables.TableRun:
     return tables.run_one(spec, obs, rate, sensing, gains, duration, keep, seed)
 
 
+def _replay(args: argparse.Namespace) -> int:
+    from offboard.config.scenario import load_scenario
+    from offboard.sim import closed_loop
+
+    sigmas = [float(v) for v in args.replay_noise.split(",") if v.strip()]
+    spec = tables.TABLES[0]
+    sc = load_scenario(spec.scenario)
+    base = _gains(args) or sc.gains
+    clean = closed_loop.run(
+        sc,
+        controller="smc",
+        observer="kdo",
+        rate_hz=args.rate,
+        inner_rate_hz=args.rate,
+        duration_s=args.duration,
+        gains=base,
+        observer_d0=0.45,
+    )
+    out: dict[str, Any] = {
+        "table": spec.number,
+        "camera_hz": args.camera_rate,
+        "att_sigma_rad": args.att_sigma,
+        "rate_hz": args.rate,
+        "runs": [],
+    }
+    for sigma in sigmas:
+        kdo = replace(base.observer.kdo, noise_pos_m=sigma, noise_att_rad=args.att_sigma)
+        g = replace(base, observer=replace(base.observer, kdo=kdo))
+        figs = tables.replay_kdo(
+            clean.series,
+            g,
+            sc.vehicle,
+            args.camera_rate,
+            sigma,
+            args.att_sigma,
+            seed=args.seed or 1,
+        )
+        out["runs"].append({"pos_sigma_m": sigma, "window_s": kdo.window_s, "figures": figs})
+    if args.json:
+        json.dump(out, sys.stdout, indent=1)
+        print()
+    else:
+        for r in out["runs"]:
+            print(
+                f"KDO replay, camera {args.camera_rate:g} Hz sigma {r['pos_sigma_m']:g} m, "
+                f"attitude sigma {args.att_sigma:g} rad, window {r['window_s']:g} s:"
+            )
+            for ch, f in r["figures"].items():
+                m5 = f["max_abs_after_5s"]
+                print(f"  {ch:7} max |error| after 5 s: {m5:.3g}" if m5 is not None else ch)
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.replay_noise:
+        return _replay(args)
     observers = [o.strip() for o in args.observers.split(",") if o.strip()]
     unknown = [o for o in observers if o not in REGISTRY]
     if unknown or not observers:
