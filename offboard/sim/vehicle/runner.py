@@ -121,11 +121,16 @@ class SitlRunner:
             self.tick()
         self.stats.sim_s += v.t - sim0
         self.stats.wall_s += time.monotonic() - wall_start
-        self.stats.counters = v.counters.as_dict()
+        self.stats.counters = self._counters()
         return self.stats
 
+    def _counters(self) -> dict[str, int]:
+        c = self.vehicle.counters
+        c.dropped_link = sum(link.dropped for link in self.endpoint.links) or c.dropped_link
+        return c.as_dict()
+
     def close(self) -> None:
-        self.stats.counters = self.vehicle.counters.as_dict()
+        self.stats.counters = self._counters()
         self.endpoint.close()
         if self.camera is not None:
             close = getattr(self.camera, "close", None)
