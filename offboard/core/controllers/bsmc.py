@@ -37,8 +37,11 @@ class BSMC:
         d_hat_euler: Vec3,
         rotor_speed_sum: float = 0.0,
     ) -> Vec3:
-        (ph, dph, ddph), (th, dth, ddth) = self.filter.step(dt, cmd.euler_r[0], cmd.euler_r[1])
-        ref = ((ph, th, cmd.euler_r[2]), (dph, dth, cmd.yaw_rate_r), (ddph, ddth, cmd.yaw_acc_r))
+        # Theta_r itself is the virtual attitude (eq. 3.65: e3 = Theta_1r - Theta_1); the command
+        # filter supplies only its derivatives, which the thesis never says how to get (DESIGN 4).
+        # Filtering Theta_r too would add the filter's lag to the attitude loop.
+        (_, dph, ddph), (_, dth, ddth) = self.filter.step(dt, cmd.euler_r[0], cmd.euler_r[1])
+        ref = (cmd.euler_r, (dph, dth, cmd.yaw_rate_r), (ddph, ddth, cmd.yaw_acc_r))
         return attitude_smc(
             self.params,
             self.gains.attitude,
