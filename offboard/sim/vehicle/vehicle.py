@@ -13,6 +13,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from offboard.core import frames, model
 from offboard.core.types import ZERO3, State, Vec3, Vec4, VehicleParams
 from offboard.io.px4 import (
@@ -131,6 +133,9 @@ class SimVehicle:
         self.vp = cfg.params
         self.params = ParamStore(cfg.param_file, cfg.param_overrides)
         self.rng = random.Random(cfg.seed)
+        self._np_rng = np.random.default_rng(cfg.seed)
+        self._pool: list[float] = []
+        self._pool_i = 0
         self.plant = Plant(self.vp)
         self.inner = InnerLoop(self.vp, cfg.inner_rate_hz, cfg.inner)
         self.pos_ctl = Px4PositionControl(self.vp)
@@ -181,6 +186,16 @@ class SimVehicle:
         self.faults = faults
         self.plant.efficiency = faults.motor_efficiency
 
+    def _gauss(self, mu: float, sigma: float) -> float:
+        """N(mu, sigma^2) from a pre-drawn pool of standard normals (random.gauss costs a
+        fifth of the vehicle's CPU at 15 draws per tick)."""
+        i = self._pool_i
+        if i >= len(self._pool):
+            self._pool = self._np_rng.standard_normal(4096).tolist()
+            i = 0
+        self._pool_i = i + 1
+        return mu + sigma * self._pool[i]
+
     # --- what the vehicle knows -----------------------------------------------------------------
 
     @property
@@ -206,7 +221,7 @@ class SimVehicle:
     def _ground_truth_noisy(self) -> tuple[Vec3, Vec3]:
         """Ground truth with noise (what PX4 SIH reports without external vision)."""
         x = self.plant.x
-        g = self.rng.gauss
+        g = self._gauss
         sp, sv = self.cfg.pos_sigma_m, self.cfg.vel_sigma_m_s
         return (
             (x[0] + g(0, sp), x[1] + g(0, sp), x[2] + g(0, sp)),
@@ -513,8 +528,6 @@ class SimVehicle:
         dist = self.cfg.disturbance
         if dist is None:
             return
-        import numpy as np
-
         n = 2 * self.plant_per_inner
         ts = self.t + np.arange(n + 1) * (0.5 * self.h)
         self._dist_block = [tuple(r) for r in np.asarray(dist.sample(ts)).tolist()]
@@ -522,7 +535,7 @@ class SimVehicle:
     def _sense(self) -> None:
         """IMU, AHRS and gyro as the vehicle's controllers see them."""
         x = self.plant.x
-        g = self.rng.gauss
+        g = self._gauss
         sa = self.cfg.att_sigma_rad
         euler = (x[6] + g(0, sa), x[7] + g(0, sa), x[8] + g(0, sa))
         omega_true = model.body_rates((x[6], x[7], x[8]), (x[9], x[10], x[11]))
