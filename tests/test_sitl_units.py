@@ -138,3 +138,17 @@ def test_param_store_types_errors_and_persistence(tmp_path: Path) -> None:
     assert ParamStore(path).get("EKF2_EV_CTRL") == 15.0
     path.write_text("{ not json")
     assert ParamStore(path).get("EKF2_EV_CTRL") == 0.0  # a damaged file falls back to defaults
+
+
+def test_pwm_range_parameters_shape_the_inverse_motor_curve() -> None:
+    from offboard.core import model
+    from offboard.sim.vehicle import SimVehicle
+
+    v = SimVehicle(VehicleConfig())
+    assert v.params.get("PWM_MAIN_MIN1") == v.vp.motor.pwm_min_us == 1000.0
+    assert v.set_attitude_target((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5, 7, (0, 0, 0)) is None
+    u_default = v.att_sp.thrust_n
+    assert u_default == pytest.approx(model.force_from_thrust_norm(v.vp, 0.5))
+    v.params.set("PWM_MAIN_MIN1", 1100, persist=False)
+    v.set_attitude_target((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5, 7, (0, 0, 0))
+    assert v.att_sp.thrust_n > u_default  # PWM(0.5) is now 1550 us instead of 1500 us

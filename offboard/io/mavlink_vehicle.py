@@ -773,7 +773,7 @@ class MavlinkVehicleEndpoint:
             return tx.system_time_encode(int((self._wall0 + t) * 1e6), t_ms)
         if msg_id == ID.MAVLINK_MSG_ID_ATTITUDE_TARGET:
             sp = getattr(v, "applied_sp", None)
-            vp = getattr(v, "vp", None)
+            vp = getattr(v, "thrust_params", None)
             if sp is None or vp is None:
                 return None
             if sp.q_sp is not None:

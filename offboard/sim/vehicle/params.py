@@ -20,8 +20,19 @@ class ParamError(ValueError):
 class ParamStore:
     """Name -> value with PX4's types. ``path`` (optional) persists every change."""
 
-    def __init__(self, path: Path | None = None, overrides: dict[str, float] | None = None) -> None:
+    def __init__(
+        self,
+        path: Path | None = None,
+        overrides: dict[str, float] | None = None,
+        defaults: dict[str, float] | None = None,
+    ) -> None:
+        """``defaults`` replace PX4's defaults (the vehicle file's PWM range, say); ``overrides``
+        are set after the stored values are read (command-line ``--param``)."""
         self._defaults = {k: float(v) for k, (v, _i) in PX4_PARAMS.items()}
+        for k, v in (defaults or {}).items():
+            if k not in self._defaults:
+                raise ParamError(f"unknown parameter {k!r} in defaults")
+            self._defaults[k] = float(v)
         self._is_int = {k: i for k, (_v, i) in PX4_PARAMS.items()}
         self._names = list(PX4_PARAMS)
         self._values = dict(self._defaults)

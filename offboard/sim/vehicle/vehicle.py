@@ -131,9 +131,15 @@ class SimVehicle:
     def __init__(self, cfg: VehicleConfig) -> None:
         self.cfg = cfg
         self.vp = cfg.params
-        self.params = ParamStore(cfg.param_file, cfg.param_overrides)
+        self.params = ParamStore(
+            cfg.param_file,
+            cfg.param_overrides,
+            {"PWM_MAIN_MIN1": self.vp.motor.pwm_min_us, "PWM_MAIN_MAX1": self.vp.motor.pwm_max_us},
+        )
         self.rng = random.Random(cfg.seed)
         self._np_rng = np.random.default_rng(cfg.seed)
+        self._thrust_key: tuple[float, float] = (math.nan, math.nan)
+        self._thrust_vp = cfg.params
         self._pool: list[float] = []
         self._pool_i = 0
         self.plant = Plant(self.vp)
@@ -195,6 +201,20 @@ class SimVehicle:
             i = 0
         self._pool_i = i + 1
         return mu + sigma * self._pool[i]
+
+    @property
+    def thrust_params(self) -> VehicleParams:
+        """The vehicle with PWM_MAIN_MIN1/MAX1 as its PWM range: the normalised thrust of
+        SET_ATTITUDE_TARGET maps through the motor curve over that range (DESIGN 5)."""
+        lo, hi = self.params.get("PWM_MAIN_MIN1"), self.params.get("PWM_MAIN_MAX1")
+        key = (lo, hi)
+        if key != self._thrust_key:
+            m = self.vp.motor
+            if not lo < hi:
+                lo, hi = m.pwm_min_us, m.pwm_max_us
+            self._thrust_vp = replace(self.vp, motor=replace(m, pwm_min_us=lo, pwm_max_us=hi))
+            self._thrust_key = key
+        return self._thrust_vp
 
     # --- what the vehicle knows -----------------------------------------------------------------
 
@@ -389,13 +409,13 @@ class SimVehicle:
             thrust = -thrust_body[2]
         if type_mask & ATT_IGNORE_THRUST:
             thrust_n = self.att_sp.thrust_n
-            thrust = model.thrust_norm_from_force(self.vp, thrust_n)
+            thrust = model.thrust_norm_from_force(self.thrust_params, thrust_n)
         else:
             if not math.isfinite(thrust):
                 return "thrust is NaN"
             if thrust < -1e-3 or thrust > 1.0 + 1e-3:
                 return f"thrust {thrust:.3g} outside [0, 1]"
-            thrust_n = model.force_from_thrust_norm(self.vp, thrust)
+            thrust_n = model.force_from_thrust_norm(self.thrust_params, thrust)
         q_sp: Vec4 | None = None
         if use_att:
             if not all(math.isfinite(c) for c in q_ned_frd):
@@ -639,6 +659,8 @@ class SimVehicle:
     def _pos_control(self, p: Vec3, v: Vec3, yaw: float, sp: PositionSetpoint) -> InnerSetpoint:
         pc = self.pos_ctl
         pc.xy_vel_max = self.params.get("MPC_XY_VEL_MAX")
+        if self.mode in (Px4Mode.AUTO_RTL, Px4Mode.AUTO_LOITER, Px4Mode.AUTO_TAKEOFF):
+            pc.xy_vel_max = min(pc.xy_vel_max, self.params.get("MPC_XY_CRUISE"))
         pc.z_vel_max_dn = self.params.get("MPC_Z_VEL_MAX_DN")
         if self.mode != Px4Mode.AUTO_TAKEOFF:
             pc.z_vel_max_up = self.params.get("MPC_Z_VEL_MAX_UP")
