@@ -211,11 +211,19 @@ class InnerLoop:
         return self._thrust
 
     def step(
-        self, sp: InnerSetpoint, state: State, omega: Vec3, wr: float, landed: bool
+        self,
+        sp: InnerSetpoint,
+        state: State,
+        omega: Vec3,
+        wr: float,
+        landed: bool,
+        applied: tuple[float, Vec3] | None = None,
     ) -> Vec4:
         """One inner tick: returns rotor-force commands (before the plant's saturation).
 
-        ``state``/``omega`` are the vehicle's own (noisy, biased) attitude and gyro."""
+        ``state``/``omega`` are the vehicle's own (noisy, biased) attitude and gyro;
+        ``applied`` = (U1, torque) the rotors produce now (after lag, saturation and faults),
+        the input the SMC's observer sees (default: the last command)."""
         dt = self.dt
         self._t += dt
         self._line.append(sp)
@@ -238,7 +246,7 @@ class InnerLoop:
             d_hat = self._obs.update(
                 dt,
                 Measurement(self._t, state),
-                AppliedInput(self._last_thrust_applied, self._last_torque, wr),
+                AppliedInput(*(applied or (self._last_thrust_applied, self._last_torque)), wr),
             )
             cmd = AttitudeCommand(euler_r, thrust, self.params.gravity_m_s2, True, cur.yaw_rate_ff)
             tau = self._smc.attitude(dt, state, cmd, d_hat, wr)

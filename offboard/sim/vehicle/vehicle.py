@@ -679,8 +679,10 @@ class SimVehicle:
             self.applied_sp = InnerSetpoint(None, ZERO3, 0.0)
         else:
             self.applied_sp = sp
-            _u1, _tau, wr = self.plant.wrench()
-            f_cmd = self.inner.step(sp, self._meas_state, self._meas_omega, wr, c.landed)
+            u1, tau, wr = self.plant.wrench()
+            f_cmd = self.inner.step(
+                sp, self._meas_state, self._meas_omega, wr, c.landed, (u1, tau)
+            )
         self._refresh_disturbance()
         # a resting vehicle is held by friction: disturbances act once it is off the floor
         airborne = self.plant.x[2] > 0.005 or not c.landed
