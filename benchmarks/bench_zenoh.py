@@ -6,8 +6,10 @@
    the worker, Zenoh and the decoder. Loss = states sent - states received, per subscriber.
 2. stall: the same loop with one subscriber process that reads for 10 s, then is SIGSTOPped
    for 10 s (it stops reading; its socket fills); the loop's p99 jitter in the two windows.
-   Run twice: normal telemetry, and with 16 kB events at 100 Hz added so that the stalled
-   path really saturates (socket buffers full, Zenoh dropping).
+   Run with normal telemetry, and with 16 kB events at 100 Hz added so that the stalled path
+   really saturates (socket buffers full, Zenoh dropping); each at normal priority (at the
+   mercy of whatever else the shared 2-core machine runs) and under SCHED_FIFO, as the service
+   runs on the vehicle (deploy/), which isolates the effect of the stall from the machine load.
 3. dashboard: the update rate the web page itself measures in headless Chromium (if present).
 
     python -m benchmarks zenoh
@@ -16,6 +18,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -50,10 +53,15 @@ def subscriber(port: int, out: str, seconds: float) -> None:
     Path(out).write_text(json.dumps(rows))
 
 
+def _normal_priority() -> None:
+    _set_fifo(False)
+
+
 def _spawn(port: int, out: str, seconds: float) -> subprocess.Popen[bytes]:
     return subprocess.Popen(
         [sys.executable, "-m", "benchmarks.bench_zenoh", "sub", str(port), out, str(seconds)],
         cwd=HERE,
+        preexec_fn=_normal_priority,  # subscribers run at normal priority
     )
 
 
@@ -130,9 +138,43 @@ def latency(port: int = 7580, seconds: float = 10.0) -> list[dict[str, Any]]:
     return rows_out
 
 
-def stall(port: int, bulk: bool, window_s: float = 10.0) -> dict[str, float]:
+def _set_fifo(on: bool) -> bool:
+    """SCHED_FIFO (priority 10) for the calling thread and the threads it creates next (the
+    Zenoh runtime, the publisher's worker, the loop): how the service runs on the vehicle."""
+    try:
+        if on:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+        else:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        return True
+    except (PermissionError, OSError, AttributeError):
+        return False
+
+
+def stall(port: int, bulk: bool, window_s: float = 10.0, rt: bool = False) -> dict[str, float]:
     """A-B-A: reading for ``window_s``, SIGSTOPped for ``window_s``, reading again; the
     baseline is both reading windows (machine load drifts; the other engineers share it)."""
+    if rt and not _set_fifo(True):
+        return {
+            k: math.nan
+            for k in (
+                "reading_p99_ms",
+                "stalled_p99_ms",
+                "delta_ms",
+                "offer_reading_p99_us",
+                "offer_stalled_p99_us",
+                "zenoh_or_queue_drops",
+                "load",
+            )
+        }
+    try:
+        return _stall(port, bulk, window_s)
+    finally:
+        if rt:
+            _set_fifo(False)
+
+
+def _stall(port: int, bulk: bool, window_s: float) -> dict[str, float]:
     tmp = tempfile.mkdtemp(prefix="bench-zenoh-")
     out = os.path.join(tmp, "sub.json")
     total = 3 * window_s + 1.0
@@ -175,13 +217,17 @@ def stall(port: int, bulk: bool, window_s: float = 10.0) -> dict[str, float]:
     reading = jit[100:n] + jit[2 * n + 150 : 3 * n + 50]
     stalled = jit[n + 100 : 2 * n + 50]  # from 0.5 s after the SIGSTOP to the SIGCONT
     a, b = percentile(reading, 99) * 1e3, percentile(stalled, 99) * 1e3
-    load = os.getloadavg()[0]
+    off = result["offer"]
+    oa = percentile(off[100:n] + off[2 * n + 150 : 3 * n + 50], 99) * 1e6
+    ob = percentile(off[n + 100 : 2 * n + 50], 99) * 1e6
     return {
         "reading_p99_ms": a,
         "stalled_p99_ms": b,
         "delta_ms": b - a,
+        "offer_reading_p99_us": oa,
+        "offer_stalled_p99_us": ob,
         "zenoh_or_queue_drops": float(st.dropped_total),
-        "load": load,
+        "load": os.getloadavg()[0],
     }
 
 
@@ -246,48 +292,49 @@ def dashboard_rate(port: int = 7590, seconds: float = 6.0) -> float | None:
     return float(rate)
 
 
+def _row(name: str, value: float, unit: str, budget: str | None = None) -> dict[str, Any]:
+    r: dict[str, Any] = {"name": name, "value": float(value), "unit": unit, "command": CMD}
+    if budget is not None:
+        r["budget"] = budget
+    return r
+
+
 def run() -> list[dict[str, Any]]:
     rows = latency()
-    for port, bulk in ((7581, False), (7582, True)):
-        r = stall(port, bulk)
-        tag = "with 1.6 MB/s bulk events" if bulk else "normal telemetry"
-        rows += [
-            {
-                "name": f"loop jitter p99, subscriber reading ({tag})",
-                "value": r["reading_p99_ms"],
-                "unit": "ms",
-                "command": CMD,
-            },
-            {
-                "name": f"loop jitter p99, subscriber stopped 10 s ({tag})",
-                "value": r["stalled_p99_ms"],
-                "unit": "ms",
-                "command": CMD,
-            },
-            {
-                "name": f"change of loop jitter p99 under the stall ({tag})",
-                "value": r["delta_ms"],
-                "unit": "ms",
-                "budget": "< 0.2 ms",
-                "command": CMD,
-            },
-            {
-                "name": f"publisher queue drops ({tag})",
-                "value": r["zenoh_or_queue_drops"],
-                "unit": "samples",
-                "command": CMD,
-            },
-        ]
+    port = 7581
+    for rt in (False, True):
+        for bulk in (False, True):
+            r = stall(port, bulk, rt=rt)
+            port += 1
+            tag = ("SCHED_FIFO, " if rt else "") + (
+                "+ 1.6 MB/s bulk events" if bulk else "normal telemetry"
+            )
+            rows += [
+                _row(f"loop jitter p99, subscriber reading ({tag})", r["reading_p99_ms"], "ms"),
+                _row(
+                    f"loop jitter p99, subscriber stopped 10 s ({tag})", r["stalled_p99_ms"], "ms"
+                ),
+                _row(
+                    f"change of loop jitter p99 under the stall ({tag})",
+                    r["delta_ms"],
+                    "ms",
+                    "< 0.2 ms",
+                ),
+                _row(
+                    f"offer_* calls per tick p99, reading ({tag})", r["offer_reading_p99_us"], "us"
+                ),
+                _row(
+                    f"offer_* calls per tick p99, stopped ({tag})", r["offer_stalled_p99_us"], "us"
+                ),
+                _row(f"publisher queue drops ({tag})", r["zenoh_or_queue_drops"], "samples"),
+                _row(f"1-min load average of the machine ({tag}; 2 cores)", r["load"], ""),
+            ]
     rate = dashboard_rate()
     if rate is not None:
         rows.append(
-            {
-                "name": "web dashboard update rate (headless Chromium, 3 vehicles)",
-                "value": rate,
-                "unit": "Hz",
-                "budget": ">= 10 Hz",
-                "command": CMD,
-            }
+            _row(
+                "web dashboard update rate (headless Chromium, 3 vehicles)", rate, "Hz", ">= 10 Hz"
+            )
         )
     return rows
 
