@@ -514,3 +514,25 @@ def test_velocity_setpoints_in_local_and_body_ned(sitl: Sitl) -> None:
         p.step(0.02)
     lp = p.latest["LOCAL_POSITION_NED"]
     assert abs(lp.vy - 0.4) < 0.08 and abs(lp.vx) < 0.08
+
+
+def test_the_ground_station_link_streams_and_takes_commands_too() -> None:
+    h = start_vehicle(VehicleConfig(), EndpointConfig(instance=22, gcs_port=14599), lockstep=True)
+    v = h.vehicle
+    api = PymavlinkPilot(14562, advance=h.advance, clock=lambda: v.t)
+    gcs = PymavlinkPilot(14599, advance=h.advance, clock=lambda: v.t)
+    try:
+        assert gcs.wait_heartbeat(2.0) is not None and api.wait_heartbeat(2.0) is not None
+        assert h.ports == {"offboard": 14602, "gcs": 18592}
+        gcs.wait(lambda: False, 1.0)
+        api.pump()
+        # "normal" stream set on the GCS link: no HIGHRES_IMU, ATTITUDE at 20 Hz
+        assert "HIGHRES_IMU" not in gcs.counts and "HIGHRES_IMU" in api.counts
+        assert gcs.counts["ATTITUDE"] < api.counts["ATTITUDE"] / 3
+        assert gcs.set_mode(Px4Mode.OFFBOARD) == MavResult.ACCEPTED
+        api.wait(lambda: api.mode == "OFFBOARD", 1.1)
+        assert api.mode == "OFFBOARD"  # both links see the vehicle's state
+    finally:
+        api.close()
+        gcs.close()
+        h.stop()
