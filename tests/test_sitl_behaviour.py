@@ -524,8 +524,11 @@ def test_the_ground_station_link_streams_and_takes_commands_too() -> None:
     try:
         assert gcs.wait_heartbeat(2.0) is not None and api.wait_heartbeat(2.0) is not None
         assert h.ports == {"offboard": 14602, "gcs": 18592}
-        gcs.wait(lambda: False, 1.0)
-        api.pump()
+        def both() -> bool:
+            api.pump()  # read the other link as time passes (its socket buffer is finite)
+            return False
+
+        gcs.wait(both, 1.0)
         # "normal" stream set on the GCS link: no HIGHRES_IMU, ATTITUDE at 20 Hz
         assert "HIGHRES_IMU" not in gcs.counts and "HIGHRES_IMU" in api.counts
         assert gcs.counts["ATTITUDE"] < api.counts["ATTITUDE"] / 3
