@@ -209,8 +209,9 @@ def run_send(args: argparse.Namespace) -> int:
         print("offboard ground send: name one --vehicle", file=sys.stderr)
         return 2
     name, arg = args.args[0], " ".join(args.args[1:])
-    with open_session(_link(args)) as session:
-        client = CommandClient(session, sender=(args.auth and Path(args.auth).stem) or "ground")
+    link = _link(args)
+    with open_session(link) as session:
+        client = CommandClient(session, sender=(link.auth and link.auth.user) or "ground")
         try:
             client.prepare(args.vehicle)
             time.sleep(0.3)  # let the ack subscription reach the vehicle
