@@ -50,7 +50,7 @@ link: {{url: "{url}", target_system: {1 if REAL_PX4 else 1 + instance}, vision_m
 camera: {{source: px4}}
 controller: {{name: bsmc}}
 observer: {{name: ndo}}
-loop: {{rate_hz: 100}}
+loop: {{rate_hz: 100, realtime_priority: 50}}
 mission: {mission_path}
 telemetry: {{enabled: false}}
 log: {{dir: {tmp}}}

@@ -71,8 +71,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--board-x-axis", default="1,0,0", help="lab direction along a row")
     p.add_argument("--board-y-axis", default="0,0,-1", help="lab direction down a column")
     p.add_argument("--intrinsics", default=str(DEFAULT_INTRINSICS_FILE), help="camera file")
-    p.add_argument("--guess", default=str(DEFAULT_EXTRINSIC_FILE),
-                   help="initial extrinsic (markers) / reference pose (synthetic)")
+    p.add_argument(
+        "--guess",
+        default=str(DEFAULT_EXTRINSIC_FILE),
+        help="initial extrinsic (markers) / reference pose (synthetic)",
+    )
     p.add_argument("--out", help=f"extrinsic file to write (default {DEFAULT_EXTRINSIC_FILE})")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -83,9 +86,14 @@ def _board(args: argparse.Namespace) -> BoardSpec:
         cols, rows = (int(x) for x in spec.lower().split("x"))
     except ValueError as exc:
         raise CalibrationError(f"--board: {spec!r} is not COLSxROWS") from exc
-    return BoardSpec(cols, rows, args.square_m, _vec(args.board_origin, "--board-origin"),
-                     _vec(args.board_x_axis, "--board-x-axis"),
-                     _vec(args.board_y_axis, "--board-y-axis"))
+    return BoardSpec(
+        cols,
+        rows,
+        args.square_m,
+        _vec(args.board_origin, "--board-origin"),
+        _vec(args.board_x_axis, "--board-x-axis"),
+        _vec(args.board_y_axis, "--board-y-axis"),
+    )
 
 
 def _image(args: argparse.Namespace) -> np.ndarray:

@@ -93,7 +93,12 @@ def source_factory(cfg: ServiceConfig) -> Any:
             return svc.estimator.estimate(t)[0]
 
         return VisionBridge(
-            frames_src, tracker, clock=svc.clock, latency_s=cfg.camera.latency_s, predict=predict
+            frames_src,
+            tracker,
+            clock=svc.clock,
+            latency_s=cfg.camera.latency_s,
+            predict=predict,
+            rt_priority=max(cfg.realtime_priority - 10, 0),  # below the control loop
         )
 
     return make

@@ -108,8 +108,9 @@ def table(results: list[SimResult]) -> str:
         ("diverged", lambda m: "yes" if m["diverged"] else "no"),
         ("wall (s) / realtime x", lambda m: f"{m['wall_s']:.2f} / {m['realtime_factor']:.1f}"),
     ]
-    extra = [k for k in ("est_pos_rms_m", "est_vel_rms_m_s", "detection_rate")
-             if k in results[0].metrics]
+    extra = [
+        k for k in ("est_pos_rms_m", "est_vel_rms_m_s", "detection_rate") if k in results[0].metrics
+    ]
     for k in extra:
         rows.append((k, lambda m, k=k: _fmt(m.get(k))))
     cells = [[name] + [fn(r.metrics) for r in results] for name, fn in rows]
@@ -119,15 +120,18 @@ def table(results: list[SimResult]) -> str:
             cells.append(
                 [f"{ch} conv s / max>5s"]
                 + [
-                    "-" if o is None
+                    "-"
+                    if o is None
                     else f"{_fmt(o[ch]['convergence_s'], '.3f')} / "
                     f"{_fmt(o[ch]['max_abs_after_5s'], '.2e')}"
                     for o in obs
                 ]
             )
     widths = [max(len(row[i]) for row in cells) for i in range(len(cells[0]))]
-    lines = [f"scenario {results[0].metrics['scenario']} "
-             f"({results[0].metrics['duration_s']:g} s, figures over t >= 5 s)"]
+    lines = [
+        f"scenario {results[0].metrics['scenario']} "
+        f"({results[0].metrics['duration_s']:g} s, figures over t >= 5 s)"
+    ]
     for row in cells:
         lines.append("  ".join(c.ljust(w) for c, w in zip(row, widths)))
     return "\n".join(lines)

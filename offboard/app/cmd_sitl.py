@@ -36,13 +36,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--host", default="127.0.0.1", help="address to bind and send to (loopback)")
     p.add_argument("--duration", type=float, default=None, help="stop after S simulated seconds")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--state-dir", type=Path, default=None,
-                   help="per-instance parameter storage (default out/sitl/<instance>)")
+    p.add_argument(
+        "--state-dir",
+        type=Path,
+        default=None,
+        help="per-instance parameter storage (default out/sitl/<instance>)",
+    )
     p.add_argument("--no-persist", action="store_true", help="do not store parameter changes")
-    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="set a parameter at boot (repeatable)")
-    p.add_argument("--motor-efficiency", default=None, metavar="E1,E2,E3,E4",
-                   help="fault: per-motor efficiency (1 = healthy)")
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="set a parameter at boot (repeatable)",
+    )
+    p.add_argument(
+        "--motor-efficiency",
+        default=None,
+        metavar="E1,E2,E3,E4",
+        help="fault: per-motor efficiency (1 = healthy)",
+    )
     p.add_argument("--accel-bias", default=None, metavar="X,Y,Z", help="fault: accel bias m/s^2")
     p.add_argument("--gyro-bias", default=None, metavar="X,Y,Z", help="fault: gyro bias rad/s")
     p.add_argument("--link-delay-ms", type=float, default=0.0, help="fault: one-way link delay")
@@ -50,8 +63,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--camera", action="store_true", help="render and serve the virtual Kinect")
     p.add_argument("--camera-rate", type=float, default=30.0, help="camera frame rate (Hz)")
     p.add_argument("--camera-port", type=int, default=0, help="frame transport port (0: any)")
-    p.add_argument("--takeoff", type=float, default=None, metavar="ALT_M",
-                   help="take off to ALT_M at boot and hold (demos, benchmarks)")
+    p.add_argument(
+        "--takeoff",
+        type=float,
+        default=None,
+        metavar="ALT_M",
+        help="take off to ALT_M at boot and hold (demos, benchmarks)",
+    )
     p.add_argument("--stats", action="store_true", help="print run figures (JSON) on exit")
 
 
@@ -108,7 +126,9 @@ def build(args: argparse.Namespace) -> tuple[object, object]:
         param_overrides=overrides,
     )
     ep = EndpointConfig(
-        instance=args.instance, mavlink_port=args.mavlink_port, gcs_port=args.gcs_port,
+        instance=args.instance,
+        mavlink_port=args.mavlink_port,
+        gcs_port=args.gcs_port,
         host=args.host,
     )
     return cfg, ep

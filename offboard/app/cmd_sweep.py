@@ -27,14 +27,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", help="default: the scenario's")
     p.add_argument("--observer", help="default: the scenario's")
     p.add_argument("--samples", type=int, default=200, help="Monte Carlo samples (default 200)")
-    p.add_argument("--sensing", choices=("ideal", "noisy", "kinect"), default="noisy",
-                   help="measurement model (default noisy: latency, noise and bias apply)")
+    p.add_argument(
+        "--sensing",
+        choices=("ideal", "noisy", "kinect"),
+        default="noisy",
+        help="measurement model (default noisy: latency, noise and bias apply)",
+    )
     p.add_argument("--rate", type=float, help="outer loop rate, Hz (default: scenario's)")
     p.add_argument("--inner-rate", type=float, help="inner loop rate, Hz")
     p.add_argument("--duration", type=float, help="simulated seconds (default: scenario's)")
     p.add_argument("--seed", type=int, default=0, help="seed of the uncertainty draws")
-    p.add_argument("--max-saturation", type=float, default=0.0,
-                   help="fraction of saturated inner ticks still counted a success (default 0)")
+    p.add_argument(
+        "--max-saturation",
+        type=float,
+        default=0.0,
+        help="fraction of saturated inner ticks still counted a success (default 0)",
+    )
     p.add_argument("--workers", type=int, help="local processes (default: the local cores)")
     p.add_argument("--ray", metavar="ADDRESS", help="run on Ray: auto | local | host:port")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
@@ -49,10 +57,17 @@ def run(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario)
     gains = load_gains(args.gains) if args.gains else sc.gains
     s = SweepSettings(
-        scenario=args.scenario, controller=args.controller or sc.controller,
-        observer=args.observer or sc.observer, gains=gains, sensing=args.sensing,
-        rate_hz=args.rate, inner_rate_hz=args.inner_rate, duration_s=args.duration,
-        seed=args.seed, max_saturation=args.max_saturation, ranges=dict(RANGES),
+        scenario=args.scenario,
+        controller=args.controller or sc.controller,
+        observer=args.observer or sc.observer,
+        gains=gains,
+        sensing=args.sensing,
+        rate_hz=args.rate,
+        inner_rate_hz=args.inner_rate,
+        duration_s=args.duration,
+        seed=args.seed,
+        max_saturation=args.max_saturation,
+        ranges=dict(RANGES),
     )
     ts = tasks(s, args.samples)
     executor = make_executor(args.workers, args.ray)
@@ -85,11 +100,15 @@ def run(args: argparse.Namespace) -> int:
     def f(v: float | None) -> str:
         return "-" if v is None else f"{v:.4f}"
 
-    print(f"sweep {sc.name} {s.controller}/{s.observer} gains {summary['gains']} sensing "
-          f"{s.sensing}: {len(ts)} samples in {wall:.1f} s ({summary['samples_per_s']:.2f}/s, "
-          f"{executor.describe()})")
-    print(f"success rate      {100 * summary['success_rate']:.1f} %  "
-          f"({', '.join(f'{k} {v}' for k, v in sorted(summary['outcomes'].items()))})")
+    print(
+        f"sweep {sc.name} {s.controller}/{s.observer} gains {summary['gains']} sensing "
+        f"{s.sensing}: {len(ts)} samples in {wall:.1f} s ({summary['samples_per_s']:.2f}/s, "
+        f"{executor.describe()})"
+    )
+    print(
+        f"success rate      {100 * summary['success_rate']:.1f} %  "
+        f"({', '.join(f'{k} {v}' for k, v in sorted(summary['outcomes'].items()))})"
+    )
     print(f"pos RMS norm (m)  p50 {f(r['p50'])}  p95 {f(r['p95'])}  p99 {f(r['p99'])}")
     print(f"pos max norm (m)  p50 {f(m['p50'])}  p95 {f(m['p95'])}  p99 {f(m['p99'])}")
     if args.plot:

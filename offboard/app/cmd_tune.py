@@ -28,18 +28,32 @@ from offboard.tune.study import SAMPLERS, completed, open_study, optimise
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenarios", metavar="SCENARIO[,SCENARIO...]",
-                   help="scenario names or paths, comma-separated")
+    p.add_argument(
+        "scenarios",
+        metavar="SCENARIO[,SCENARIO...]",
+        help="scenario names or paths, comma-separated",
+    )
     p.add_argument("--controller", help="backstepping | bsmc | smc | pid (default: scenario's)")
     p.add_argument("--observer", help="none | ndo | sto | kdo (default: scenario's)")
-    p.add_argument("--sensing", choices=("ideal", "noisy", "kinect"),
-                   help="measurement model of the search (default: scenario's)")
+    p.add_argument(
+        "--sensing",
+        choices=("ideal", "noisy", "kinect"),
+        help="measurement model of the search (default: scenario's)",
+    )
     p.add_argument("--seeds", type=int, default=2, help="noise seeds per trial (default 2)")
-    p.add_argument("--variants", type=int, default=1,
-                   help=f"disturbance variants per trial, 1..{len(VARIANTS)} (default 1)")
+    p.add_argument(
+        "--variants",
+        type=int,
+        default=1,
+        help=f"disturbance variants per trial, 1..{len(VARIANTS)} (default 1)",
+    )
     p.add_argument("--trials", type=int, default=60, help="completed trials to reach")
-    p.add_argument("--batch", type=int, default=4,
-                   help="trials asked at once (fixed: results do not depend on --workers)")
+    p.add_argument(
+        "--batch",
+        type=int,
+        default=4,
+        help="trials asked at once (fixed: results do not depend on --workers)",
+    )
     p.add_argument("--workers", type=int, help="local processes (default: the local cores)")
     p.add_argument("--ray", metavar="ADDRESS", help="run on Ray: auto | local | host:port")
     p.add_argument("--out", default="out/tune/gains.yaml", help="gains YAML to write")
@@ -47,28 +61,53 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--study-name", help="study name in the journal (default: from the args)")
     p.add_argument("--sampler", choices=SAMPLERS, default="tpe")
     p.add_argument("--seed", type=int, default=0, help="sampler seed")
-    p.add_argument("--structure", choices=("critical", "free"), default="critical",
-                   help="critical: keep K1 - K2 = 2 (Table 3.2); free: K1, K2 independent")
+    p.add_argument(
+        "--structure",
+        choices=("critical", "free"),
+        default="critical",
+        help="critical: keep K1 - K2 = 2 (Table 3.2); free: K1, K2 independent",
+    )
     p.add_argument("--rate", type=float, help="outer loop rate, Hz (default: scenario's)")
     p.add_argument("--inner-rate", type=float, help="inner loop rate, Hz")
     p.add_argument("--duration", type=float, help="simulated seconds per trial simulation")
-    p.add_argument("--baseline", default="thesis", help="gains the search starts from and the "
-                   "report compares against (default: thesis)")
+    p.add_argument(
+        "--baseline",
+        default="thesis",
+        help="gains the search starts from and the report compares against (default: thesis)",
+    )
     p.add_argument("--report-seeds", type=int, default=5, help="held-out seeds (0: no report)")
-    p.add_argument("--report-sensing", choices=("ideal", "noisy", "kinect"),
-                   help="sensing of the report (default: --sensing)")
-    p.add_argument("--report-duration", type=float,
-                   help="simulated seconds of the report (default: the scenario's)")
+    p.add_argument(
+        "--report-sensing",
+        choices=("ideal", "noisy", "kinect"),
+        help="sensing of the report (default: --sensing)",
+    )
+    p.add_argument(
+        "--report-duration",
+        type=float,
+        help="simulated seconds of the report (default: the scenario's)",
+    )
     w = CostWeights()
     p.add_argument("--w-max", type=float, default=w.w_max, help="weight of the max error")
     p.add_argument("--w-effort", type=float, default=w.w_effort, help="weight of the effort")
-    p.add_argument("--w-sat", type=float, default=w.w_sat,
-                   help="weight of the saturated fraction of inner ticks")
-    p.add_argument("--w-feas", type=float, default=w.w_feas,
-                   help="weight of the infeasible fraction of outer ticks")
-    p.add_argument("--sat-limit", type=float, metavar="REL",
-                   help="constraint: mean saturated fraction <= REL x the baseline's "
-                   "(e.g. 1: no more rotor saturation than the thesis gains)")
+    p.add_argument(
+        "--w-sat",
+        type=float,
+        default=w.w_sat,
+        help="weight of the saturated fraction of inner ticks",
+    )
+    p.add_argument(
+        "--w-feas",
+        type=float,
+        default=w.w_feas,
+        help="weight of the infeasible fraction of outer ticks",
+    )
+    p.add_argument(
+        "--sat-limit",
+        type=float,
+        metavar="REL",
+        help="constraint: mean saturated fraction <= REL x the baseline's "
+        "(e.g. 1: no more rotor saturation than the thesis gains)",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
@@ -87,10 +126,21 @@ def _paths(args: argparse.Namespace) -> dict[str, Path]:
 def _study_name(args: argparse.Namespace, scenarios: list[str], c: str, o: str) -> str:
     if args.study_name:
         return str(args.study_name)
-    parts = [",".join(scenarios), c, o, args.sensing or "scenario", f"rate{args.rate or 0:g}",
-             f"dur{args.duration or 0:g}", f"seeds{args.seeds}", f"var{args.variants}",
-             args.structure, args.sampler, f"seed{args.seed}", f"base-{args.baseline}",
-             f"w{args.w_max:g},{args.w_effort:g},{args.w_sat:g},{args.w_feas:g}"]
+    parts = [
+        ",".join(scenarios),
+        c,
+        o,
+        args.sensing or "scenario",
+        f"rate{args.rate or 0:g}",
+        f"dur{args.duration or 0:g}",
+        f"seeds{args.seeds}",
+        f"var{args.variants}",
+        args.structure,
+        args.sampler,
+        f"seed{args.seed}",
+        f"base-{args.baseline}",
+        f"w{args.w_max:g},{args.w_effort:g},{args.w_sat:g},{args.w_feas:g}",
+    ]
     if args.sat_limit is not None:
         parts.append(f"satlimit{args.sat_limit:g}")
     return "/".join(parts)
@@ -115,17 +165,26 @@ def run(args: argparse.Namespace) -> int:
         return 2
     base = load_gains(args.baseline)
     space = SearchSpace(c, o, args.structure)
-    weights = CostWeights(w_max=args.w_max, w_effort=args.w_effort, w_sat=args.w_sat,
-                          w_feas=args.w_feas)
-    settings = EvalSettings(sensing=args.sensing, rate_hz=args.rate,
-                            inner_rate_hz=args.inner_rate, duration_s=args.duration,
-                            weights=weights)
-    problem = GainsProblem(tuple(scenarios), space, base,
-                           seeds=tuple(range(TUNE_SEED0, TUNE_SEED0 + args.seeds)),
-                           variants=args.variants, settings=settings)
+    weights = CostWeights(
+        w_max=args.w_max, w_effort=args.w_effort, w_sat=args.w_sat, w_feas=args.w_feas
+    )
+    settings = EvalSettings(
+        sensing=args.sensing,
+        rate_hz=args.rate,
+        inner_rate_hz=args.inner_rate,
+        duration_s=args.duration,
+        weights=weights,
+    )
+    problem = GainsProblem(
+        tuple(scenarios),
+        space,
+        base,
+        seeds=tuple(range(TUNE_SEED0, TUNE_SEED0 + args.seeds)),
+        variants=args.variants,
+        settings=settings,
+    )
     paths = _paths(args)
-    study = open_study(paths["study"], _study_name(args, scenarios, c, o), args.sampler,
-                       args.seed)
+    study = open_study(paths["study"], _study_name(args, scenarios, c, o), args.sampler, args.seed)
     n_before = len(completed(study))
     executor = make_executor(args.workers, args.ray)
     bar = ProgressBar(f"tune {','.join(scenarios)} {c}/{o}")
@@ -134,38 +193,65 @@ def run(args: argparse.Namespace) -> int:
         if not args.json:
             print(msg, file=sys.stderr)
 
-    say(f"study {paths['study']} ({n_before} completed trials), {len(space.params)} gains, "
+    say(
+        f"study {paths['study']} ({n_before} completed trials), {len(space.params)} gains, "
         f"{len(problem.tasks(space.from_gains(base)))} simulations per trial, "
-        f"{executor.describe()}")
+        f"{executor.describe()}"
+    )
     t0 = time.monotonic()
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
-        res = optimise(problem, study, executor, args.trials, batch=args.batch,
-                       sampler=args.sampler, seed=args.seed, start=space.from_gains(base),
-                       progress=lambda d, n: bar.update(d / max(n, 1)),
-                       constraint=(None if args.sat_limit is None
-                                   else saturation_constraint(args.sat_limit)))
+        res = optimise(
+            problem,
+            study,
+            executor,
+            args.trials,
+            batch=args.batch,
+            sampler=args.sampler,
+            seed=args.seed,
+            start=space.from_gains(base),
+            progress=lambda d, n: bar.update(d / max(n, 1)),
+            constraint=(None if args.sat_limit is None else saturation_constraint(args.sat_limit)),
+            on_batch=None
+            if bar.enabled
+            else (
+                lambda n, best: say(
+                    f"trial {n}/{args.trials}: best cost {best:.5f} ({time.monotonic() - t0:.0f} s)"
+                )
+            ),
+        )
         bar.close()
         tuned = problem.gains(res.best_params)
-        header = (f"offboard tune {args.scenarios} --controller {c} --observer {o} --sensing "
-                  f"{args.sensing or 'scenario'}: best of {res.n_complete} trials, cost "
-                  f"{res.best_value:.5f} (trial 0 = {args.baseline}: "
-                  f"{completed(study)[0].value:.5f})")
+        header = (
+            f"offboard tune {args.scenarios} --controller {c} --observer {o} --sensing "
+            f"{args.sensing or 'scenario'}: best of {res.n_complete} trials, cost "
+            f"{res.best_value:.5f} (trial 0 = {args.baseline}: "
+            f"{completed(study)[0].value:.5f})"
+        )
         paths["gains"].parent.mkdir(parents=True, exist_ok=True)
         dump_gains(tuned, paths["gains"], header)
         values = [float(t.value or 0.0) for t in completed(study)]
         progress_plot(values, paths["progress"], f"offboard tune {args.scenarios} {c}/{o}")
         summary: dict[str, Any] = {
-            "gains": str(paths["gains"]), "study": str(paths["study"]),
-            "trials": res.n_complete, "new_trials": res.n_new,
-            "best_cost": res.best_value, "baseline_cost": values[0],
-            "best_params": res.best_params, "best_figures": res.best_attrs,
-            "search_wall_s": time.monotonic() - t0, "executor": executor.describe(),
+            "gains": str(paths["gains"]),
+            "study": str(paths["study"]),
+            "trials": res.n_complete,
+            "new_trials": res.n_new,
+            "best_cost": res.best_value,
+            "baseline_cost": values[0],
+            "best_params": res.best_params,
+            "best_figures": res.best_attrs,
+            "search_wall_s": time.monotonic() - t0,
+            "executor": executor.describe(),
         }
         if args.report_seeds > 0:
-            rsets = EvalSettings(sensing=args.report_sensing or args.sensing,
-                                 rate_hz=args.rate, inner_rate_hz=args.inner_rate,
-                                 duration_s=args.report_duration, weights=weights)
+            rsets = EvalSettings(
+                sensing=args.report_sensing or args.sensing,
+                rate_hz=args.rate,
+                inner_rate_hz=args.inner_rate,
+                duration_s=args.report_duration,
+                weights=weights,
+            )
             seeds = list(range(HELD_OUT_SEED0, HELD_OUT_SEED0 + args.report_seeds))
             rbar = ProgressBar("report (held-out seeds)")
             n_rep = 2 * len(scenarios) * len(seeds)
@@ -175,20 +261,36 @@ def run(args: argparse.Namespace) -> int:
                 done[0] += 1
                 rbar.update(done[0] / n_rep)
 
-            cmp = compare(scenarios, c, o, {args.baseline: base, "tuned": tuned}, seeds,
-                          rsets, executor, on_done=tick)
+            cmp = compare(
+                scenarios,
+                c,
+                o,
+                {args.baseline: base, "tuned": tuned},
+                seeds,
+                rsets,
+                executor,
+                on_done=tick,
+            )
             rbar.close()
             md = markdown(cmp, f"offboard tune {args.scenarios} ({c}/{o})", seeds, rsets)
             paths["report_md"].write_text(md, encoding="utf-8")
             write_json({"summary": summary, "comparison": cmp}, paths["report_json"])
-            summary["report"] = {sc: {"reduction": improvement(cmp, sc, args.baseline, "tuned"),
-                                      **cmp["scenarios"][sc]} for sc in scenarios}
+            summary["report"] = {
+                sc: {
+                    "reduction": improvement(cmp, sc, args.baseline, "tuned"),
+                    **cmp["scenarios"][sc],
+                }
+                for sc in scenarios
+            }
             if not args.json:
                 print(md)
     except KeyboardInterrupt:
         bar.close()
-        print(f"offboard tune: interrupted; {len(completed(study))} trials are stored in "
-              f"{paths['study']}: run the same command again to resume", file=sys.stderr)
+        print(
+            f"offboard tune: interrupted; {len(completed(study))} trials are stored in "
+            f"{paths['study']}: run the same command again to resume",
+            file=sys.stderr,
+        )
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous)
@@ -196,6 +298,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, default=float))
     else:
-        print(f"wrote {paths['gains']} (cost {res.best_value:.5f} vs baseline {values[0]:.5f}), "
-              f"{paths['progress']}" + (f", {paths['report_md']}" if args.report_seeds else ""))
+        print(
+            f"wrote {paths['gains']} (cost {res.best_value:.5f} vs baseline {values[0]:.5f}), "
+            f"{paths['progress']}" + (f", {paths['report_md']}" if args.report_seeds else "")
+        )
     return 0

@@ -26,6 +26,7 @@ import logging
 import math
 import os
 import signal
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -219,7 +220,7 @@ class FlightService:
     def on_fix(self, t_capture: float, p_L: Vec3, t_received: float | None = None) -> None:
         """A camera (or PX4) position fix, captured at t_capture on the service clock; the frame
         reached the companion at t_received."""
-        if not all(math.isfinite(c) for c in p_L):
+        if self.done.is_set() or not all(math.isfinite(c) for c in p_L):
             return
         ok = True
         if not self.est_ready:
@@ -688,6 +689,7 @@ class FlightService:
             self.link.close()
             if self.writer is not None:
                 self.writer.close()
+                self.writer = None  # fixes still queued on the loop are not logged
         st = self.ticker.stats()
         landed = not self.armed()
         return FlightResult(
@@ -711,6 +713,9 @@ class FlightService:
         prio = self.cfg.realtime_priority
         if prio <= 0:
             return
+        # A thread waiting for the GIL asks its holder to drop it after this interval (5 ms by
+        # default): the loop's wake-up must not wait that long behind the vision worker.
+        sys.setswitchinterval(0.0005)
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
             self.event("scheduling", f"SCHED_FIFO priority {prio}")

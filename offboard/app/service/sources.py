@@ -13,6 +13,7 @@ when the frame reached the companion, the start of the camera-to-setpoint latenc
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 import threading
 import time
@@ -50,12 +51,14 @@ class VisionBridge:
         clock: Callable[[], float] = time.monotonic,
         latency_s: float = 0.0,
         predict: Callable[[float], Vec3 | None] | None = None,
+        rt_priority: int = 0,
     ) -> None:
         self.source = source
         self.tracker = tracker
         self.clock = clock
         self.map = ClockMap(latency_s)
         self.predict = predict
+        self.rt_priority = rt_priority  # SCHED_FIFO for the worker (below the loop's), 0: off
         self.frames = 0
         self.detections = 0
         self.errors = 0
@@ -64,7 +67,13 @@ class VisionBridge:
 
     def start(self, loop: asyncio.AbstractEventLoop, on_fix: FixCallback) -> None:
         def work() -> None:
+            import os
+
             import numpy as np
+
+            if self.rt_priority > 0:
+                with contextlib.suppress(OSError, AttributeError):
+                    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.rt_priority))
 
             while not self._stop.is_set():
                 try:
