@@ -83,9 +83,10 @@ def fleet() -> Iterator[Fleet]:
 
 def test_one_ground_station_shows_several_live_vehicles(fleet: Fleet) -> None:
     eps = ["tcp/127.0.0.1:7541", "tcp/127.0.0.1:7542"]
-    with GroundStation(ground_link(eps), "all") as gs, GroundStation(
-        ground_link(eps), "uav2"
-    ) as only2:
+    with (
+        GroundStation(ground_link(eps), "all") as gs,
+        GroundStation(ground_link(eps), "uav2") as only2,
+    ):
         assert wait_for(lambda: gs.session is not None and len(gs.session.peers()) == 2)
         time.sleep(0.3)
         fleet.fly(1.5)
@@ -133,9 +134,10 @@ def test_recording_then_replay_reproduces_the_stream(fleet: Fleet, tmp_path: Pat
     n_rec = sum(1 for _ in read_recording(rec))
     assert n_rec == sum(len(v) for v in live.values()) > 300
 
-    with open_session(service_link("tcp/127.0.0.1:7543")) as pub_s, open_session(
-        ground_link("tcp/127.0.0.1:7543")
-    ) as sub_s:
+    with (
+        open_session(service_link("tcp/127.0.0.1:7543")) as pub_s,
+        open_session(ground_link("tcp/127.0.0.1:7543")) as sub_s,
+    ):
         replayed = _raw_collector(sub_s)
         assert wait_for(lambda: len(pub_s.peers()) == 1)
         time.sleep(0.3)
@@ -201,9 +203,22 @@ def test_the_cli_records_live_vehicles_and_plots_the_recording(
 ) -> None:
     rec = tmp_path / "cli.mcap"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    cmd = [sys.executable, "-m", "offboard.app.cli", "ground", "--connect",
-           "tcp/127.0.0.1:7541", "--connect", "tcp/127.0.0.1:7542", "--vehicle", "all",
-           "--record", str(rec), "--duration", "3"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "offboard.app.cli",
+        "ground",
+        "--connect",
+        "tcp/127.0.0.1:7541",
+        "--connect",
+        "tcp/127.0.0.1:7542",
+        "--vehicle",
+        "all",
+        "--record",
+        str(rec),
+        "--duration",
+        "3",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
     try:
         assert wait_for(lambda: len(fleet.sessions[0].peers()) == 1, 10.0)

@@ -45,10 +45,18 @@ def chrome(user_dir: str):  # type: ignore[no-untyped-def]
 
     opts = webdriver.ChromeOptions()
     opts.binary_location = str(CHROMIUM)
-    for a in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-              "--disable-component-update", "--disable-sync", "--no-first-run",
-              "--disable-dev-shm-usage", f"--user-data-dir={user_dir}",
-              "--window-size=1400,1000"):  # fmt: skip
+    for a in (
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--no-first-run",
+        "--disable-dev-shm-usage",
+        f"--user-data-dir={user_dir}",
+        "--window-size=1400,1000",
+    ):
         opts.add_argument(a)
     return webdriver.Chrome(service=Service(executable_path=str(DRIVER)), options=opts)
 
@@ -61,8 +69,9 @@ def test_the_dashboard_shows_live_vehicles_in_a_real_browser(tmp_path: Path) -> 
     gs = GroundStation(ground_link(f"tcp/127.0.0.1:{port}")).start()
     dash = Dashboard(gs.snapshot, port=0).start()
     threads = [
-        threading.Thread(target=feed, args=(p, 30.0, 100.0, SimulatedFlight(phase=2.0 * i), stop),
-                         daemon=True)  # fmt: skip
+        threading.Thread(
+            target=feed, args=(p, 30.0, 100.0, SimulatedFlight(phase=2.0 * i), stop), daemon=True
+        )
         for i, p in enumerate(pubs)
     ]
     user_dir = tempfile.mkdtemp(prefix="chromium-", dir=tmp_path)
