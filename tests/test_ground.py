@@ -241,3 +241,34 @@ def test_the_cli_records_live_vehicles_and_plots_the_recording(
     )
     assert res.returncode == 0, res.stderr.decode()
     assert len(list((tmp_path / "p").glob("*.png"))) == 18
+
+
+def test_recordings_are_standard_mcap_with_json_schemas_foxglove_reads(
+    fleet: Fleet, tmp_path: Path
+) -> None:
+    jsonschema = pytest.importorskip("jsonschema")
+    from mcap.reader import make_reader
+
+    rec = tmp_path / "f.mcap"
+    gs = GroundStation(ground_link("tcp/127.0.0.1:7542"), "all", rec).start()
+    assert wait_for(lambda: len(fleet.sessions[1].peers()) == 1)
+    time.sleep(0.3)
+    fleet.fly(0.6)
+    fleet.join()
+    time.sleep(0.3)
+    gs.close()
+    with rec.open("rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        topics = sorted(c.topic for c in summary.channels.values())
+        assert topics == [
+            f"/offboard/uav3/{s}" for s in ("events", "health", "observer", "setpoint", "state")
+        ]
+        n = 0
+        for schema, channel, message in reader.iter_messages():
+            assert schema is not None and schema.encoding == "jsonschema"
+            assert channel.message_encoding == "json"
+            jsonschema.validate(json.loads(message.data), json.loads(schema.data))
+            n += 1
+        assert n == summary.statistics.message_count > 100
