@@ -190,12 +190,14 @@ class KDO:
             step = None
         else:
             step = t - self._t_last
+            # int (t_k - s) a(s) ds over the step from the interval means: exact when a is
+            # linear in time across the last two intervals (h^2 (a_k/2 - (a_k - a_k-1)/12))
             h = step
-            h2 = 0.5 * h * h
+            h2 = h * h / 12.0
             q = (
-                q[0] + h * qd[0] + h2 * a_m[0],
-                q[1] + h * qd[1] + h2 * a_m[1],
-                q[2] + h * qd[2] + h2 * a_m[2],
+                q[0] + h * qd[0] + h2 * (5.0 * a_m[0] + ap[0]),
+                q[1] + h * qd[1] + h2 * (5.0 * a_m[1] + ap[1]),
+                q[2] + h * qd[2] + h2 * (5.0 * a_m[2] + ap[2]),
             )
             qd = (qd[0] + h * a_m[0], qd[1] + h * a_m[1], qd[2] + h * a_m[2])
         self._q, self._qd, self._a_prev = q, qd, a_m
