@@ -10,10 +10,13 @@ bursting.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import select
+import sys
 import threading
 import time
+import traceback
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -27,6 +30,7 @@ class RunStats:
     wall_s: float = 0.0
     ticks: int = 0
     lag_events: int = 0
+    internal_errors: int = 0
     counters: dict[str, int] = field(default_factory=dict)
 
     @property
@@ -41,6 +45,7 @@ class RunStats:
                 "real_time_factor": round(self.real_time_factor, 3),
                 "ticks": self.ticks,
                 "lag_events": self.lag_events,
+                "internal_errors": self.internal_errors,
                 "counters": self.counters,
             }
         )
@@ -118,7 +123,14 @@ class SitlRunner:
             if now - deadline > self.max_lag_s:
                 self.stats.lag_events += 1
                 wall0 = now - (v.t - sim0) / speed
-            self.tick()
+            try:
+                self.tick()
+            except Exception:  # a bug must not silence the vehicle: report once, fly on
+                self.stats.internal_errors += 1
+                if self.stats.internal_errors == 1:
+                    traceback.print_exc(file=sys.stderr)
+                with contextlib.suppress(Exception):
+                    v.t += dt  # keep time moving even if a tick failed part-way
         self.stats.sim_s += v.t - sim0
         self.stats.wall_s += time.monotonic() - wall_start
         self.stats.counters = self._counters()
