@@ -630,6 +630,9 @@ class SimVehicle:
             self.pos_ctl.z_vel_max_up = self.params.get("MPC_TKO_SPEED")
             if p_L[2] >= target[2] - 0.05 or (abs(p_L[2] - target[2]) < 0.1 and abs(v_L[2]) < 0.1):
                 c._set_mode(Px4Mode.AUTO_LOITER)
+                # already above the take-off altitude: hold where it is, as PX4 does
+                self.hold_p_L = (target[0], target[1], max(target[2], p_L[2]))
+                target = self.hold_p_L
                 self.say(6, "Takeoff complete, holding position")
             sp = PositionSetpoint(target, yaw=self.hold_yaw_L)
             return self._pos_control(p_L, v_L, yaw, sp)
