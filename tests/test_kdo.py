@@ -306,6 +306,11 @@ def test_bad_samples_and_time_going_back_never_crash() -> None:
     back = Measurement(0.01, State())
     assert kdo.update(1e-3, back, AppliedInput(13.0)) == last
     assert np.isfinite(est).all()
+    # and it carries on from there: a fresh window, then estimates again
+    est2, truth2 = _position_run(
+        kdo, np.zeros(3), np.zeros(3), np.full(3, 0.2), np.zeros(3), 0.02 + np.arange(0, 200) * 1e-3
+    )
+    np.testing.assert_allclose(est2[-50:], truth2[-50:], atol=1e-6)
 
 
 def test_a_new_sample_rate_rebuilds_the_kernels() -> None:

@@ -214,7 +214,10 @@ class KDO:
                 self._configure(float(np.median(np.diff(times))))
                 self._count_regular()
             return self.d_hat
-        assert self._ring is not None and self.bank is not None and step is not None
+        assert self._ring is not None and self.bank is not None
+        if step is None:  # first sample after the history was dropped
+            self._ring.push(row)
+            return self.d_hat
         dtn = self.dt_nominal
         if abs(step - dtn) <= _REGULAR_TOL * dtn:
             self._n_regular += 1
