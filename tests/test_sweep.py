@@ -72,8 +72,9 @@ def test_success_needs_no_divergence_no_geofence_breach_and_no_saturation() -> N
     assert success(_fig()) == (True, "ok")
     assert success(_fig(diverged=True, geofence_ok=False)) == (False, "diverged")
     assert success(_fig(geofence_ok=False)) == (False, "geofence")
-    assert success(_fig(saturation_fraction=1e-5)) == (False, "saturation")
-    assert success(_fig(saturation_fraction=1e-5), max_saturation=1e-3) == (True, "ok")
+    assert success(_fig(saturation_fraction=0.02)) == (False, "saturation")  # > 1 %
+    assert success(_fig(saturation_fraction=0.005)) == (True, "ok")
+    assert success(_fig(saturation_fraction=1e-5), max_saturation=0.0) == (False, "saturation")
     rs = [_fig(pos_rms_norm=0.01 * (i + 1), tag={"sample": i}) for i in range(100)]
     rs[0] = _fig(saturation_fraction=0.1, tag={"sample": 0})
     s = summarise(_settings(), rs, wall_s=2.0)

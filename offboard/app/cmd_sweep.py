@@ -18,7 +18,15 @@ from offboard.config.gains import load_gains
 from offboard.config.scenario import load_scenario
 from offboard.tune.executors import make_executor
 from offboard.tune.report import write_json
-from offboard.tune.sweep import RANGES, SweepSettings, plot, run_task, summarise, tasks
+from offboard.tune.sweep import (
+    MAX_SATURATION,
+    RANGES,
+    SweepSettings,
+    plot,
+    run_task,
+    summarise,
+    tasks,
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -40,8 +48,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--max-saturation",
         type=float,
-        default=0.0,
-        help="fraction of saturated inner ticks still counted a success (default 0)",
+        default=MAX_SATURATION,
+        help="fraction of saturated inner ticks still counted a success "
+        f"(default {MAX_SATURATION:g}; 0: strict)",
     )
     p.add_argument("--workers", type=int, help="local processes (default: the local cores)")
     p.add_argument("--ray", metavar="ADDRESS", help="run on Ray: auto | local | host:port")

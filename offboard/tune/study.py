@@ -135,10 +135,12 @@ def optimise(
     start: dict[str, float] | None = None,
     progress: ProgressFn | None = None,
     constraint: ConstraintFn | None = None,
+    on_batch: Callable[[int, float], None] | None = None,
 ) -> OptimiseResult:
     """Run ``study`` until it holds ``n_trials`` completed trials. ``start`` (a point of the
     space) is evaluated first in a new study. ``constraint`` compares a trial's figures with
-    trial 0's (the start point): the best trial is the best feasible one."""
+    trial 0's (the start point): the best trial is the best feasible one. ``on_batch(trials
+    completed, best cost)`` is called after every batch."""
     if n_trials < 1 or batch < 1:
         raise ValueError("trials and batch must be >= 1")
     dists: dict[str, optuna.distributions.BaseDistribution] = {
@@ -184,6 +186,8 @@ def optimise(
             study.tell(trial, value)
         n_done += k
         n_new += k
+        if on_batch is not None:
+            on_batch(n_done, float(best_trial(study).value or 0.0))
     best = best_trial(study)
     return OptimiseResult(study, float(best.value or 0.0), dict(best.params),
                           dict(best.user_attrs), len(completed(study)), n_new)

@@ -19,8 +19,9 @@ imu_bias_m_s2       U(-0.15, 0.15) per axis       accelerometer bias (body axes)
 
 and simulates with noise seed ``SWEEP_SEED0 + i``. A sample succeeds when the flight does not
 diverge, never leaves the geofence (the lab box of :class:`offboard.core.safety.SafetyLimits`) and
-has no rotor-force saturation (commanded force < 0 or > f_max at no inner tick; ``max_saturation``
-relaxes that to a fraction of the ticks).
+does not saturate its rotors: at most ``max_saturation`` (default 1 %) of the inner ticks with a
+commanded rotor force < 0 or > f_max (isolated ticks are clipped by the motors and harmless;
+0 makes the rule strict).
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ RANGES: dict[str, tuple[float, float]] = {
 }
 BIAS_MAX_M_S2 = 0.15
 PERCENTILES = (50, 95, 99)
+MAX_SATURATION = 0.01
 
 
 @dataclass(frozen=True)
@@ -62,7 +64,7 @@ class SweepSettings:
     inner_rate_hz: float | None = None
     duration_s: float | None = None
     seed: int = 0
-    max_saturation: float = 0.0   # allowed fraction of saturated inner ticks
+    max_saturation: float = MAX_SATURATION  # allowed fraction of saturated inner ticks
     ranges: Mapping[str, tuple[float, float]] = field(default_factory=lambda: dict(RANGES))
 
 
@@ -105,7 +107,7 @@ def tasks(s: SweepSettings, n: int) -> list[SimTask]:
     return [sample_task(s, i) for i in range(n)]
 
 
-def success(r: Mapping[str, Any], max_saturation: float = 0.0) -> tuple[bool, str]:
+def success(r: Mapping[str, Any], max_saturation: float = MAX_SATURATION) -> tuple[bool, str]:
     """(ok, reason): the first failed criterion, or "ok"."""
     if r["diverged"]:
         return False, "diverged"
@@ -147,6 +149,7 @@ def summarise(s: SweepSettings, results: Sequence[Mapping[str, Any]],
         "outcomes": reasons,
         "pos_rms_norm_m": _pct([x["pos_rms_norm"] for x in samples]),
         "pos_max_norm_m": _pct([x["pos_max_norm"] for x in samples]),
+        "max_saturation": s.max_saturation,
         "ranges": {k: list(v) for k, v in s.ranges.items()},
         "imu_bias_max_m_s2": BIAS_MAX_M_S2,
         "samples": samples,
