@@ -71,6 +71,7 @@ def test_roll_and_pitch_steps_respond_like_px4_sih(axis: int) -> None:
 
 def test_yaw_step_is_slower_with_more_overshoot() -> None:
     m = attitude_step(VehicleConfig(), 2, 30.0, 3.0)
+    assert 0.14 <= m["dead_s"] <= 0.2  # PX4: 170 ms
     assert 0.35 <= m["rise_s"] <= 0.6  # PX4: 0.5 s
     assert 0.15 <= m["overshoot"] <= 0.35  # PX4: 27 %
 

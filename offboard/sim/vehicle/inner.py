@@ -6,8 +6,9 @@ quaternion attitude error -> P -> body-rate set-point (yaw weighted as PX4 does 
 acceleration -> torque ``I alpha + Omega x I Omega``. The collective thrust follows its set-point
 through a first-order lag, and set-points reach the controller after a fixed pipeline delay, so
 that the closed loop responds like PX4 v1.16.0 SIH toward an offboard client (DESIGN 5: roll or
-pitch +10 deg: dead time about 50 ms, 10-90 % rise 165-180 ms, overshoot about 10 %; thrust first
-order, 75-80 ms).
+pitch +10 deg: dead time about 50 ms, 10-90 % rise 165-180 ms, overshoot about 10 %; yaw +30 deg:
+dead 170 ms, rise 0.5 s, overshoot 27 % (a low-pass on the yaw-rate set-point gives the late
+start); thrust first order, 75-80 ms).
 """
 
 from __future__ import annotations
@@ -57,9 +58,9 @@ def quat_between(u: Vec3, v: Vec3) -> Quat:
 class Px4AttitudeGains:
     """SI gains of the PX4-style cascade (tuned against DESIGN 5's measured SIH response)."""
 
-    att_p: Vec3 = (7.5, 7.5, 3.0)  # (rad/s) per rad
+    att_p: Vec3 = (7.5, 7.5, 2.5)  # (rad/s) per rad
     yaw_weight: float = 0.4  # MC_YAW_WEIGHT
-    rate_p: Vec3 = (16.5, 16.5, 2.5)  # (rad/s^2) per (rad/s)
+    rate_p: Vec3 = (16.5, 16.5, 4.5)  # (rad/s^2) per (rad/s)
     rate_i: Vec3 = (12.0, 12.0, 1.0)
     rate_d: Vec3 = (0.35, 0.35, 0.0)
     rate_i_limit: float = 8.0  # rad/s^2
@@ -67,6 +68,7 @@ class Px4AttitudeGains:
     max_rate: Vec3 = (math.radians(220.0), math.radians(220.0), math.radians(200.0))
     thrust_tau_s: float = 0.035  # thrust set-point lag (plus the 20 ms motor lag)
     delay_s: float = 0.02  # set-point pipeline delay
+    yaw_rate_sp_tau_s: float = 0.15  # low-pass on the yaw-rate set-point (attitude mode)
 
 
 class Px4AttitudeControl:
@@ -198,6 +200,7 @@ class InnerLoop:
         self.px4.reset()
         self._line.clear()
         self._thrust = 0.0
+        self._yaw_sp = 0.0
         self._t = 0.0
         self._last_torque: Vec3 = ZERO3
         self._last_thrust_applied = 0.0
@@ -254,6 +257,10 @@ class InnerLoop:
             if cur.q_sp is not None:
                 q = frames.quat_from_euler(state.euler)
                 rate_sp = self.px4.rate_setpoint(q, cur.q_sp, cur.yaw_rate_ff)
+                tau_y = self.g.yaw_rate_sp_tau_s
+                if tau_y > 0.0:  # PX4's yaw answers later than roll/pitch (DESIGN 5: 170 ms)
+                    self._yaw_sp += (1.0 - math.exp(-dt / tau_y)) * (rate_sp[2] - self._yaw_sp)
+                    rate_sp = (rate_sp[0], rate_sp[1], self._yaw_sp)
             else:
                 rate_sp = cur.rates_sp
             tau = self.px4.rate_control(dt, omega, rate_sp, landed)
