@@ -539,3 +539,41 @@ def test_the_ground_station_link_streams_and_takes_commands_too() -> None:
         api.close()
         gcs.close()
         h.stop()
+
+
+def test_vision_loss_in_offboard_position_control_makes_px4_descend() -> None:
+    s = Sitl(23)
+    try:
+        p, v = s.pilot, s.v
+        v.params.set("EKF2_EV_CTRL", 15, persist=False)
+        target = (0.0, 0.0, -1.0)
+
+        def tick(vision: bool) -> None:
+            if vision:
+                pn = frames.lab_to_ned(v.true_state.p_L)
+                p.conn.mav.vision_position_estimate_send(
+                    int(v.t * 1e6), pn[0], pn[1], pn[2], 0, 0, 0, [0.0001] + [0.0] * 20
+                )
+            p.position_setpoint(target)
+            p.step(0.032)
+
+        for _ in range(40):
+            tick(True)
+        assert p.set_mode(Px4Mode.OFFBOARD) == MavResult.ACCEPTED
+        assert p.arm() == MavResult.ACCEPTED
+        for _ in range(250):  # 8 s: climbs to 1 m on vision
+            tick(True)
+        assert abs(v.true_state.p_L[2] - 1.0) < 0.1 and p.mode == "OFFBOARD"
+        t_lost = v.t
+
+        def announced() -> bool:
+            tick(False)  # set-points keep coming, vision does not
+            return any("no local position" in t for t in p.texts)
+
+        assert p.wait(announced, 3.0, dt=0.0)
+        assert v.t - t_lost <= 1.0 + 0.1  # the local position times out after 1 s
+        assert p.wait(lambda: p.mode == "AUTO.LAND", 1.1)  # HEARTBEAT at 1 Hz
+        assert p.wait(lambda: p.landed_state == LandedState.ON_GROUND, 10.0, dt=0.05)
+        assert math.hypot(*v.true_state.p_L[:2]) < 0.5  # it came down near where it was
+    finally:
+        s.close()

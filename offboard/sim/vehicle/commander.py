@@ -55,6 +55,7 @@ class Health:
     local_position_valid: bool = True
     global_position_valid: bool = True
     rc_available: bool = False
+    offboard_position: bool = False  # the offboard stream is a position/velocity one
 
 
 class Commander:
@@ -97,6 +98,8 @@ class Commander:
             return f"{mode.name_px4} not supported"
         if mode == Px4Mode.OFFBOARD and not self.offboard_available(t):
             return "no offboard signal"
+        if mode == Px4Mode.OFFBOARD and h.offboard_position and not h.local_position_valid:
+            return "no local position"
         if mode in NEEDS_GLOBAL and not h.global_position_valid:
             return "no global position"
         if mode in NEEDS_LOCAL and not h.local_position_valid:
@@ -193,6 +196,16 @@ class Commander:
                 t_pre = self.params.get("COM_DISARM_PRFLT")
                 if t_pre > 0.0 and t - self.t_armed >= t_pre:
                     self.disarm(t, True, "auto preflight disarming")
+        needs_pos = (
+            self.mode in NEEDS_GLOBAL
+            or self.mode == Px4Mode.POSCTL
+            or (self.mode == Px4Mode.OFFBOARD and h.offboard_position)
+        )
+        if self.armed and not self.landed and needs_pos and not h.local_position_valid:
+            # PX4 descends (reported as AUTO.LAND) when the position estimate is gone
+            self.say(2, "Failsafe: no local position, descending")
+            self.failsafe = True
+            self._set_mode(Px4Mode.AUTO_LAND)
         if self.mode == Px4Mode.OFFBOARD and self.armed:
             if self.offboard_available(t):
                 self.t_stream_lost = None

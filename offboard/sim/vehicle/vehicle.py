@@ -227,10 +227,11 @@ class SimVehicle:
         return (self.params.get_int("EKF2_EV_CTRL") & (EV_CTRL_HPOS | EV_CTRL_VPOS)) != 0
 
     def health(self) -> Health:
+        pos = self.offboard_kind == "position"
         if not self.ev_enabled:
-            return Health(True, True, False)
+            return Health(True, True, False, pos)
         local = self.t - self._ev_last_t < EV_FRESH_S and self.est.initialised
-        return Health(local, local and self.gps_origin_set, False)
+        return Health(local, local and self.gps_origin_set, False, pos)
 
     def position_estimate_L(self) -> tuple[Vec3, Vec3]:
         """The vehicle's own position and velocity (lab frame), as of the last tick."""
@@ -641,9 +642,12 @@ class SimVehicle:
                 return idle
             speed = self.params.get("MPC_LAND_SPEED")
             hp = self.hold_p_L if mode == Px4Mode.AUTO_LAND else self.home_p_L
-            sp = PositionSetpoint(
-                (hp[0], hp[1], math.nan), (math.nan, math.nan, -speed), yaw=self.hold_yaw_L
-            )
+            if self.health().local_position_valid:
+                sp = PositionSetpoint(
+                    (hp[0], hp[1], math.nan), (math.nan, math.nan, -speed), yaw=self.hold_yaw_L
+                )
+            else:  # Descend: no position to hold, level and sink on the (dead-reckoned) velocity
+                sp = PositionSetpoint(v=(0.0, 0.0, -speed), yaw=self.hold_yaw_L)
             return self._pos_control(p_L, v_L, yaw, sp)
         if mode == Px4Mode.AUTO_RTL:
             hp = self.home_p_L
