@@ -114,3 +114,22 @@ def test_camera_serves_frames_of_the_true_pose_with_simulation_timestamps() -> N
     ts = [t for t, _ in got]
     # capture times are simulation times, one camera period (0.1 s) or more apart
     assert all(b - a >= 0.1 - 0.005 for a, b in itertools.pairwise(ts))
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("--param", "NOPE=1"), "unknown parameter 'NOPE'"),
+        (("--speed", "0"), "speed must be > 0"),
+        (("--link-loss", "3"), "--link-loss"),
+        (("--motor-efficiency", "1,2"), "expected 4 numbers"),
+        (("--scenario", "no-such-scenario"), "no such scenario"),
+    ],
+)
+def test_bad_command_lines_are_reported_without_a_traceback(
+    args: tuple[str, ...], message: str
+) -> None:
+    proc = _start(36, "--duration", "0.1", *args)
+    _out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 2
+    assert message in err and "Traceback" not in err

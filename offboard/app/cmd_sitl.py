@@ -17,9 +17,9 @@ def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
     try:
         vals = tuple(float(x) for x in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{what}: expected {n} comma-separated numbers") from None
+        raise ValueError(f"{what}: expected {n} comma-separated numbers") from None
     if len(vals) != n:
-        raise argparse.ArgumentTypeError(f"{what}: expected {n} numbers, got {len(vals)}")
+        raise ValueError(f"{what}: expected {n} numbers, got {len(vals)}")
     return vals
 
 
@@ -137,7 +137,14 @@ def build(args: argparse.Namespace) -> tuple[object, object]:
 def run(args: argparse.Namespace) -> int:
     from offboard.sim.vehicle.runner import SitlRunner
 
-    cfg, ep = build(args)
+    if not 0.0 <= args.link_loss <= 1.0:
+        print(f"offboard sitl: --link-loss {args.link_loss}: expected 0..1", file=sys.stderr)
+        return 2
+    try:
+        cfg, ep = build(args)
+    except (ValueError, OSError) as exc:  # bad vehicle/scenario file, bad fault list
+        print(f"offboard sitl: {exc}", file=sys.stderr)
+        return 2
     camera = None
     if args.camera:
         try:
@@ -154,6 +161,11 @@ def run(args: argparse.Namespace) -> int:
         if camera is not None:
             camera.close()
         return 1
+    except ValueError as exc:  # unknown --param, bad --speed...
+        print(f"offboard sitl: {exc}", file=sys.stderr)
+        if camera is not None:
+            camera.close()
+        return 2
     if args.takeoff is not None:
         import math
 
