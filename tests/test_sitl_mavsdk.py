@@ -20,7 +20,7 @@ import pytest
 from offboard.config.vehicle import load_vehicle
 from offboard.core import model
 
-mavsdk = pytest.importorskip("mavsdk")
+mavsdk = pytest.importorskip("mavsdk.asyncio")  # the native 4.x binding (3.x: gRPC API)
 
 INSTANCE = 31
 PORT = 14540 + INSTANCE
