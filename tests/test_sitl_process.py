@@ -133,3 +133,36 @@ def test_bad_command_lines_are_reported_without_a_traceback(
     _out, err = proc.communicate(timeout=20)
     assert proc.returncode == 2
     assert message in err and "Traceback" not in err
+
+
+@pytest.mark.sitl
+def test_paced_vehicle_leaves_offboard_within_loss_time_plus_one_second() -> None:
+    import time
+
+    from offboard.io.px4 import Px4Mode
+
+    proc = _start(37, "--speed", "2", "--takeoff", "1.0")
+    pilot = PymavlinkPilot(14577)
+    try:
+        assert pilot.wait_heartbeat(10.0) is not None
+        assert pilot.wait(lambda: pilot.mode == "AUTO.LOITER" and pilot.armed, 10.0)
+        for _ in range(20):  # 1 s of stream (2 s simulated) at 20 Hz wall
+            pilot.attitude_setpoint((1.0, 0.0, 0.0, 0.0), 0.65)
+            pilot.step(0.05)
+        assert pilot.set_mode(Px4Mode.OFFBOARD) == MavResult.ACCEPTED
+        for _ in range(10):
+            pilot.attitude_setpoint((1.0, 0.0, 0.0, 0.0), 0.65)
+            pilot.step(0.05)
+        pilot.attitude_setpoint((1.0, 0.0, 0.0, 0.0), 0.65)
+        time.sleep(0.01)
+        pilot.pump()
+        t_last_ms = pilot.latest["ATTITUDE"].time_boot_ms  # vehicle time of the last set-point
+        assert pilot.wait(lambda: any("Failsafe" in t for t in pilot.texts), 5.0)
+        t_fs_ms = pilot.latest["ATTITUDE"].time_boot_ms
+        dt = (t_fs_ms - t_last_ms) * 1e-3  # simulated seconds
+        assert 1.0 <= dt <= 2.0 + 0.05  # COM_OF_LOSS_T 1.0 (+1 s); 20 ms of ATTITUDE spacing
+        assert pilot.wait(lambda: pilot.mode == "POSCTL", 2.0)
+    finally:
+        pilot.close()
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=10)
