@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -91,7 +92,7 @@ class KDO:
         self._bt_e: FloatArray = np.zeros((1, 1))
         self._r_tau: FloatArray = np.zeros(1)
         # diagnostics: y, y', y'' of each channel at the last evaluation point (SI)
-        self.estimate: tuple[tuple[float, ...], ...] = ((0.0,) * 3,) * 3
+        self._last: tuple[Any, ...] | None = None
         self.alpha: FloatArray = np.zeros((3, self.gains.order))
         self._yk: list[list[float]] = [[0.0] * self.gains.order for _ in range(3)]
         self._t_win = 1.0
@@ -99,6 +100,23 @@ class KDO:
         self.n_fallback = 0
         self.n_resampled = 0
         self.n_held = 0
+
+    @property
+    def estimate(self) -> tuple[Vec3, Vec3, Vec3]:
+        """y, y', y'' of the three channels at the last evaluation point (SI; zeros before)."""
+        if self._last is None:
+            return ((0.0, 0.0, 0.0),) * 3
+        yk, e, f, o, te, inv_t, comp = self._last
+        c3 = range(3)
+        if comp:
+            acc = [yk[c][2] * inv_t * inv_t + e[10 + c] for c in c3]
+            vel = [yk[c][1] * inv_t + e[7 + c] - f[7 + c] for c in c3]
+            pos = [yk[c][0] + o[c] + e[4 + c] - f[4 + c] - f[7 + c] * te for c in c3]
+        else:
+            acc = [yk[c][2] * inv_t * inv_t for c in c3]
+            vel = [yk[c][1] * inv_t for c in c3]
+            pos = [yk[c][0] + o[c] for c in c3]
+        return ((pos[0], pos[1], pos[2]), (vel[0], vel[1], vel[2]), (acc[0], acc[1], acc[2]))
 
     @property
     def window_length_s(self) -> float:
@@ -297,7 +315,8 @@ class KDO:
         f = first.tolist()
         if self.gains.input_compensation:
             mu_e += first[7:10, None] * self._r_tau
-            offset = [mu_e[c, -1] + f[4 + c] for c in range(3)]
+            m = mu_e[:, -1].tolist()
+            offset = [m[0] + f[4], m[1] + f[5], m[2] + f[6]]
         else:
             offset = mu_e[:, -1].tolist()
         mu = mu_e[:, :-1]
@@ -311,25 +330,26 @@ class KDO:
         inv_t = 1.0 / t_win
         inv_t2 = inv_t * inv_t
         e = ev.tolist()
-        o = offset
-        te = float(tau[k_e])
-        if g.input_compensation:
-            # y^(k) = T^-k Z^(k) plus the model's response (KDO.md 1); d = z'' (eq. 5.18)
-            acc = [yk[c][2] * inv_t2 + e[10 + c] for c in range(3)]
-            vel = [yk[c][1] * inv_t + e[7 + c] - f[7 + c] for c in range(3)]
-            pos = [yk[c][0] + o[c] + e[4 + c] - f[4 + c] - f[7 + c] * te for c in range(3)]
-        else:
-            acc = [yk[c][2] * inv_t2 for c in range(3)]
-            vel = [yk[c][1] * inv_t for c in range(3)]
-            pos = [yk[c][0] + o[c] for c in range(3)]
+        comp = g.input_compensation
         self.alpha, self._yk, self._t_win = alpha, yk, t_win
-        self.estimate = (tuple(pos), tuple(vel), tuple(acc))
+        self._last = (yk, e, f, offset, float(tau[k_e]), inv_t, comp)
+        # eq. 5.18: d_hat = (estimated second derivative) - (model terms at the same instant);
+        # with the compensation y''_hat = T^-2 Z'' + a_m, so d_hat = T^-2 Z'' (KDO.md 1)
+        if comp:
+            d = (yk[0][2] * inv_t2, yk[1][2] * inv_t2, yk[2][2] * inv_t2)
+        else:
+            d = (yk[0][2] * inv_t2 - e[10], yk[1][2] * inv_t2 - e[11], yk[2][2] * inv_t2 - e[12])
         if self.subsystem == "attitude":
-            self._rate = (vel[0], vel[1], vel[2])
-            self._rate_acc = (acc[0], acc[1], acc[2])
-            self._rate_t = float(win[k_e, 0])
-        # eq. 5.18: d_hat = (estimated second derivative) - (model terms at the same instant)
-        d = (acc[0] - e[10], acc[1] - e[11], acc[2] - e[12])
+            if comp:
+                self._rate = (
+                    yk[0][1] * inv_t + e[7] - f[7],
+                    yk[1][1] * inv_t + e[8] - f[8],
+                    yk[2][1] * inv_t + e[9] - f[9],
+                )
+            else:
+                self._rate = (yk[0][1] * inv_t, yk[1][1] * inv_t, yk[2][1] * inv_t)
+            self._rate_acc = (d[0] + e[10], d[1] + e[11], d[2] + e[12])
+            self._rate_t = e[0]
         if math.isfinite(d[0] + d[1] + d[2]):
             self.d_hat = clamp3(d, self.saturation)
         else:

@@ -156,6 +156,8 @@ def solve_window(
     else:
         alpha = np.zeros((mu.shape[0], bank.n))
     y = reconstruct(bank, mu, alpha)
+    if math.isfinite(sum(sum(row) for row in y)):
+        return alpha, y
     bad = [ch for ch, row in enumerate(y) if not math.isfinite(math.fsum(row))]
     if bad:  # last guard: never hand out NaN (alpha = 0 is a fixed linear filter)
         alpha[bad] = 0.0
