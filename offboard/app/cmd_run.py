@@ -28,6 +28,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--link", help="override link.url (e.g. udpin://127.0.0.1:14540)")
     p.add_argument("--frame-port", type=int, help="override camera.frame_port")
     p.add_argument("--log", help="flight log path (default: LOG_DIR/<UTC time>.jsonl)")
+    p.add_argument(
+        "--log-dir", help="override log.dir (the systemd unit: /var/lib/offboard/flights)"
+    )
     p.add_argument("--no-telemetry", action="store_true", help="do not open a Zenoh session")
     p.add_argument("--json", action="store_true", help="print the flight result as JSON")
     p.add_argument("--preflight-timeout", type=float, default=15.0, help="s (default 15)")
@@ -57,6 +60,8 @@ def load(args: argparse.Namespace) -> ServiceConfig:
         except LinkError as exc:
             raise ConfigError("--link", "", str(exc)) from None
         cfg = dataclasses.replace(cfg, link=dataclasses.replace(cfg.link, url=args.link))
+    if args.log_dir:
+        cfg = dataclasses.replace(cfg, log_dir=Path(args.log_dir))
     if args.frame_port:
         cfg = dataclasses.replace(
             cfg, camera=dataclasses.replace(cfg.camera, frame_port=args.frame_port)
