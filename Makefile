@@ -14,7 +14,7 @@ $(BIN)/offboard: pyproject.toml
 venv: $(BIN)/offboard
 
 demo: venv
-	$(BIN)/offboard sim ch3-circle-gust --plot out/demo
+	$(BIN)/offboard demo --out out/demo
 
 # System packages the tests need (Debian): headless Chromium + its driver for the dashboard's
 # browser test. Installed only when missing and when run as root; otherwise that test skips.
