@@ -263,8 +263,11 @@ class CommandServer:
         log.info("command %s %s from %s accepted (%s)", cmd.name, cmd.arg, cmd.sender, cmd.id)
         if self._loop is None:
             self._finish(cmd, self._call(cmd))
-        else:
+            return
+        try:
             self._loop.call_soon_threadsafe(self._dispatch, cmd)
+        except RuntimeError:  # the service's loop is closed: shutting down
+            self._ack(Ack(cmd.id, cmd.name, False, "vehicle shutting down", self._wall()))
 
     def _reject(self, cmd_id: str | None, name: str, reason: str, detail: str) -> None:
         self.stats.rejected[reason] += 1
