@@ -151,13 +151,13 @@ def test_stream_stop_triggers_the_failsafe_within_loss_time_plus_one_second(
         p = s.pilot
         assert p.set_mode(Px4Mode.OFFBOARD) == MavResult.ACCEPTED
         s.stream(1.0)
-        t_stop = s.v.t
-        assert p.wait(lambda: p.mode != "OFFBOARD", 5.0, dt=0.02)
-        dt = s.v.t - t_stop
+        t_last = s.v.t - 0.02  # the last set-point went out one stream period (50 Hz) ago
+        assert p.wait(lambda: any("Failsafe" in t for t in p.texts), 5.0, dt=0.004)
+        dt = s.v.t - t_last
         loss_t = s.v.params.get("COM_OF_LOSS_T")
-        assert loss_t <= dt <= loss_t + 1.0
+        assert loss_t <= dt <= loss_t + 1.0  # PX4: newest set-point older than COM_OF_LOSS_T
+        assert p.wait(lambda: p.mode != "OFFBOARD", 1.1)  # the next 1 Hz HEARTBEAT shows it
         assert p.mode == expected
-        assert any("Failsafe" in t for t in p.texts)
         p.wait(lambda: False, 1.0)
         assert p.armed and p.landed_state in (LandedState.IN_AIR, LandedState.LANDING)
     finally:

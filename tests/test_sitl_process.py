@@ -160,7 +160,7 @@ def test_paced_vehicle_leaves_offboard_within_loss_time_plus_one_second() -> Non
         assert pilot.wait(lambda: any("Failsafe" in t for t in pilot.texts), 5.0)
         t_fs_ms = pilot.latest["ATTITUDE"].time_boot_ms
         dt = (t_fs_ms - t_last_ms) * 1e-3  # simulated seconds
-        assert 1.0 <= dt <= 2.0 + 0.05  # COM_OF_LOSS_T 1.0 (+1 s); 20 ms of ATTITUDE spacing
+        assert 1.0 - 0.05 <= dt <= 2.0 + 0.05  # COM_OF_LOSS_T 1.0 (+1 s), +-ATTITUDE spacing
         assert pilot.wait(lambda: pilot.mode == "POSCTL", 2.0)
     finally:
         pilot.close()

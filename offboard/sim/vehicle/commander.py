@@ -8,8 +8,10 @@ issue 5), reproduced here:
   position, manual modes without RC); disarming in the air only when forced (param2 21196);
 - disarmed, any known mode is accepted (DO_SET_MODE(OFFBOARD) without set-points too); armed,
   a mode whose requirements fail is refused and the mode does not change;
-- OFFBOARD is available while set-points arrive faster than 2 Hz; once they stop, PX4 waits
-  COM_OF_LOSS_T and then switches to the COM_OBL_RC_ACT mode, announcing it;
+- OFFBOARD is available while the newest set-point is younger than COM_OF_LOSS_T (PX4's
+  ``OffboardChecks``: ``now < offboard_control_mode.timestamp + COM_OF_LOSS_T``); once it is
+  older, the failsafe switches to the COM_OBL_RC_ACT mode at once (no RC: no COM_FAIL_ACT_T
+  hold), announcing it;
 - auto-disarm COM_DISARM_LAND after touchdown and COM_DISARM_PRFLT when armed without take-off.
 """
 
@@ -45,7 +47,6 @@ SUPPORTED = {
     Px4Mode.AUTO_LAND,
     Px4Mode.TERMINATION,
 }
-STREAM_TIMEOUT_S = 0.5  # set-points must arrive faster than 2 Hz
 
 
 @dataclass(slots=True)
@@ -81,7 +82,7 @@ class Commander:
         self.messages.append((severity, text[:50]))
 
     def offboard_available(self, t: float) -> bool:
-        return t - self.t_last_setpoint < STREAM_TIMEOUT_S
+        return t - self.t_last_setpoint < self.params.get("COM_OF_LOSS_T")
 
     def landed_state(self) -> LandedState:
         if self.landed:
@@ -206,19 +207,15 @@ class Commander:
             self.say(2, "Failsafe: no local position, descending")
             self.failsafe = True
             self._set_mode(Px4Mode.AUTO_LAND)
-        if self.mode == Px4Mode.OFFBOARD and self.armed:
-            if self.offboard_available(t):
-                self.t_stream_lost = None
-            else:
-                if self.t_stream_lost is None:
-                    self.t_stream_lost = t
-                    self.say(4, "Offboard signal lost")
-                if t - self.t_stream_lost >= self.params.get("COM_OF_LOSS_T"):
-                    act = OBL_ACTIONS.get(self.params.get_int("COM_OBL_RC_ACT"), Px4Mode.POSCTL)
-                    if act in NEEDS_GLOBAL and not h.global_position_valid:
-                        act = Px4Mode.AUTO_LAND
-                    if act in NEEDS_LOCAL and not h.local_position_valid:
-                        act = Px4Mode.AUTO_LAND
-                    self.say(2, f"Failsafe: offboard lost, activating {act.name_px4}")
-                    self.failsafe = True
-                    self._set_mode(act)
+        if self.mode == Px4Mode.OFFBOARD and self.armed and not self.offboard_available(t):
+            # PX4 acts at once: COM_FAIL_ACT_T holds first only while RC could take over
+            self.t_stream_lost = t
+            act = OBL_ACTIONS.get(self.params.get_int("COM_OBL_RC_ACT"), Px4Mode.POSCTL)
+            if act in NEEDS_GLOBAL and not h.global_position_valid:
+                act = Px4Mode.AUTO_LAND
+            if act in NEEDS_LOCAL and not h.local_position_valid:
+                act = Px4Mode.AUTO_LAND
+            self.say(4, "Offboard signal lost")
+            self.say(2, f"Failsafe: offboard lost, activating {act.name_px4}")
+            self.failsafe = True
+            self._set_mode(act)
