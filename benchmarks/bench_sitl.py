@@ -160,6 +160,32 @@ def _hover_drift_m(seconds: float = 10.0) -> float:
         h.stop()
 
 
+def _failsafe_delay_s() -> float:
+    """Lockstep: last attitude set-point (stream at 50 Hz, in OFFBOARD) -> failsafe STATUSTEXT."""
+    h = start_vehicle(VehicleConfig(), EndpointConfig(instance=INSTANCE - 3, gcs_port=0),
+                      lockstep=True)
+    v = h.vehicle
+    p = PymavlinkPilot(14540 + INSTANCE - 3, advance=h.advance, clock=lambda: v.t)
+    try:
+        p.wait_heartbeat(2.0)
+        v.params.set("MIS_TAKEOFF_ALT", 1.0, persist=False)
+        p.takeoff()
+        p.arm()
+        p.wait(lambda: p.mode == "AUTO.LOITER", 10.0)
+        hover = model.thrust_norm_from_force(v.vp, v.vp.hover_thrust_n)
+        for i in range(100):
+            if i == 50:
+                p.set_mode(Px4Mode.OFFBOARD)
+            p.attitude_setpoint((1.0, 0.0, 0.0, 0.0), hover)
+            p.step(0.02)
+        t_last = v.t - 0.02
+        p.wait(lambda: any("Failsafe" in t for t in p.texts), 5.0, dt=0.004)
+        return v.t - t_last
+    finally:
+        p.close()
+        h.stop()
+
+
 def run() -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
     rows.append({"name": "offboard sitl --speed 10, flying: real-time factor",
@@ -203,6 +229,9 @@ def run() -> list[dict[str, Any]]:
     ]
     rows.append({"name": "thrust step: time constant", "value": thrust_step(cfg)["tau_s"] * 1e3,
                  "unit": "ms", "budget": "PX4 SIH: 75-80 ms", "command": CMD})
+    rows.append({"name": "stream stop -> PX4 failsafe (STATUSTEXT), after the last set-point",
+                 "value": _failsafe_delay_s(), "unit": "s",
+                 "budget": "COM_OF_LOSS_T (1.0) + 1 s; PX4 SITL: about 1-2 s", "command": CMD})
     rows.append({"name": "offboard attitude hover 10 s (PD client, 50 Hz): max drift",
                  "value": _hover_drift_m() * 100, "unit": "cm", "budget": "<= 5 cm",
                  "command": CMD})
