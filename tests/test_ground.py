@@ -263,8 +263,11 @@ def test_recordings_are_standard_mcap_with_json_schemas_foxglove_reads(
         assert summary is not None and summary.statistics is not None
         topics = sorted(c.topic for c in summary.channels.values())
         assert topics == [
-            f"/offboard/uav3/{s}" for s in ("events", "health", "observer", "setpoint", "state")
+            f"/offboard/uav3/{s}"
+            for s in ("events", "health", "observer", "pose", "pose_ref", "setpoint", "state")
         ]
+        pose_schemas = [s for s in summary.schemas.values() if s.name == "foxglove.PoseInFrame"]
+        assert len(pose_schemas) == 1  # Foxglove's 3D panel draws the track and the reference
         n = 0
         for schema, channel, message in reader.iter_messages():
             assert schema is not None and schema.encoding == "jsonschema"

@@ -22,8 +22,10 @@ from typing import IO, Any
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
+from offboard.core.frames import quat_from_euler
+from offboard.core.types import Vec3, is_finite3
 from offboard.io import telemetry as tm
-from offboard.io.telemetry import Message
+from offboard.io.telemetry import Message, SetpointSample, StateSample
 
 PROFILE = "offboard"
 _NUM = {"type": ["number", "null", "string"]}
@@ -78,6 +80,44 @@ _FIELDS: dict[str, dict[str, Any]] = {
 }
 
 
+_XYZ = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
+_POSE_SCHEMA = {
+    "title": "foxglove.PoseInFrame",
+    "type": "object",
+    "properties": {
+        "timestamp": {
+            "type": "object",
+            "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
+        },
+        "frame_id": {"type": "string"},
+        "pose": {
+            "type": "object",
+            "properties": {
+                "position": _XYZ,
+                "orientation": {
+                    "type": "object",
+                    "properties": {k: {"type": "number"} for k in "xyzw"},
+                },
+            },
+        },
+    },
+}
+POSE_TOPICS = ("pose", "pose_ref")  # Foxglove's 3D panel draws these (frame "lab", ENU)
+
+
+def _pose(log_time_ns: int, p: Vec3, q_wxyz: tuple[float, float, float, float]) -> bytes:
+    w, x, y, z = q_wxyz
+    doc = {
+        "timestamp": {"sec": log_time_ns // 1_000_000_000, "nsec": log_time_ns % 1_000_000_000},
+        "frame_id": "lab",
+        "pose": {
+            "position": {"x": p[0], "y": p[1], "z": p[2]},
+            "orientation": {"x": x, "y": y, "z": z, "w": w},
+        },
+    }
+    return json.dumps(doc, separators=(",", ":")).encode()
+
+
 def schema_of(stream: str) -> dict[str, Any]:
     return {
         "title": f"offboard.{stream}/{tm.VERSION}",
@@ -109,14 +149,16 @@ class McapRecorder:
     def _channel(self, vehicle_id: str, stream: str) -> int:
         ch = self._channels.get((vehicle_id, stream))
         if ch is None:
-            sid = self._schemas.get(stream)
+            kind = "pose" if stream in POSE_TOPICS else stream
+            sid = self._schemas.get(kind)
             if sid is None:
+                pose = kind == "pose"
                 sid = self._w.register_schema(
-                    name=f"offboard.{stream}",
+                    name="foxglove.PoseInFrame" if pose else f"offboard.{stream}",
                     encoding="jsonschema",
-                    data=json.dumps(schema_of(stream)).encode(),
+                    data=json.dumps(_POSE_SCHEMA if pose else schema_of(stream)).encode(),
                 )
-                self._schemas[stream] = sid
+                self._schemas[kind] = sid
             ch = self._w.register_channel(
                 topic=f"/offboard/{vehicle_id}/{stream}",
                 message_encoding="json",
@@ -142,6 +184,24 @@ class McapRecorder:
                 sequence=msg.seq & 0xFFFFFFFF,
             )
             self.count += 1
+            smp = msg.sample
+            pose: bytes | None = None
+            if isinstance(smp, StateSample):
+                topic = "pose"
+                if is_finite3(smp.state.p_L) and is_finite3(smp.state.euler):
+                    pose = _pose(log_time_ns, smp.state.p_L, quat_from_euler(smp.state.euler))
+            elif isinstance(smp, SetpointSample):
+                topic = "pose_ref"
+                if is_finite3(smp.ref.p):
+                    pose = _pose(log_time_ns, smp.ref.p, quat_from_euler((0.0, 0.0, smp.ref.yaw)))
+            if pose is not None:
+                self._w.add_message(
+                    channel_id=self._channel(msg.vehicle_id, topic),
+                    log_time=int(log_time_ns),
+                    publish_time=int(log_time_ns),
+                    data=pose,
+                    sequence=msg.seq & 0xFFFFFFFF,
+                )
 
     def close(self) -> None:
         with self._lock:
@@ -176,6 +236,8 @@ def read_recording(path: str | Path) -> Iterator[Recorded]:
         try:
             for _schema, channel, message in reader.iter_messages(log_time_order=True):
                 stream = channel.metadata.get("stream", channel.topic.rsplit("/", 1)[-1])
+                if stream in POSE_TOPICS:
+                    continue  # derived for Foxglove's 3D panel, not telemetry
                 doc = json.loads(message.data)
                 where = f"{p}:{channel.topic}#{message.sequence}"
                 sample = tm.sample_from_dict(stream, doc, where)
