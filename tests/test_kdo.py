@@ -180,7 +180,6 @@ def test_ill_conditioned_window_gives_no_nan_and_no_spike(noise: float) -> None:
     n_s = 101
     bank = build_bank(4, n_s, 20, 1.0)
     y = 0.2 + noise * rng.normal(size=(n_s, 50))
-    y = y - y.mean(axis=0)  # as the observer does (the surrogate is not shift-invariant)
     _, yk0 = solve(bank, y, fit=False)
     g = KDOGains()
     _, out = solve_window(
@@ -329,3 +328,21 @@ def test_bad_gains_are_refused_with_a_clear_error() -> None:
         KDO(PARAMS, _gains(window_s=0.0), "position")
     with pytest.raises(ValueError, match="subsystem"):
         KDO(PARAMS, _gains(), "yaw")  # type: ignore[arg-type]
+
+
+def test_thesis_form_without_input_compensation_recovers_an_exact_lti_acceleration() -> None:
+    """The thesis' form (no input compensation, no mean removal, no ridge) fits y itself: hover
+    thrust and level attitude make the model term zero, so d_hat = y'' of a 4th-order signal."""
+    g = _gains(window_s=0.5, input_compensation=False, remove_mean=False, rho=0.0)
+    kdo = KDO(PARAMS, g, "position")
+    hover = AppliedInput(thrust_n=PARAMS.mass_kg * PARAMS.gravity_m_s2)
+    times = np.arange(0, 801) * 1e-3
+    est = []
+    for t in times:
+        x = float(lti(np.array([t]))[0])
+        est.append(kdo.update(1e-3, Measurement(float(t), State(p_L=(x, 0.2, 1.0))), hover))
+    truth = lti(times, 2)
+    sel = times > 0.5 + 1e-9
+    np.testing.assert_allclose(np.asarray(est)[sel, 0], truth[sel], rtol=2e-6, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(est)[sel, 1:], 0.0, atol=1e-8)
+    assert kdo.n_fallback < kdo.n_windows  # the surrogate was fitted, not the cubic fall-back

@@ -97,6 +97,7 @@ class KDOGains:
     max_gap_frac: float = 0.25  # a window with a gap above this fraction of T is not used
     input_compensation: bool = True  # fit y - (double integral of the model); False: thesis form
     fit_gain_min: float = 0.9  # keep alpha only if it removes this share of the alpha=0 residual
+    remove_mean: bool = False  # fit the window minus its mean (measured: worse noise-free)
 
 
 @dataclass(frozen=True, slots=True)

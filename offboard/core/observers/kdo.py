@@ -91,6 +91,7 @@ class KDO:
         self._tau: FloatArray = np.zeros(1)
         self._bt_e: FloatArray = np.zeros((1, 1))
         self._r_tau: FloatArray = np.zeros(1)
+        self._r_one: FloatArray = np.zeros(1)
         # diagnostics: y, y', y'' of each channel at the last evaluation point (SI)
         self._last: tuple[Any, ...] | None = None
         self.alpha: FloatArray = np.zeros((3, self.gains.order))
@@ -143,10 +144,14 @@ class KDO:
         n = g.order
         self._tau = np.arange(n_s, dtype=np.float64) * dt
         bt = self.bank.Bt
-        self._bt_e = np.ascontiguousarray(
-            np.hstack([bt - bt.mean(axis=0, keepdims=True), np.full((n_s, 1), 1.0 / n_s)])
-        )
+        if g.remove_mean:
+            self._bt_e = np.ascontiguousarray(
+                np.hstack([bt - bt.mean(axis=0, keepdims=True), np.full((n_s, 1), 1.0 / n_s)])
+            )
+        else:
+            self._bt_e = np.ascontiguousarray(np.hstack([bt, np.zeros((n_s, 1))]))
         self._r_tau = self._tau @ self._bt_e
+        self._r_one = np.ones(n_s) @ self._bt_e
         if self.sigma > 0.0:
             prior = (g.prior_rad_s * t_win) ** (n - np.arange(n))  # alpha_i ~ (w T)^(n-i)
             self._lam = np.asarray((self.sigma / prior) ** 2, dtype=np.float64)
@@ -315,8 +320,12 @@ class KDO:
         f = first.tolist()
         if self.gains.input_compensation:
             mu_e += first[7:10, None] * self._r_tau
-            m = mu_e[:, -1].tolist()
-            offset = [m[0] + f[4], m[1] + f[5], m[2] + f[6]]
+            if self.gains.remove_mean:
+                m = mu_e[:, -1].tolist()
+                offset = [m[0] + f[4], m[1] + f[5], m[2] + f[6]]
+            else:
+                mu_e += first[4:7, None] * self._r_one
+                offset = [0.0, 0.0, 0.0]
         else:
             offset = mu_e[:, -1].tolist()
         mu = mu_e[:, :-1]
