@@ -104,3 +104,23 @@ def test_offboard_tables_json_runs_the_simulator_for_each_table_and_observer() -
 def test_unknown_observer_or_table_is_refused() -> None:
     assert main(["tables", "--observers", "kalman", "--no-plot"]) == 2
     assert main(["tables", "--tables", "6.1", "--no-plot"]) == 2
+
+
+def test_noise_replay_gives_bounded_kdo_errors_on_a_clean_flight() -> None:
+    from dataclasses import replace
+
+    from offboard.config.scenario import load_scenario
+    from offboard.sim import closed_loop
+
+    sc = load_scenario("ch5-path-chaotic1")
+    clean = closed_loop.run(sc, controller="smc", observer="kdo", duration_s=6.0, observer_d0=0.45)
+    kdo = replace(sc.gains.observer.kdo, window_s=1.0)
+    g = replace(sc.gains, observer=replace(sc.gains.observer, kdo=kdo))
+    figs = tables.replay_kdo(clean.series, g, sc.vehicle, 30.0, 0.01, 0.002, seed=3)
+    assert set(figs) == set(tables.CHANNELS)
+    m5 = {ch: figs[ch]["max_abs_after_5s"] for ch in tables.CHANNELS}
+    assert all(v is not None and np.isfinite(v) for v in m5.values())
+    # 2 mrad angles at 1 kHz through a 1 s window: about 0.05 rad/s^2 (noise gain 6 per rad)
+    assert max(m5["droll"], m5["dpitch"], m5["dyaw"]) < 0.2
+    # 1 cm fixes at 30 Hz: the position channels are much noisier than the attitude ones
+    assert min(m5["dx"], m5["dy"], m5["dz"]) > max(m5["droll"], m5["dpitch"], m5["dyaw"])
