@@ -235,12 +235,23 @@ def test_the_cli_records_live_vehicles_and_plots_the_recording(
     vehicles = {r.message.vehicle_id for r in read_recording(rec)}
     assert vehicles == {"uav1", "uav2", "uav3"}
     res = subprocess.run(
-        [sys.executable, "-m", "offboard.app.cli", "plot", str(rec), "--out", str(tmp_path / "p")],
+        [
+            sys.executable,
+            "-m",
+            "offboard.app.cli",
+            "plot",
+            str(rec),
+            "--out",
+            str(tmp_path / "p"),
+            "--vehicle",
+            "uav2",
+        ],
         capture_output=True,
         timeout=120,
     )
     assert res.returncode == 0, res.stderr.decode()
-    assert len(list((tmp_path / "p").glob("*.png"))) == 18
+    assert len(list((tmp_path / "p").glob("uav2-*.png"))) == 6
+    assert len(list((tmp_path / "p").glob("*.png"))) == 6
 
 
 def test_recordings_are_standard_mcap_with_json_schemas_foxglove_reads(

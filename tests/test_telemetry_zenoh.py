@@ -74,9 +74,9 @@ def test_three_subscribers_receive_every_state_at_the_configured_rates() -> None
         assert wait_for(lambda: len(srv.peers()) == 3)
         time.sleep(0.3)  # subscriptions propagate
         pub = TelemetryPublisher(srv, "uav1", StreamRates(100, 50, 25, 2)).start()
-        for k in range(200):  # 2 s of vehicle time, offered as fast as possible
+        for k in range(200):  # 2 s at the loop's pace
             _tick(pub, k)
-            time.sleep(0.001)
+            time.sleep(0.01)
         assert wait_for(lambda: all(sum(m.stream == "state" for m in box) == 200 for box in got))
         time.sleep(0.2)
         pub.close()

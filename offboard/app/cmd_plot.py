@@ -11,6 +11,7 @@ from pathlib import Path
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("file", help="recording (.mcap, from offboard ground --record) or flight log")
     p.add_argument("--out", metavar="DIR", help="output folder (default: FILE's stem + _plots)")
+    p.add_argument("--vehicle", default="all", help="one vehicle id, or 'all' (default)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -21,7 +22,7 @@ def run(args: argparse.Namespace) -> int:
     src = Path(args.file)
     out = Path(args.out) if args.out else src.with_name(src.stem + "_plots")
     try:
-        paths = write_figures(src, out)
+        paths = write_figures(src, out, args.vehicle)
     except (RecordingError, FlightLogError, ValueError) as exc:
         print(f"offboard plot: {exc}", file=sys.stderr)
         return 1

@@ -146,8 +146,9 @@ def _interp(t: np.ndarray, tq: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.column_stack([np.interp(tq, t, y[:, i]) for i in range(y.shape[1])])
 
 
-def write_figures(path: str | Path, out_dir: str | Path) -> list[Path]:
-    """Write the figures of every vehicle in ``path`` to ``out_dir``; returns the PNG paths."""
+def write_figures(path: str | Path, out_dir: str | Path, vehicle: str = "all") -> list[Path]:
+    """Write the figures of every vehicle (or of ``vehicle``) in ``path`` to ``out_dir``;
+    returns the PNG paths."""
     _style()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -155,6 +156,12 @@ def write_figures(path: str | Path, out_dir: str | Path) -> list[Path]:
     all_series = load_series(path)
     if not all_series:
         raise ValueError(f"{path}: no telemetry in this file")
+    if vehicle != "all":
+        if vehicle not in all_series:
+            raise ValueError(
+                f"{path}: no vehicle {vehicle!r} (has {', '.join(sorted(all_series))})"
+            )
+        all_series = {vehicle: all_series[vehicle]}
 
     def save(fig: Any, vid: str, stem: str) -> None:
         p = out / f"{vid}-{stem}.png"
