@@ -85,7 +85,7 @@ class KDOGains:
 
     window_s: float = 0.1
     n_knots: int = 20
-    rho: float = 1e-3
+    rho: float = 1e-5
     eval_point: float = 1.0
     cond_max: float = 1e10
     order: int = 4  # n of the surrogate y^(n) + ... + a_0 y = 0 (eq. 5.9)
