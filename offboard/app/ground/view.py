@@ -44,9 +44,11 @@ def render(snapshot: dict[str, Any], header: str = "") -> list[str]:
         mode = st.get("mode") or he.get("mode") or "?"
         age = d.get("age_s", {}).get("state")
         lost = sum(d.get("lost", {}).values())
+        stale = "  LINK STALE" if age is not None and age > 0.5 else ""
         lines += [
             f"[{vid}]  mode {mode:<10} {armed:<8}  state {d.get('state_rate_hz', 0):6.1f} Hz"
-            f"  age {_f(age, '.2f')} s  latency {_f(d.get('latency_ms'), '.2f')} ms  lost {lost}",
+            f"  age {_f(age, '.2f')} s  latency {_f(d.get('latency_ms'), '.2f')} ms  lost {lost}"
+            f"{stale}",
             f"  pos    {_v(st.get('p_L'))}   ref {_v(sp.get('ref_p'))}  m",
             f"  error  {_v(err)}   |e| {_f(enorm, '.3f')} m",
             f"  d_hat  p {_v(ob.get('d_p'), '+.2f')} m/s2   euler {_v(ob.get('d_euler'), '+.2f')}"
