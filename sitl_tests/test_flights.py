@@ -158,11 +158,6 @@ def test_killing_the_control_task_stops_the_stream_and_px4_fails_over(tmp_path: 
 
 
 @needs_sim
-@pytest.mark.xfail(
-    strict=False,
-    reason="the simulated vehicle leaves OFFBOARD 0.5 s (its stream timeout) + COM_OF_LOSS_T "
-    "+ one tick after the last setpoint: 1.512 s measured, over the 1.5 s of the acceptance",
-)
 def test_px4_failsafe_fires_within_com_of_loss_t_plus_half_a_second() -> None:
     delay = FAILSAFE.get("delay_s")
     if delay is None:

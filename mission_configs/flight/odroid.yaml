@@ -12,7 +12,7 @@ gains: ../gains/thesis.yaml
 loop: {rate_hz: 100, realtime_priority: 50}   # SCHED_FIFO for the loop thread when allowed
 mission: ../missions/hover.yaml
 safety:
-  geofence_min_m: [-1.0, -1.0, -0.05]
+  geofence_min_m: [-1.0, -1.0, -0.2]   # z: the floor, with room for estimate noise
   geofence_max_m: [1.0, 1.0, 2.5]
   max_tilt_deg: 30
   hold_after_s: 0.3

@@ -11,7 +11,7 @@ gains: ../gains/thesis.yaml
 loop: {rate_hz: 100}
 mission: ../missions/ch3-circle.yaml
 safety:
-  geofence_min_m: [-1.0, -1.0, -0.05]
+  geofence_min_m: [-1.0, -1.0, -0.2]   # z: the floor, with room for estimate noise
   geofence_max_m: [1.0, 1.0, 2.5]
   max_tilt_deg: 35
   thrust_min_n: 0.5

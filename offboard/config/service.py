@@ -15,7 +15,7 @@ the dotted key and the rule. Paths inside the file are relative to the file.
     gains: null                                       # or a gains file
     loop: {rate_hz: 100, realtime_priority: 50}       # 50..250 Hz; SCHED_FIFO 1..99, 0 off
     mission: ../missions/ch3-circle.yaml
-    safety: {geofence_min_m: [-1, -1, -0.05], geofence_max_m: [1, 1, 2.5], max_tilt_deg: 35,
+    safety: {geofence_min_m: [-1, -1, -0.2], geofence_max_m: [1, 1, 2.5], max_tilt_deg: 35,
              thrust_min_n: 0.5, thrust_max_n: 28, hold_after_s: 0.3, land_after_s: 2.0}
     telemetry: {enabled: true, endpoint: "tcp/127.0.0.1:7447", rate_hz: 100}
     commands: {enabled: false, credentials: null}     # authenticated ground commands

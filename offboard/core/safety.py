@@ -32,7 +32,8 @@ class Action(IntEnum):
 class SafetyLimits:
     """Limits of one flight (config ``safety:``).
 
-    geofence_min_L/max_L: the lab box (m, L frame; DESIGN 7: 2 m x 2 m x 2.5 m by default).
+    geofence_min_L/max_L: the lab box (m, L frame; DESIGN 7: 2 m x 2 m x 2.5 m by default; the
+    floor bound sits 0.2 m below z = 0 so that estimate noise on the ground is no breach).
     max_tilt_rad: the largest commanded roll or pitch (rad).
     thrust_min_n/thrust_max_n: collective thrust bounds (N).
     hold_after_s: estimate age (no camera fix fused) beyond which the reference is frozen.
@@ -42,7 +43,7 @@ class SafetyLimits:
     landing_speed_m_s: descent rate of the companion-side landing.
     """
 
-    geofence_min_L: Vec3 = (-1.0, -1.0, -0.05)
+    geofence_min_L: Vec3 = (-1.0, -1.0, -0.2)  # z: the floor, with room for estimate noise
     geofence_max_L: Vec3 = (1.0, 1.0, 2.5)
     max_tilt_rad: float = math.radians(35.0)
     thrust_min_n: float = 0.5
