@@ -77,6 +77,7 @@ class Vehicle:
         camera_port: int,
         inner: str = "px4",
         inner_rate_hz: float = 250.0,
+        gcs_port: int = 0,
     ) -> None:
         cmd = [
             sys.executable,
@@ -91,7 +92,7 @@ class Vehicle:
         ]
         if gust:
             cmd.append("--gust")
-        cmd += ["--inner", inner, "--inner-rate", str(inner_rate_hz)]
+        cmd += ["--inner", inner, "--inner-rate", str(inner_rate_hz), "--gcs-port", str(gcs_port)]
         if camera_port:
             cmd += ["--camera-port", str(camera_port)]
         self.trace_path = trace
@@ -134,13 +135,21 @@ def vehicle(
     camera_port: int = 0,
     inner: str = "px4",
     inner_rate_hz: float = 250.0,
+    gcs_port: int = 0,
 ) -> Iterator[Vehicle | None]:
     """A simulated vehicle paced at ``speed`` x real time (None when flying real PX4)."""
     if REAL_PX4:
         yield None
         return
     v = Vehicle(
-        instance, speed, tmp / f"truth-{instance}.jsonl", gust, camera_port, inner, inner_rate_hz
+        instance,
+        speed,
+        tmp / f"truth-{instance}.jsonl",
+        gust,
+        camera_port,
+        inner,
+        inner_rate_hz,
+        gcs_port,
     )
     try:
         yield v

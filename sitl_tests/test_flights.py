@@ -262,3 +262,47 @@ def test_ground_station_land_command_only_with_credentials(tmp_path: Path) -> No
     landed_by_cmd, refused = command_flight(tmp_path, 49)
     assert refused  # without credentials the command never arrives: the mission goes on
     assert landed_by_cmd  # with them the vehicle lands mid-mission
+
+
+@needs_sim
+def test_a_mavsdk_ground_station_watches_the_service_fly(tmp_path: Path) -> None:
+    """MAVSDK (the real client library) on the vehicle's ground-station link sees the flight the
+    service flies on its own link: OFFBOARD while armed and in the air, then landed, disarmed."""
+    sdk_mod = pytest.importorskip("mavsdk.asyncio")
+    from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync
+
+    gcs_port = 14650 + 50
+    cfg = run_config(tmp_path, "hover", 50)
+    seen: dict[str, Any] = {"modes": set(), "in_air": False}
+
+    async def watch(svc: FlightService) -> None:
+        conf = sdk_mod.Configuration.create_with_component_type(
+            sdk_mod.ComponentType.GROUND_STATION
+        )
+        async with sdk_mod.Mavsdk(conf) as sdk:
+            await sdk.add_any_connection(f"udpin://127.0.0.1:{gcs_port}")
+            drone = await sdk.first_autopilot(timeout_s=20.0)
+            assert drone is not None
+            tel = TelemetryAsync(drone)
+            while True:
+                seen["modes"].add(await tel.flight_mode())
+                seen["in_air"] = seen["in_air"] or await tel.in_air()
+                seen["armed"] = await tel.armed()
+                seen["landed"] = await tel.landed_state()
+                await asyncio.sleep(0.1)
+
+    async def main(svc: FlightService) -> Any:
+        watcher = asyncio.ensure_future(watch(svc))
+        try:
+            res = await asyncio.wait_for(svc.run(), 240.0)
+            await asyncio.sleep(1.5)  # the ground station catches up with the end
+            return res
+        finally:
+            watcher.cancel()
+
+    with vehicle(50, tmp_path, gcs_port=gcs_port):
+        svc = make_service(cfg, tmp_path)
+        res = asyncio.run(main(svc))
+    assert res.ok and res.mission_completed, res.reason
+    assert FlightMode.OFFBOARD in seen["modes"] and seen["in_air"]
+    assert seen["armed"] is False and seen["landed"] == LandedState.ON_GROUND

@@ -92,6 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--camera-port", type=int, default=0, help="serve the virtual Kinect here")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--inner", choices=("px4", "smc"), default="px4", help="attitude inner loop")
+    p.add_argument("--gcs-port", type=int, default=0, help="ground-station port (0: none)")
     p.add_argument("--inner-rate", type=float, default=250.0, help="inner loop rate (Hz)")
     a = p.parse_args(argv)
 
@@ -106,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
 
         dist = AirborneOnly(Gust(load_vehicle("s500").mass_kg))
     cfg = VehicleConfig(disturbance=dist, seed=a.seed, inner=a.inner, inner_rate_hz=a.inner_rate)
-    runner = SitlRunner(cfg, EndpointConfig(instance=a.instance, gcs_port=0), a.speed)
+    runner = SitlRunner(cfg, EndpointConfig(instance=a.instance, gcs_port=a.gcs_port), a.speed)
     if dist is not None:
         dist.vehicle = runner.vehicle
     camera = None
