@@ -212,3 +212,45 @@ def test_offboard_run_with_a_malformed_config_names_it_and_starts_nothing(tmp_pa
     assert r.returncode == 2
     assert f"{bad}: mission: file not found" in r.stderr
     assert r.stdout == ""
+
+
+def test_vision_bridge_turns_transported_kinect_frames_into_lab_fixes() -> None:
+    """Synthetic Kinect -> shared-memory transport -> bridge worker (blob detection) -> fixes
+    on the event loop, with the capture time mapped onto the service clock."""
+    import time as _time
+
+    from offboard.app.service.sources import VisionBridge
+    from vision.camera import load_extrinsic, load_rig
+    from vision.detect import MarkerTracker
+    from vision.synthetic import SyntheticKinect
+    from vision.transport import FrameClient, FrameServer
+
+    kinect = SyntheticKinect(seed=3)
+    p_true = (0.2, 0.3, 1.0)
+    server = FrameServer(port=0)
+    client = FrameClient(server.port)
+    fixes: list[tuple[float, tuple[float, float, float], float]] = []
+
+    async def go() -> None:
+        loop = asyncio.get_running_loop()
+        bridge = VisionBridge(client, MarkerTracker(load_rig(), load_extrinsic().T_LC))
+        bridge.start(loop, lambda t, p, t_rx: fixes.append((t, p, t_rx)))
+        try:
+            for i in range(6):
+                server.publish(kinect.render(10.0 + i / 30.0, np.asarray(p_true)))
+                await asyncio.sleep(0.1)
+        finally:
+            bridge.stop()
+            server.close()
+
+    import numpy as np
+
+    t_wall = _time.monotonic()
+    asyncio.run(go())
+    assert len(fixes) >= 4
+    for t_cap, p, t_rx in fixes:
+        assert math.dist(p, p_true) < 0.03
+        assert t_cap <= t_rx  # a capture is never later than its arrival
+        assert abs(t_cap - t_wall) < 10.0  # mapped onto the service clock, not the sim's t = 10
+    caps = [f[0] for f in fixes]
+    assert caps == sorted(caps)
