@@ -8,7 +8,7 @@ estimator: {name: imu}
 controller: {name: bsmc}
 observer: {name: ndo}
 gains: ../gains/thesis.yaml
-loop: {rate_hz: 100}
+loop: {rate_hz: 100, realtime_priority: 50}   # SCHED_FIFO for the loop thread when allowed
 mission: ../missions/ch3-circle.yaml
 safety:
   geofence_min_m: [-1.0, -1.0, -0.2]   # z: the floor, with room for estimate noise
