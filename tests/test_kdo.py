@@ -346,3 +346,18 @@ def test_thesis_form_without_input_compensation_recovers_an_exact_lti_accelerati
     np.testing.assert_allclose(np.asarray(est)[sel, 0], truth[sel], rtol=2e-6, atol=1e-5)
     np.testing.assert_allclose(np.asarray(est)[sel, 1:], 0.0, atol=1e-8)
     assert kdo.n_fallback < kdo.n_windows  # the surrogate was fitted, not the cubic fall-back
+
+
+@pytest.mark.parametrize("remove_mean", [False, True])
+def test_the_estimated_outputs_match_the_signal(remove_mean: bool) -> None:
+    """y, y', y'' of the last window (diagnostics) with and without the window-mean removal."""
+    kdo = KDO(PARAMS, _gains(window_s=0.1, remove_mean=remove_mean), "position")
+    p0, v0, d0, d1 = np.array([3.0, -1.0, 0.5]), np.array([0.2, 0.0, -0.1]), np.full(3, 0.1), 0.0
+    times = np.arange(0, 201) * 1e-3
+    _position_run(kdo, p0, v0, d0, np.zeros(3) + d1, times)
+    t = times[-1]
+    a_m = np.array([0.0, 0.0, 13.0 / PARAMS.mass_kg - PARAMS.gravity_m_s2])
+    pos, vel, acc = (np.asarray(v) for v in kdo.estimate)
+    np.testing.assert_allclose(pos, p0 + v0 * t + 0.5 * (a_m + d0) * t**2, atol=1e-9)
+    np.testing.assert_allclose(vel, v0 + (a_m + d0) * t, atol=1e-7)
+    np.testing.assert_allclose(acc, a_m + d0, atol=1e-5)

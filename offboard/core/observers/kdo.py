@@ -90,8 +90,7 @@ class KDO:
         self._rate_t = 0.0
         self._tau: FloatArray = np.zeros(1)
         self._bt_e: FloatArray = np.zeros((1, 1))
-        self._r_tau: FloatArray = np.zeros(1)
-        self._r_one: FloatArray = np.zeros(1)
+        self._r_anchor: FloatArray = np.zeros((2, 1))
         # diagnostics: y, y', y'' of each channel at the last evaluation point (SI)
         self._last: tuple[Any, ...] | None = None
         self.alpha: FloatArray = np.zeros((3, self.gains.order))
@@ -150,8 +149,8 @@ class KDO:
             )
         else:
             self._bt_e = np.ascontiguousarray(np.hstack([bt, np.zeros((n_s, 1))]))
-        self._r_tau = self._tau @ self._bt_e
-        self._r_one = np.ones(n_s) @ self._bt_e
+        # responses of Bt_e to the anchor's constant and linear parts (rows: Q(a), Q'(a))
+        self._r_anchor = np.vstack([np.ones(n_s) @ self._bt_e, self._tau @ self._bt_e])
         if self.sigma > 0.0:
             prior = (g.prior_rad_s * t_win) ** (n - np.arange(n))  # alpha_i ~ (w T)^(n-i)
             self._lam = np.asarray((self.sigma / prior) ** 2, dtype=np.float64)
@@ -311,21 +310,16 @@ class KDO:
         k_e = bank.eval_index
         first, ev = win[0], win[k_e]
         # One product gives every integral of the window (KDO.md 3, step 5). The ring holds
-        # w = y - Q; the fitted signal is z = w + Q(a) + Q'(a)(tau - a) (the output minus the
-        # model's own response since the window start), less its window mean: the surrogate
-        # with alpha_0 != 0 is not shift-invariant, so an offset (x = 3 m) would leak into the
-        # derivatives. Both the mean removal and the anchor's constant part are folded into
-        # Bt_e (whose last column gives the mean); its linear part is one outer product.
+        # w = y - Q; the fitted signal is z = w + Q(a) + Q'(a)(tau - a): the output minus the
+        # model's own response since the window start. With ``remove_mean`` z also loses its
+        # window mean (folded into Bt_e, whose last column then gives the mean; the constant
+        # part of the anchor drops out); the anchor is one small product with its responses.
         mu_e = win[:, 1:4].T @ self._bt_e
         f = first.tolist()
         if self.gains.input_compensation:
-            mu_e += first[7:10, None] * self._r_tau
-            if self.gains.remove_mean:
-                m = mu_e[:, -1].tolist()
-                offset = [m[0] + f[4], m[1] + f[5], m[2] + f[6]]
-            else:
-                mu_e += first[4:7, None] * self._r_one
-                offset = [0.0, 0.0, 0.0]
+            mu_e += first[4:10].reshape(2, 3).T @ self._r_anchor
+            # the window mean of z (it includes Q(a) through the anchor product)
+            offset = mu_e[:, -1].tolist() if self.gains.remove_mean else [0.0, 0.0, 0.0]
         else:
             offset = mu_e[:, -1].tolist()
         mu = mu_e[:, :-1]
