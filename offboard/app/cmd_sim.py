@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -87,8 +88,15 @@ def _fmt(v: Any, spec: str = ".4f") -> str:
     return "-" if v is None else format(v, spec)
 
 
+def _getter(key: str) -> Callable[[dict[str, Any]], str]:
+    def get(m: dict[str, Any]) -> str:
+        return _fmt(m.get(key))
+
+    return get
+
+
 def table(results: list[SimResult]) -> str:
-    rows = [
+    rows: list[tuple[str, Callable[[dict[str, Any]], str]]] = [
         ("controller/observer", lambda m: f"{m['controller']}/{m['observer']}"),
         ("rates outer/inner Hz", lambda m: f"{m['rate_hz']:g}/{m['inner_rate_hz']:g}"),
         ("pos RMS x y z (m)", lambda m: " ".join(_fmt(m["pos_rms_m"][a]) for a in "xyz")),
@@ -112,7 +120,7 @@ def table(results: list[SimResult]) -> str:
         k for k in ("est_pos_rms_m", "est_vel_rms_m_s", "detection_rate") if k in results[0].metrics
     ]
     for k in extra:
-        rows.append((k, lambda m, k=k: _fmt(m.get(k))))
+        rows.append((k, _getter(k)))
     cells = [[name] + [fn(r.metrics) for r in results] for name, fn in rows]
     obs = [r.metrics.get("observer_error") for r in results]
     if any(o is not None for o in obs):
