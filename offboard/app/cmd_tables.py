@@ -61,6 +61,10 @@ def _gains(args: argparse.Namespace) -> Gains | None:
         g = g or Gains()
         kdo = replace(g.observer.kdo, window_s=args.kdo_window)
         g = replace(g, observer=replace(g.observer, kdo=kdo))
+    if args.sensing == "noisy":  # the KDO's ridge is set from the measurement noise
+        g = g or Gains()
+        kdo = replace(g.observer.kdo, noise_pos_m=args.pos_sigma, noise_att_rad=args.att_sigma)
+        g = replace(g, observer=replace(g.observer, kdo=kdo))
     return g
 
 
