@@ -56,21 +56,22 @@ def _sensing(args: argparse.Namespace) -> SensingSpec | None:
 
 
 def _gains(args: argparse.Namespace) -> Gains | None:
-    g = load_gains(args.gains) if args.gains else None
+    return load_gains(args.gains) if args.gains else None
+
+
+def _kdo_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    out: dict[str, Any] = {}
     if args.kdo_window is not None:
-        g = g or Gains()
-        kdo = replace(g.observer.kdo, window_s=args.kdo_window)
-        g = replace(g, observer=replace(g.observer, kdo=kdo))
+        out["window_s"] = args.kdo_window
     if args.sensing == "noisy":  # the KDO's ridge is set from the measurement noise
-        g = g or Gains()
-        kdo = replace(g.observer.kdo, noise_pos_m=args.pos_sigma, noise_att_rad=args.att_sigma)
-        g = replace(g, observer=replace(g.observer, kdo=kdo))
-    return g
+        out["noise_pos_m"] = args.pos_sigma
+        out["noise_att_rad"] = args.att_sigma
+    return out
 
 
 def _one(job: tuple[Any, ...]) -> tables.TableRun:
-    spec, obs, rate, sensing, gains, duration, keep, seed = job
-    return tables.run_one(spec, obs, rate, sensing, gains, duration, keep, seed)
+    spec, obs, rate, sensing, gains, duration, keep, seed, kdo = job
+    return tables.run_one(spec, obs, rate, sensing, gains, duration, keep, seed, kdo)
 
 
 def _replay(args: argparse.Namespace) -> int:
@@ -81,6 +82,9 @@ def _replay(args: argparse.Namespace) -> int:
     spec = tables.TABLES[0]
     sc = load_scenario(spec.scenario)
     base = _gains(args) or sc.gains
+    if args.kdo_window is not None:
+        kdo0 = replace(base.observer.kdo, window_s=args.kdo_window)
+        base = replace(base, observer=replace(base.observer, kdo=kdo0))
     clean = closed_loop.run(
         sc,
         controller="smc",
@@ -147,9 +151,10 @@ def run(args: argparse.Namespace) -> int:
         return 2
     sensing = _sensing(args)
     gains = _gains(args)
+    kdo = _kdo_overrides(args)
     keep = not args.no_plot
     jobs = [
-        (spec, obs, args.rate, sensing, gains, args.duration, keep, args.seed)
+        (spec, obs, args.rate, sensing, gains, args.duration, keep, args.seed, kdo)
         for spec in specs
         for obs in observers
     ]

@@ -114,11 +114,17 @@ def run_one(
     duration_s: float | None = None,
     keep_series: bool = True,
     seed: int | None = None,
+    kdo_overrides: dict[str, Any] | None = None,
 ) -> TableRun:
-    """Fly one table's scenario with SMC and ``observer`` (estimates initialised at 0.45)."""
+    """Fly one table's scenario with SMC and ``observer`` (estimates initialised at 0.45);
+    ``kdo_overrides`` replace KDOGains fields on top of the scenario's (or the given) gains."""
     sc = load_scenario(spec.scenario)
     if sensing is not None:
         sc = replace(sc, sensing=sensing)
+    if kdo_overrides:
+        base = gains or sc.gains
+        kdo = replace(base.observer.kdo, **kdo_overrides)
+        gains = replace(base, observer=replace(base.observer, kdo=kdo))
     res = closed_loop.run(
         sc,
         controller="smc",
