@@ -12,7 +12,7 @@ from offboard.config.errors import ConfigError
 from offboard.config.mission import load_mission
 from offboard.config.service import load_service_config
 from offboard.core.mission import Mission, MissionRunner, Segment, plan
-from offboard.core.trajectory import Hover, Line
+from offboard.core.trajectory import Ch5Path, Hover, Line
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSIONS = sorted((ROOT / "mission_configs" / "missions").glob("*.yaml"))
@@ -206,3 +206,17 @@ def test_a_bad_mission_inside_a_run_config_names_both_files(tmp_path: Path) -> N
     with pytest.raises(ConfigError) as exc:
         load_service_config(p)
     assert str(p) in str(exc.value) and str(m) in str(exc.value) and "segments" in str(exc.value)
+
+
+def test_a_segment_offset_moves_the_whole_trajectory(tmp_path: Path) -> None:
+    p = write(
+        tmp_path,
+        "m.yaml",
+        "schema: offboard.mission/1\nname: x\nsegments:\n"
+        "  - trajectory: {type: ch5_path}\n    offset_m: [0.1, 0, 0.8]\n",
+    )
+    seg = load_mission(p).segments[0]
+    a, b = seg.trajectory.at(35.0), Ch5Path().at(35.0)
+    assert a.p == pytest.approx((b.p[0] + 0.1, b.p[1], b.p[2] + 0.8)) and a.v == b.v
+    s = seg.trajectory.sample([0.0, 35.0])
+    assert s.p[1] == pytest.approx(a.p)

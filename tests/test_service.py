@@ -254,3 +254,16 @@ def test_vision_bridge_turns_transported_kinect_frames_into_lab_fixes() -> None:
         assert abs(t_cap - t_wall) < 10.0  # mapped onto the service clock, not the sim's t = 10
     caps = [f[0] for f in fixes]
     assert caps == sorted(caps)
+
+
+def test_clock_map_takes_the_least_delayed_frame_and_follows_a_slow_source_clock() -> None:
+    from offboard.app.service.sources import ClockMap
+
+    cm = ClockMap()
+    assert cm.to_local(10.0, 100.05) == pytest.approx(100.05)
+    assert cm.to_local(10.1, 100.13) == pytest.approx(100.13)  # less delayed: new offset 90.03
+    assert cm.to_local(10.2, 100.26) == pytest.approx(100.23, abs=1e-3)  # 30 ms late: kept
+    # the source clock loses 10 % against ours: the offset follows at 1 ms/s at most
+    for i in range(1, 200):
+        t_loc = cm.to_local(10.2 + 0.9 * i, 100.23 + i)
+    assert t_loc <= 100.23 + 199

@@ -12,6 +12,7 @@
     segments:
       - name: circle
         trajectory: {type: ch3_circle}  # any offboard.core.trajectory spec
+        offset_m: [0, 0, 0]             # optional: the trajectory moved by this (lab frame)
         duration_s: 40                  # required when the trajectory lasts forever
         tolerance_m: 0.3                # optional overrides of the defaults above
         scored: true
@@ -24,7 +25,7 @@ from pathlib import Path
 
 from offboard.config.errors import ConfigError
 from offboard.config.schema import config_errors, read_yaml
-from offboard.core.mission import Mission, Segment
+from offboard.core.mission import Mission, Segment, Shifted
 from offboard.core.spec import (
     SpecError,
     as_mapping,
@@ -34,9 +35,10 @@ from offboard.core.spec import (
     get_list,
     get_mapping,
     get_str,
+    get_vec3,
     join,
 )
-from offboard.core.trajectory import make_trajectory
+from offboard.core.trajectory import Trajectory, make_trajectory
 
 SCHEMA = "offboard.mission/1"
 
@@ -93,11 +95,14 @@ def mission_from_mapping(m: Mapping[str, object], path: str = "") -> Mission:
                 "end_tolerance_m",
                 "settle_timeout_s",
                 "scored",
+                "offset_m",
             ),
             w,
             required=("trajectory",),
         )
-        traj = make_trajectory(get_mapping(s, "trajectory", w), join(w, "trajectory"))
+        traj: Trajectory = make_trajectory(get_mapping(s, "trajectory", w), join(w, "trajectory"))
+        if "offset_m" in s:
+            traj = Shifted(traj, get_vec3(s, "offset_m", w))
         dur = get_float(s, "duration_s", w, default=float("nan"), gt=0.0)
         if dur != dur:  # absent
             if traj.duration_s == float("inf"):

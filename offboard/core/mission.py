@@ -18,10 +18,37 @@ No clock: time advances by the ``dt`` the caller passes.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
-from offboard.core.trajectory import Landing, MinJerk, Takeoff, Trajectory
+import numpy as np
+import numpy.typing as npt
+
+from offboard.core.trajectory import Landing, MinJerk, Takeoff, Trajectory, TrajectorySamples
 from offboard.core.types import TrajectoryPoint, Vec3
+
+
+@dataclass(frozen=True)
+class Shifted:
+    """A trajectory moved by ``offset_L`` (m, lab frame): the chapter-5 path, which starts on
+    the floor, flown from a hover height instead."""
+
+    inner: Trajectory
+    offset_L: Vec3
+
+    @property
+    def duration_s(self) -> float:
+        return self.inner.duration_s
+
+    def at(self, t: float) -> TrajectoryPoint:
+        r = self.inner.at(t)
+        o = self.offset_L
+        return TrajectoryPoint(
+            (r.p[0] + o[0], r.p[1] + o[1], r.p[2] + o[2]), r.v, r.a, r.yaw, r.yaw_rate, r.yaw_acc
+        )
+
+    def sample(self, t: npt.ArrayLike) -> TrajectorySamples:
+        s = self.inner.sample(t)
+        return replace(s, p=s.p + np.asarray(self.offset_L))
 
 
 @dataclass(frozen=True)
