@@ -361,3 +361,12 @@ def test_the_estimated_outputs_match_the_signal(remove_mean: bool) -> None:
     np.testing.assert_allclose(pos, p0 + v0 * t + 0.5 * (a_m + d0) * t**2, atol=1e-9)
     np.testing.assert_allclose(vel, v0 + (a_m + d0) * t, atol=1e-7)
     np.testing.assert_allclose(acc, a_m + d0, atol=1e-5)
+
+
+def test_a_burst_of_samples_does_not_build_a_huge_bank() -> None:
+    kdo = KDO(PARAMS, _gains(window_s=0.1), "position")
+    times = np.r_[np.arange(0, 20) * 1e-7, 2e-6 + np.arange(1, 300) * 1e-3]
+    est, truth = _position_run(kdo, np.zeros(3), np.zeros(3), np.full(3, 0.1), np.zeros(3), times)
+    assert kdo.bank is not None and kdo.bank.n_samples <= 2001
+    assert np.isfinite(est).all()
+    np.testing.assert_allclose(est[-20:], truth[-20:], atol=1e-3)

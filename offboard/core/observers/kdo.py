@@ -37,6 +37,7 @@ _REGULAR_TOL = 1e-4  # a step within this fraction of the nominal period counts 
 _RATE_PROBE = 16  # consecutive off-nominal steps that agree -> a new sample period
 _WIDTH = 12  # row after t: y(3), Q(3), Q'(3), a_m(3)
 _REBASE = 1e3  # |Q| above this: re-base the stored double integrals
+_MAX_SAMPLES = 2001  # largest window grid
 
 
 @lru_cache(maxsize=32)
@@ -48,6 +49,14 @@ def cached_bank(order: int, n_samples: int, n_knots: int, eval_point: float) -> 
 def window_samples(gains: KDOGains, dt: float) -> int:
     """N_s = T f_s + 1, at least ``min_samples`` (the window then lasts (N_s - 1) dt)."""
     return max(int(round(gains.window_s / dt)) + 1, gains.min_samples, 2 * gains.order + 1)
+
+
+def grid_period(gains: KDOGains, dt: float) -> float:
+    """The bank's sample period: the measured one, or coarser if a window would need more than
+    _MAX_SAMPLES (a burst of samples must not build a huge bank; the data are then resampled)."""
+    if window_samples(gains, dt) > _MAX_SAMPLES:
+        return gains.window_s / (_MAX_SAMPLES - 1)
+    return dt
 
 
 class KDO:
@@ -128,6 +137,7 @@ class KDO:
     def _configure(self, dt: float) -> None:
         """(Re)build for the sample period dt: bank, ring, ridge weights."""
         g = self.gains
+        dt = grid_period(g, dt)
         n_s = window_samples(g, dt)
         self.dt_nominal = dt
         self.bank = cached_bank(g.order, n_s, g.n_knots, g.eval_point)
