@@ -16,13 +16,20 @@ from pathlib import Path
 from typing import Any
 
 from offboard.app.progress import ProgressBar
-from offboard.config.gains import dump_gains, load_gains
+from offboard.config.gains import load_gains
 from offboard.config.scenario import load_scenario
 from offboard.tune.cost import CostWeights
 from offboard.tune.evaluate import HELD_OUT_SEED0, TUNE_SEED0, VARIANTS
 from offboard.tune.executors import make_executor
 from offboard.tune.problem import EvalSettings, GainsProblem, saturation_constraint
-from offboard.tune.report import compare, improvement, markdown, progress_plot, write_json
+from offboard.tune.report import (
+    compare,
+    improvement,
+    markdown,
+    progress_plot,
+    write_gains,
+    write_json,
+)
 from offboard.tune.space import SearchSpace
 from offboard.tune.study import SAMPLERS, completed, open_study, optimise
 
@@ -228,8 +235,15 @@ def run(args: argparse.Namespace) -> int:
             f"{res.best_value:.5f} (trial 0 = {args.baseline}: "
             f"{completed(study)[0].value:.5f})"
         )
-        paths["gains"].parent.mkdir(parents=True, exist_ok=True)
-        dump_gains(tuned, paths["gains"], header)
+        detail = (
+            f"search: {','.join(scenarios)}, sensing {args.sensing or 'scenario'}, rate "
+            f"{args.rate or 'scenario'} Hz, {args.duration or 'full'} s, seeds {args.seeds}, "
+            f"variants {args.variants}, structure {args.structure}, weights max {args.w_max:g} "
+            f"effort {args.w_effort:g} sat {args.w_sat:g} feas {args.w_feas:g}"
+            + (f", saturation <= {args.sat_limit:g} x baseline" if args.sat_limit is not None
+               else "")
+        )
+        write_gains(tuned, space.families(), paths["gains"], header + "\n" + detail)
         values = [float(t.value or 0.0) for t in completed(study)]
         progress_plot(values, paths["progress"], f"offboard tune {args.scenarios} {c}/{o}")
         summary: dict[str, Any] = {

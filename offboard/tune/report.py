@@ -121,6 +121,29 @@ def progress_plot(values: Sequence[float], path: str | Path, title: str) -> Path
     return p
 
 
+def write_gains(g: Gains, families: Sequence[str], path: str | Path, header: str) -> Path:
+    """A gains file (``offboard.gains/1``) holding only ``families`` (dotted paths such as
+    ``controller.position``): the gains the search moved; every other gain keeps its default
+    when the file is read, so the file survives new fields elsewhere."""
+    import yaml
+
+    from offboard.config.gains import SCHEMA, gains_to_dict
+
+    full = gains_to_dict(g)
+    body: dict[str, Any] = {"schema": SCHEMA, "description": header.splitlines()[0][:200]}
+    for fam in families:
+        top, sub = fam.split(".")
+        body.setdefault(top, {})[sub] = full[top][sub]
+    text = "".join(f"# {line}\n" for line in header.splitlines())
+    text += yaml.safe_dump(body, sort_keys=False, default_flow_style=None, width=100)
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_name(p.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(p)
+    return p
+
+
 def write_json(obj: Any, path: str | Path) -> Path:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
@@ -128,4 +151,4 @@ def write_json(obj: Any, path: str | Path) -> Path:
     return p
 
 
-__all__ = ["compare", "improvement", "markdown", "progress_plot", "write_json"]
+__all__ = ["compare", "improvement", "markdown", "progress_plot", "write_gains", "write_json"]

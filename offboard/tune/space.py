@@ -117,6 +117,13 @@ class SearchSpace:
             obs = replace(obs, kdo=replace(obs.kdo, window_s=v["kdo.window_s"]))
         return Gains(controller=ctl, observer=obs)
 
+    def families(self) -> tuple[str, ...]:
+        """Dotted paths of the gain families the search moves (what a tuned file holds)."""
+        ctl = (("controller.pid",) if self.controller == "pid"
+               else ("controller.position", "controller.attitude"))
+        obs = () if self.observer == "none" else (f"observer.{self.observer}",)
+        return ctl + obs
+
     def from_gains(self, g: Gains) -> dict[str, float]:
         """The point of the space nearest to ``g`` (clipped to the bounds): where the search
         starts (trial 0 evaluates it)."""
