@@ -131,9 +131,31 @@ def derivative(
     d_euler: Vec3,
 ) -> State12:
     """Time derivative of the 12-state (eq. 3.2a-b with DESIGN 3.1-3.6)."""
-    m = params.mass_kg
+    return derivative_c(constants(params), x, thrust_n, torque_b, omega_r, d_p, d_euler)
+
+
+Constants = tuple[float, float, float, float, float, float]
+
+
+def constants(params: VehicleParams) -> Constants:
+    """(m, Ix, Iy, Iz, J_r, g): what :func:`derivative_c` reads, looked up once per caller."""
     ix, iy, iz = params.inertia_kg_m2
-    jr = params.rotor_inertia_kg_m2
+    return (
+        params.mass_kg, ix, iy, iz, params.rotor_inertia_kg_m2, params.gravity_m_s2
+    )
+
+
+def derivative_c(
+    c: Constants,
+    x: State12Like,
+    thrust_n: float,
+    torque_b: Vec3,
+    omega_r: float,
+    d_p: Vec3,
+    d_euler: Vec3,
+) -> State12:
+    """:func:`derivative` with the constants pre-extracted (the simulator's hot path)."""
+    m, ix, iy, iz, jr, gravity = c
     ph, th, ps = x[6], x[7], x[8]
     dph, dth, dps = x[9], x[10], x[11]
     cph, sph, cth, sth = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
@@ -141,7 +163,7 @@ def derivative(
     a = thrust_n / m
     ax = (cph * sth * cps + sph * sps) * a + d_p[0]
     ay = (cph * sth * sps - sph * cps) * a + d_p[1]
-    az = cph * cth * a - params.gravity_m_s2 + d_p[2]
+    az = cph * cth * a - gravity + d_p[2]
     p = dph - sth * dps
     q = cph * dth + sph * cth * dps
     r = -sph * dth + cph * cth * dps

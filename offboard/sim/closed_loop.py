@@ -215,6 +215,7 @@ def run(
     fsum = [0.0, 0.0, 0.0, 0.0, 0.0]
     last_p = list(fsum)
     last_a = list(fsum)
+    last_p_prev: list[float] = []  # the outer observer's previous mark, to share its mean input
     for k in range(n):
         t = k * h
         outer = outer_flags[k]
@@ -225,6 +226,7 @@ def run(
             if outer:
                 # the mean input over the observer's interval (what it integrates)
                 applied = _mean_input(plant, fsum, last_p, u1, tau, wr)
+                last_p_prev = last_p
                 last_p = list(fsum)
                 d_hat_p = obs_p.update(dt_o, meas, applied)
                 cmd = ctl.position(dt_o, s, refs[i_ref], d_hat_p)
@@ -239,7 +241,8 @@ def run(
                     ref_k = refs[i_ref - 1]
                     _log_tick(writer, t, s, ref_k, cmd, d_hat_p, d_hat_a, plant, dp_l[2 * k])
             if inner_flags[k]:
-                applied = _mean_input(plant, fsum, last_a, u1, tau, wr)
+                if not (outer and last_a == last_p_prev):
+                    applied = _mean_input(plant, fsum, last_a, u1, tau, wr)
                 last_a = list(fsum)
                 d_hat_a = obs_a.update(dt_i, meas, applied)
                 tau_cmd = ctl.attitude(dt_i, s, cmd, d_hat_a, wr)

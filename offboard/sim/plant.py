@@ -43,11 +43,13 @@ class Plant:
 
     _mix: tuple[Vec4, Vec4, Vec4, Vec4] = field(init=False)
     _inv_b: float = field(init=False)
+    _consts: model.Constants = field(init=False)
 
     def __post_init__(self) -> None:
         self.f_max = model.max_rotor_force(self.params)
         self._mix = model.mixer(self.params)
         self._inv_b = 1.0 / self.params.thrust_factor
+        self._consts = model.constants(self.params)
 
     def reset(self, state: State, t: float = 0.0, hover: bool = False) -> None:
         self.x = state12(state)
@@ -118,17 +120,22 @@ class Plant:
     ) -> None:
         """Advance by dt. Disturbances at t, t + dt/2 and t + dt may be given for RK4 accuracy."""
         fm = self.f_max
-        fc = tuple(0.0 if f < 0.0 else fm if f > fm else f for f in f_cmd)
+        a, b, c, d = f_cmd
+        fc4: Vec4 = (
+            0.0 if a < 0.0 else fm if a > fm else a,
+            0.0 if b < 0.0 else fm if b > fm else b,
+            0.0 if c < 0.0 else fm if c > fm else c,
+            0.0 if d < 0.0 else fm if d > fm else d,
+        )
         dec_half, dec_full = self._decays(dt)
         f0 = self.forces
-        fc4: Vec4 = (fc[0], fc[1], fc[2], fc[3])
         f_half = model.motor_lag_step(f0, fc4, dec_half)
         f_end = model.motor_lag_step(f0, fc4, dec_full)
         dpm = d_p if d_p_mid is None else d_p_mid
         dem = d_euler if d_euler_mid is None else d_euler_mid
         dpe = dpm if d_p_end is None else d_p_end
         dee = dem if d_euler_end is None else d_euler_end
-        p = self.params
+        p = self._consts
         x = self.x
         w_start = self._wrench_cache
         if w_start is None or w_start[0] is not f0:
@@ -139,7 +146,7 @@ class Plant:
         ue, te, we = self.wrench(f_end)
         self._wrench_cache = (f_end, (ue, te, we))
         hh = 0.5 * dt
-        deriv = model.derivative
+        deriv = model.derivative_c
         k1 = deriv(p, x, u0, t0, w0, d_p, d_euler)
         k2 = deriv(p, [xi + hh * ki for xi, ki in zip(x, k1)], uh, th, wh, dpm, dem)
         k3 = deriv(p, [xi + hh * ki for xi, ki in zip(x, k2)], uh, th, wh, dpm, dem)
