@@ -48,6 +48,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="the vehicle's attitude loop: the thesis SMC (default) or PX4's cascade",
     )
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    p.add_argument(
+        "--vehicles",
+        type=int,
+        default=1,
+        metavar="N",
+        help="fly N (2-4) vehicles uav1..uavN at once (instances 7.., Zenoh tcp/127.0.0.1:7457..)"
+        " with ONE ground station recording all of them to OUT/fleet.mcap and plotting it; "
+        "to fit two cores the fleet's services take PX4's position estimate (no virtual "
+        "Kinect, no vision pipeline); each flies a 0.2 m circle around its own pad; "
+        "--config does not apply (default OUT: out/demo-fleet)",
+    )
 
 
 def _free_port() -> int:
@@ -175,9 +186,15 @@ def demo_flight(
     inner: str = "smc",
     plot: bool = True,
     say: Any = None,
+    start_xy: tuple[float, float] = (0.0, 0.0),
+    ground: bool = True,
 ) -> tuple[dict[str, Any], Ground | None]:
     """Fly ``cfg`` against a simulated vehicle process with its virtual Kinect; return the
-    figures (the ``offboard sim`` JSON object plus the service's own) and the ground station."""
+    figures (the ``offboard sim`` JSON object plus the service's own) and the ground station.
+
+    ``start_xy``: the vehicle's pad in the lab (m). The virtual Kinect renders only when the
+    service reads it (``camera.source: synthetic``). ``ground=False``: no ground station here
+    (``offboard demo --vehicles N`` runs one for the whole fleet)."""
     import dataclasses
 
     from offboard.app.cmd_run import open_telemetry, source_factory
@@ -188,7 +205,7 @@ def demo_flight(
             say(text)
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    cam_port = _free_port()
+    cam_port = _free_port() if cfg.camera.source == "synthetic" else 0
     cfg = dataclasses.replace(cfg, camera=dataclasses.replace(cfg.camera, frame_port=cam_port))
     trace_path = out_dir / "truth.jsonl"
     log_path = out_dir / "flight.jsonl"
@@ -204,6 +221,7 @@ def demo_flight(
         str(trace_path),
         "--camera-port",
         str(cam_port),
+        f"--start={start_xy[0]:g},{start_xy[1]:g}",
         "--inner",
         inner,
         "--inner-rate",
@@ -213,10 +231,11 @@ def demo_flight(
         cmd.append("--gust")
     note(
         f"offboard demo: vehicle (instance {instance}, inner {inner} {inner_rate:g} Hz, "
-        f"{'gust' if gust else 'still air'}), Kinect on port {cam_port}"
+        f"{'gust' if gust else 'still air'}), "
+        + (f"Kinect on port {cam_port}" if cam_port else f"sensing {cfg.camera.source}")
     )
     veh = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, cwd=REPO)
-    ground = None
+    ground_station: Ground | None = None
     pub = session = None
     wall0 = time.monotonic()
     try:
@@ -225,7 +244,8 @@ def demo_flight(
             raise RuntimeError("offboard demo: the simulated vehicle did not start")
         if cfg.telemetry.enabled:
             session, pub = open_telemetry(cfg)
-            ground = Ground(cfg.telemetry.endpoint, cfg.vehicle_id)
+            if ground:
+                ground_station = Ground(cfg.telemetry.endpoint, cfg.vehicle_id)
         svc = FlightService(
             cfg,
             source_factory=source_factory(cfg),
@@ -247,9 +267,9 @@ def demo_flight(
                 veh.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 veh.kill()
-        if ground is not None:
+        if ground_station is not None:
             time.sleep(0.3)
-            ground.close()
+            ground_station.close()
         if session is not None:
             session.close()
     wall = time.monotonic() - wall0
@@ -284,15 +304,17 @@ def demo_flight(
         "camera_to_setpoint_p99_ms": float(np.percentile(lat, 99)),
         "camera_to_setpoint_p50_ms": float(np.percentile(lat, 50)),
         "camera_fixes": len(svc.fix_latency),
-        "telemetry_received": dict(ground.counts) if ground is not None else {},
+        "telemetry_received": dict(ground_station.counts) if ground_station is not None else {},
         "log": str(log_path),
     }
     if plot and series is not None:
         metrics["plots"] = [str(p) for p in _plot(out_dir, {"_series": series})]
-    return metrics, ground
+    return metrics, ground_station
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.vehicles != 1:
+        return _run_fleet(args)
     from offboard.config.errors import ConfigError
     from offboard.config.service import load_service_config
 
@@ -323,6 +345,33 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_table(metrics, ground)
     return 0 if metrics["landed"] else 1
+
+
+def _run_fleet(args: argparse.Namespace) -> int:
+    from offboard.app.demo_fleet import fly_fleet, print_table
+
+    def say(text: str) -> None:
+        if not args.json:
+            print(text, file=sys.stderr)
+
+    try:
+        m = fly_fleet(
+            args.vehicles,
+            Path(args.out) if args.out != "out/demo" else Path("out/demo-fleet"),
+            inner=args.inner,
+            gust=not args.no_gust,
+            plot=not args.no_plot,
+            say=say,
+        )
+    except (RuntimeError, ValueError) as exc:
+        print(str(exc), file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(m))
+    else:
+        print_table(m)
+    ok = m["all_landed"] and m["ground_vehicles"] == sorted(m["vehicles"])
+    return 0 if ok else 1
 
 
 def _print_table(m: dict[str, Any], ground: Ground | None) -> None:

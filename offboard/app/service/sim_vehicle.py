@@ -2,7 +2,7 @@
 plant never competes with the service for the GIL), with a truth trace in simulated time::
 
     python -m offboard.app.service.sim_vehicle --instance 40 --speed 2 --trace out.jsonl [--gust]
-        [--camera-port P]
+        [--camera-port P] [--start X,Y]
 
 The trace has one JSON line per change of mode/armed and one every 20 ms of simulated time:
 ``{"t", "p_L", "v_L", "mode", "armed", "landed", "t_sp"}`` (``t_sp``: simulated time of the last
@@ -94,7 +94,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--inner", choices=("px4", "smc"), default="px4", help="attitude inner loop")
     p.add_argument("--gcs-port", type=int, default=0, help="ground-station port (0: none)")
     p.add_argument("--inner-rate", type=float, default=250.0, help="inner loop rate (Hz)")
+    p.add_argument(
+        "--start", default="0,0", metavar="X,Y", help="start pad in the lab frame (m, on the floor)"
+    )
     a = p.parse_args(argv)
+    try:
+        sx, sy = (float(v) for v in a.start.split(","))
+    except ValueError:
+        p.error(f"--start {a.start!r}: expected X,Y in metres, e.g. 0.5,-0.4")
 
     from offboard.io.mavlink_vehicle import EndpointConfig
     from offboard.sim.vehicle.runner import SitlRunner
@@ -106,7 +113,13 @@ def main(argv: list[str] | None = None) -> int:
         from offboard.core.disturbances import Gust
 
         dist = AirborneOnly(Gust(load_vehicle("s500").mass_kg))
-    cfg = VehicleConfig(disturbance=dist, seed=a.seed, inner=a.inner, inner_rate_hz=a.inner_rate)
+    cfg = VehicleConfig(
+        disturbance=dist,
+        seed=a.seed,
+        inner=a.inner,
+        inner_rate_hz=a.inner_rate,
+        start_p_L=(sx, sy, 0.0),
+    )
     runner = SitlRunner(cfg, EndpointConfig(instance=a.instance, gcs_port=a.gcs_port), a.speed)
     if dist is not None:
         dist.vehicle = runner.vehicle
