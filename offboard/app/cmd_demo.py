@@ -354,6 +354,11 @@ def _run_fleet(args: argparse.Namespace) -> int:
         if not args.json:
             print(text, file=sys.stderr)
 
+    def stop(*_: object) -> None:
+        raise SystemExit(1)  # unwinds fly_fleet: the workers and their vehicles are stopped
+
+    signal.signal(signal.SIGTERM, stop)
+
     try:
         m = fly_fleet(
             args.vehicles,

@@ -24,8 +24,11 @@ recording into figures (written to ``<out>/plots``).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
+import os
+import signal
 import subprocess
 import sys
 import threading
@@ -109,8 +112,15 @@ class Worker:
         self.result: dict[str, Any] | None = None
         self.notes: list[str] = []
         self._err = open(err_path, "w", encoding="utf-8")  # noqa: SIM115 (closed in wait)
+        self.err_path = err_path
+        # its own process group: the worker and its simulated vehicle are stopped together
         self.proc = subprocess.Popen(
-            cmd, stdout=subprocess.PIPE, stderr=self._err, text=True, cwd=REPO
+            cmd,
+            stdout=subprocess.PIPE,
+            stderr=self._err,
+            text=True,
+            cwd=REPO,
+            start_new_session=True,
         )
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -131,7 +141,8 @@ class Worker:
         try:
             rc = self.proc.wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
-            self.proc.kill()
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.proc.pid, signal.SIGKILL)
             rc = self.proc.wait()
         self._reader.join(timeout=5)
         self._err.close()
@@ -295,6 +306,9 @@ def print_table(m: dict[str, Any]) -> None:
             f"{fmt(r.get('loop_jitter_p99_ms')):>11}{r.get('overruns', '-'):>9}"
             f"{g.get('received', {}).get('state', 0):>16}{sum(g.get('lost', {}).values()):>6}"
         )
+    for vid in m["vehicles"]:
+        if not m["flights"].get(vid):
+            print(f"{vid}: no result, see {Path(m['recording']).parent / vid / 'worker.log'}")
     print(f"ground station saw: {', '.join(m['ground_vehicles']) or 'nothing'}")
     print(f"recording: {m['recording']}  (offboard plot {m['recording']})")
     for p in m.get("plots", []):
@@ -314,6 +328,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-gust", action="store_true")
     a = p.parse_args(argv)
     sx, sy = (float(v) for v in a.start.split(","))
+
+    def stop(*_: object) -> None:
+        raise SystemExit(1)  # unwinds demo_flight: its simulated vehicle is stopped
+
+    signal.signal(signal.SIGTERM, stop)
 
     def say(text: str) -> None:
         print(f"note: {text}", flush=True)
