@@ -7,6 +7,7 @@ Instances 61-63 (MAVLink ports 14601-14603, 14641-14643), Zenoh ports 7601-7603.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -15,7 +16,11 @@ import pytest
 
 from sitl_tests.harness import REAL_PX4, ROOT
 
-pytestmark = pytest.mark.skipif(REAL_PX4 is not None, reason="three simulated vehicles")
+pytestmark = [
+    pytest.mark.sitl,
+    pytest.mark.skipif(REAL_PX4 is not None, reason="three simulated vehicles"),
+    pytest.mark.skipif(os.environ.get("OFFBOARD_SKIP_ZENOH") == "1", reason="zenoh disabled"),
+]
 
 
 def test_three_vehicles_one_ground_station(tmp_path: Path) -> None:
