@@ -62,7 +62,8 @@ def sweep_rows() -> list[dict[str, Any]]:
          "command": CMD, "note": note},
         {"name": "sweep throughput, 2 workers", "value": SAMPLES / w2, "unit": "samples/s",
          "command": CMD, "note": note},
-        {"name": f"sweep speed-up, 2 workers vs 1 (load avg {load0:.1f})", "value": w1 / w2, "unit": "x",
+        {"name": f"sweep speed-up, 2 workers vs 1 (load avg {load0:.1f})", "value": w1 / w2,
+         "unit": "x",
          "budget": ">= 1.7", "command": CMD, "note": note},
     ]
 
