@@ -72,6 +72,8 @@ def test_critical_structure_keeps_k1_minus_k2_equal_two_and_a_double_pole() -> N
     assert g.observer.sto == thesis.observer.sto  # untouched families stay
     p1, p2 = poles_ch3(pos.k1[0], pos.k2[0])
     assert p1 == pytest.approx(p2) and p1.real == pytest.approx(-(pos.k1[0] - 1.0))
+    assert space.families() == ("controller.position", "controller.attitude", "observer.ndo")
+    assert SearchSpace("pid", "none").families() == ("controller.pid",)
     free = SearchSpace("bsmc", "ndo", "free")
     assert "pos.k1.x" in free.names() and len(free.params) == len(space.params) + 4
     with pytest.raises(ValueError, match="missing"):
@@ -181,13 +183,14 @@ def test_disturbance_variants_change_the_flight() -> None:
     assert stronger["pos_rms_norm"] > nominal["pos_rms_norm"]
 
 
-def _tune(tmp_path: Path, workers: int, capsys: pytest.CaptureFixture[str]) -> dict[str, Any]:
+def _tune(tmp_path: Path, workers: int, capsys: pytest.CaptureFixture[str],
+          report: bool = True) -> dict[str, Any]:
     out = tmp_path / f"w{workers}" / "gains.yaml"
     rc = cli.main(["tune", "ch3-circle-gust", "--controller", "bsmc", "--observer", "ndo",
                    "--sensing", "ideal", "--rate", "100", "--duration", "6", "--seeds", "1",
                    "--trials", "3", "--batch", "3", "--workers", str(workers),
-                   "--out", str(out), "--report-seeds", "1", "--report-duration", "6",
-                   "--json"])
+                   "--out", str(out), "--report-seeds", "1" if report else "0",
+                   "--report-duration", "6", "--json"])
     assert rc == 0
     summary: dict[str, Any] = json.loads(capsys.readouterr().out)
     return summary
@@ -196,13 +199,15 @@ def _tune(tmp_path: Path, workers: int, capsys: pytest.CaptureFixture[str]) -> d
 def test_tune_cli_writes_loadable_gains_a_report_and_a_plot_the_same_for_1_and_2_workers(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     s1 = _tune(tmp_path, 1, capsys)
-    s2 = _tune(tmp_path, 2, capsys)
+    s2 = _tune(tmp_path, 2, capsys, report=False)
     assert s1["best_params"] == s2["best_params"]
     assert s1["best_cost"] == s2["best_cost"]
     assert s1["trials"] == 3 and s1["best_cost"] <= s1["baseline_cost"]
     g = load_gains(s1["gains"])
     space = SearchSpace("bsmc", "ndo")
     assert g == space.to_gains(s1["best_params"], load_gains("thesis"))
+    text = Path(s1["gains"]).read_text()
+    assert text.startswith("# offboard tune ch3-circle-gust") and "kdo" not in text
     d = tmp_path / "w1"
     assert (d / "gains.progress.png").read_bytes()[:4] == b"\x89PNG"
     md = (d / "gains.report.md").read_text()
@@ -210,7 +215,7 @@ def test_tune_cli_writes_loadable_gains_a_report_and_a_plot_the_same_for_1_and_2
     rep = s1["report"]["ch3-circle-gust"]
     assert rep["thesis"]["n"] == 1 and "reduction" in rep
     # run again: the study is complete, nothing new is simulated
-    s3 = _tune(tmp_path, 1, capsys)
+    s3 = _tune(tmp_path, 1, capsys, report=False)
     assert s3["new_trials"] == 0 and s3["best_params"] == s1["best_params"]
 
 
@@ -226,11 +231,36 @@ def test_make_executor_picks_serial_pool_or_refuses() -> None:
         make_executor(0)
 
 
-def test_tuned_gains_files_load_and_keep_the_structure() -> None:
+def _tuned_files() -> list[Path]:
     files = sorted((REPO / "mission_configs" / "gains").glob("*.yaml"))
-    tuned = [f for f in files if f.stem != "thesis"]
-    for f in tuned:
+    return [f for f in files if f.stem != "thesis"]
+
+
+def test_tuned_gains_files_load_and_keep_the_structure() -> None:
+    for f in _tuned_files():
         g = load_gains(f)
         pos, att = g.controller.position, g.controller.attitude
         assert all(k > 0 for k in (*pos.k1, *pos.k2, *att.k1, *att.k2, *att.a))
+        assert all(a - b == pytest.approx(2.0) for a, b in zip(pos.k1, pos.k2))
         assert g.observer.ndo.l_p > 0 and g.observer.ndo.l_theta > 0
+
+
+def test_tuned_gains_files_are_read_by_offboard_sim_and_the_run_config(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    import yaml
+
+    from offboard.config.service import service_from_mapping
+
+    files = _tuned_files()
+    assert files, "no tuned gains file in mission_configs/gains"
+    flight = REPO / "mission_configs" / "flight" / "sitl.yaml"
+    for f in files:
+        rc = cli.main(["sim", "ch3-circle-gust", "--gains", str(f), "--rate", "100",
+                       "--duration", "6", "--json"])
+        assert rc == 0
+        m = json.loads(capsys.readouterr().out)
+        assert m["diverged"] is False and m["pos_rms_m"]["norm"] < 0.2
+        cfg = yaml.safe_load(flight.read_text())
+        cfg["gains"] = f"../gains/{f.name}"
+        svc = service_from_mapping(cfg, flight)
+        assert svc.gains == load_gains(f)

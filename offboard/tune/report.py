@@ -72,8 +72,9 @@ def markdown(cmp: Mapping[str, Any], title: str, seeds: Sequence[int],
         f"## {title}",
         "",
         f"Held-out noise seeds {seeds[0]}..{seeds[-1]} ({len(seeds)}), sensing {sens}, "
-        f"outer rate {settings.rate_hz or 'scenario'} Hz, duration "
-        f"{settings.duration_s or 'scenario'} s; figures over t >= 5 s.",
+        f"outer rate {settings.rate_hz or 'the scenario'} Hz, "
+        + (f"{settings.duration_s:g} s" if settings.duration_s else "the scenario's duration")
+        + "; figures over t >= 5 s.",
         "",
         "| scenario | gains | pos RMS norm mean (m) | std | worst RMS | max error (m) | "
         "saturation ticks | feasibility viol. | diverged | cost |",
