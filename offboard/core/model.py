@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from offboard.core.types import MotorCurve, Vec3, Vec4, VehicleParams
+from offboard.core.types import ZERO3, MotorCurve, Vec3, Vec4, VehicleParams
 
 State12 = tuple[float, ...]  # (x, y, z, vx, vy, vz, phi, theta, psi, dphi, dtheta, dpsi)
 State12Like = tuple[float, ...] | list[float]
@@ -58,28 +58,11 @@ def n_term(euler: Vec3, euler_rate: Vec3) -> Vec3:
 
 
 def phi_term(params: VehicleParams, euler: Vec3, euler_rate: Vec3, omega_r: float) -> Vec3:
-    """Phi(Theta, Theta') = -(I W)^-1 [I N + Omega x I Omega + T_g] (eq. 3.2b, DESIGN 3.3)."""
-    ix, iy, iz = params.inertia_kg_m2
-    jr = params.rotor_inertia_kg_m2
-    ph, th = euler[0], euler[1]
-    cph, sph, cth, sth = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
-    dph, dth, dps = euler_rate
-    p = dph - sth * dps
-    q = cph * dth + sph * cth * dps
-    r = -sph * dth + cph * cth * dps
-    n1 = -cth * dth * dps
-    n2 = -sph * dph * dth + cph * cth * dph * dps - sph * sth * dth * dps
-    n3 = -cph * dph * dth - sph * cth * dph * dps - cph * sth * dth * dps
-    h = jr * omega_r
-    # Omega x (I Omega) + Omega x (0, 0, J_r omega_r)
-    g1 = q * (iz * r) - r * (iy * q) + q * h
-    g2 = r * (ix * p) - p * (iz * r) - p * h
-    g3 = p * (iy * q) - q * (ix * p)
-    # body angular acceleration, then W^-1
-    a1 = -(ix * n1 + g1) / ix
-    a2 = -(iy * n2 + g2) / iy
-    a3 = -(iz * n3 + g3) / iz
-    return _w_inverse(cph, sph, cth, sth, a1, a2, a3)
+    """Phi(Theta, Theta') = -(I W)^-1 [I N + Omega x I Omega + T_g] (eq. 3.2b, DESIGN 3.3):
+    the Euler-angle acceleration with no propeller torque and no disturbance."""
+    x = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, *euler, *euler_rate)
+    dx = derivative_c(constants(params), x, 0.0, ZERO3, omega_r, ZERO3, ZERO3)
+    return (dx[9], dx[10], dx[11])
 
 
 def _w_inverse(
