@@ -166,6 +166,7 @@ def run(
     plant = Plant(plant_params(params, err), ground=getattr(scenario, "floor", True))
     plant.reset(scenario.initial_state, 0.0, hover=scenario.start_hover)
     thrust_scale = err.thrust_scale
+    believed = 1.0 / thrust_scale
 
     # Disturbances at plant steps and half steps (RK4 stages), references at outer ticks.
     dist = scenario.build_disturbance(seed_v)
@@ -225,7 +226,7 @@ def run(
             meas = Measurement(t, s)
             if outer:
                 # the mean input over the observer's interval (what it integrates)
-                applied = _mean_input(plant, fsum, last_p, u1, tau, wr)
+                applied = _mean_input(plant, fsum, last_p, u1, tau, wr, believed)
                 last_p_prev = last_p
                 last_p = list(fsum)
                 d_hat_p = obs_p.update(dt_o, meas, applied)
@@ -242,7 +243,7 @@ def run(
                     _log_tick(writer, t, s, ref_k, cmd, d_hat_p, d_hat_a, plant, dp_l[2 * k])
             if inner_flags[k]:
                 if not (outer and last_a == last_p_prev):
-                    applied = _mean_input(plant, fsum, last_a, u1, tau, wr)
+                    applied = _mean_input(plant, fsum, last_a, u1, tau, wr, believed)
                 last_a = list(fsum)
                 d_hat_a = obs_a.update(dt_i, meas, applied)
                 tau_cmd = ctl.attitude(dt_i, s, cmd, d_hat_a, wr)
@@ -293,18 +294,30 @@ def run(
 
 
 def _mean_input(
-    plant: Plant, fsum: list[float], last: list[float], u1: float, tau: Vec3, wr: float
+    plant: Plant,
+    fsum: list[float],
+    last: list[float],
+    u1: float,
+    tau: Vec3,
+    wr: float,
+    believed: float,
 ) -> AppliedInput:
     """The mean input over the plant steps since the last tick (the exact integral an observer
-    needs over its interval); at the first tick, the input in effect."""
+    needs over its interval); at the first tick, the input in effect.
+
+    ``believed`` = 1 / thrust_scale maps the airframe's forces back to what the controller
+    believes it commanded (the same lag and saturation, the nominal motor curve): a motor-curve
+    error must reach the observer as a disturbance, as it would in flight."""
     n = fsum[4] - last[4]
     if n <= 0.0:
-        return AppliedInput(u1, tau, wr)
+        return AppliedInput(u1 * believed, (tau[0] * believed, tau[1] * believed,
+                                            tau[2] * believed), wr)
+    k = believed / n
     f = (
-        (fsum[0] - last[0]) / n,
-        (fsum[1] - last[1]) / n,
-        (fsum[2] - last[2]) / n,
-        (fsum[3] - last[3]) / n,
+        (fsum[0] - last[0]) * k,
+        (fsum[1] - last[1]) * k,
+        (fsum[2] - last[2]) * k,
+        (fsum[3] - last[3]) * k,
     )
     mu, mt, _ = plant.wrench(f)
     return AppliedInput(mu, mt, wr)
