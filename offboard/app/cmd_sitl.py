@@ -28,6 +28,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", default=None, help="scenario whose disturbances to apply")
     p.add_argument("--inner", choices=("px4", "smc"), default="px4", help="inner attitude loop")
     p.add_argument("--inner-rate", type=float, default=250.0, help="inner loop rate (Hz)")
+    p.add_argument(
+        "--gains", default=None, help="gains YAML for --inner smc (name or path; default thesis)"
+    )
     p.add_argument("--plant-rate", type=float, default=1000.0, help="plant RK4 rate (Hz)")
     p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second")
     p.add_argument("--instance", type=int, default=0, help="PX4 instance N: ports offset by N")
@@ -114,9 +117,15 @@ def build(args: argparse.Namespace) -> tuple[object, object]:
     if not args.no_persist:
         state_dir = args.state_dir or Path("out") / "sitl" / str(args.instance)
         param_file = Path(state_dir) / "params.json"
+    smc_gains = None
+    if args.gains:
+        from offboard.config.gains import load_gains
+
+        smc_gains = load_gains(args.gains)
     cfg = VehicleConfig(
         params=vp,
         inner=args.inner,
+        gains=smc_gains,
         inner_rate_hz=args.inner_rate,
         plant_rate_hz=args.plant_rate,
         seed=args.seed,

@@ -18,6 +18,7 @@ from collections import deque
 from dataclasses import dataclass
 
 from offboard.core import frames, model
+from offboard.core.gains import Gains
 from offboard.core.types import ZERO3, AttitudeCommand, State, Vec3, Vec4, VehicleParams
 
 Quat = Vec4
@@ -173,6 +174,7 @@ class InnerLoop:
         kind: str = "px4",
         gains: Px4AttitudeGains | None = None,
         observer: str = "ndo",
+        smc_gains: Gains | None = None,
     ) -> None:
         self.params = params
         self.kind = kind
@@ -186,11 +188,11 @@ class InnerLoop:
         self._obs = None
         if kind == "smc":
             from offboard.core.controllers import make_controller
-            from offboard.core.gains import ControllerGains, ObserverGains
             from offboard.core.observers import make_observer
 
-            self._smc = make_controller("smc", params, ControllerGains())
-            self._obs = make_observer(observer, params, ObserverGains(), "attitude")
+            g = smc_gains if smc_gains is not None else Gains()  # Table 3.2 by default
+            self._smc = make_controller("smc", params, g.controller)
+            self._obs = make_observer(observer, params, g.observer, "attitude")
         elif kind != "px4":
             raise ValueError(f"unknown inner loop {kind!r} (choose from px4, smc)")
         self._t = 0.0

@@ -81,6 +81,7 @@ class VehicleConfig:
     params: VehicleParams = field(default_factory=lambda: VehicleParams(layout="x"))
     inner: str = "px4"
     inner_rate_hz: float = 250.0
+    gains: Any = None  # offboard.core.gains.Gains for the ``smc`` inner loop (None: Table 3.2)
     plant_rate_hz: float = 1000.0
     seed: int = 0
     disturbance: Any = None  # offboard.core.disturbances.Disturbance
@@ -143,7 +144,7 @@ class SimVehicle:
         self._pool: list[float] = []
         self._pool_i = 0
         self.plant = Plant(self.vp)
-        self.inner = InnerLoop(self.vp, cfg.inner_rate_hz, cfg.inner)
+        self.inner = InnerLoop(self.vp, cfg.inner_rate_hz, cfg.inner, smc_gains=cfg.gains)
         self.pos_ctl = Px4PositionControl(self.vp)
         self.dt = 1.0 / cfg.inner_rate_hz
         self.plant_per_inner = max(1, int(round(cfg.plant_rate_hz / cfg.inner_rate_hz)))
