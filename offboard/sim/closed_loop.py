@@ -10,6 +10,7 @@ integrated by the plant): what they integrate; the flight service gives its comm
 
 from __future__ import annotations
 
+import gc
 import importlib
 import math
 import time
@@ -210,76 +211,89 @@ def run(
     obs_p.reset(d0)
     obs_a.reset(d0)
 
-    ideal = isinstance(sense, IdealSensing)
-    # running sums of the rotor forces' step means (and the step count): each observer is given
-    # the mean over its own interval from the difference since its last tick
-    fsum = [0.0, 0.0, 0.0, 0.0, 0.0]
-    last_p = list(fsum)
-    last_a = list(fsum)
-    last_p_prev: list[float] = []  # the outer observer's previous mark, to share its mean input
-    for k in range(n):
-        t = k * h
-        outer = outer_flags[k]
-        if outer or inner_flags[k]:
-            s = state_of(plant.x) if ideal else sense.state(t)
-            u1, tau, wr = plant.wrench()
-            meas = Measurement(t, s)
-            if outer:
-                # the mean input over the observer's interval (what it integrates)
-                applied = _mean_input(plant, fsum, last_p, u1, tau, wr, believed)
-                last_p_prev = last_p
-                last_p = list(fsum)
-                d_hat_p = obs_p.update(dt_o, meas, applied)
-                cmd = ctl.position(dt_o, s, refs[i_ref], d_hat_p)
-                i_ref += 1
-                if not cmd.feasible:
-                    infeasible += 1
-                t_outer.append(t)
-                cmds.append(cmd)
-                t_obs_p.append(t)
-                dh_p.append(d_hat_p)
-                if writer is not None:
-                    ref_k = refs[i_ref - 1]
-                    _log_tick(writer, t, s, ref_k, cmd, d_hat_p, d_hat_a, plant, dp_l[2 * k])
-            if inner_flags[k]:
-                if not (outer and last_a == last_p_prev):
-                    applied = _mean_input(plant, fsum, last_a, u1, tau, wr, believed)
-                last_a = list(fsum)
-                d_hat_a = obs_a.update(dt_i, meas, applied)
-                tau_cmd = ctl.attitude(dt_i, s, cmd, d_hat_a, wr)
-                f_cmd = model.allocate(params, cmd.thrust_n, tau_cmd)
-                if thrust_scale != 1.0:
-                    f_cmd = (
-                        f_cmd[0] * thrust_scale,
-                        f_cmd[1] * thrust_scale,
-                        f_cmd[2] * thrust_scale,
-                        f_cmd[3] * thrust_scale,
-                    )
-                if min(f_cmd) < 0.0 or max(f_cmd) > f_max:
-                    saturated += 1
-                t_obs_a.append(t)
-                dh_a.append(d_hat_a)
-        j = 2 * k
-        plant.step(h, f_cmd, dp_l[j], de_l[j], dp_l[j + 1], de_l[j + 1], dp_l[j + 2], de_l[j + 2])
-        mf = plant.mean_forces
-        fsum[0] += mf[0]
-        fsum[1] += mf[1]
-        fsum[2] += mf[2]
-        fsum[3] += mf[3]
-        fsum[4] += 1.0
-        x = plant.x
-        if not (abs(x[0]) < 1e3 and abs(x[1]) < 1e3 and abs(x[2]) < 1e3 and math.isfinite(x[8])):
-            diverged = True
+    # The loop allocates millions of short-lived objects while keeping ~10^5 alive in the logs:
+    # the cyclic collector would rescan those again and again (15 % of the run). Nothing here
+    # makes reference cycles, so it is paused for the loop.
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        ideal = isinstance(sense, IdealSensing)
+        # running sums of the rotor forces' step means (and the step count): each observer is given
+        # the mean over its own interval from the difference since its last tick
+        fsum = [0.0, 0.0, 0.0, 0.0, 0.0]
+        last_p = list(fsum)
+        last_a = list(fsum)
+        last_p_prev: list[float] = []  # the outer observer's previous mark, to share its mean input
+        for k in range(n):
+            t = k * h
+            outer = outer_flags[k]
+            if outer or inner_flags[k]:
+                s = state_of(plant.x) if ideal else sense.state(t)
+                u1, tau, wr = plant.wrench()
+                meas = Measurement(t, s)
+                if outer:
+                    # the mean input over the observer's interval (what it integrates)
+                    applied = _mean_input(plant, fsum, last_p, u1, tau, wr, believed)
+                    last_p_prev = last_p
+                    last_p = list(fsum)
+                    d_hat_p = obs_p.update(dt_o, meas, applied)
+                    cmd = ctl.position(dt_o, s, refs[i_ref], d_hat_p)
+                    i_ref += 1
+                    if not cmd.feasible:
+                        infeasible += 1
+                    t_outer.append(t)
+                    cmds.append(cmd)
+                    t_obs_p.append(t)
+                    dh_p.append(d_hat_p)
+                    if writer is not None:
+                        ref_k = refs[i_ref - 1]
+                        _log_tick(writer, t, s, ref_k, cmd, d_hat_p, d_hat_a, plant, dp_l[2 * k])
+                if inner_flags[k]:
+                    if not (outer and last_a == last_p_prev):
+                        applied = _mean_input(plant, fsum, last_a, u1, tau, wr, believed)
+                    last_a = list(fsum)
+                    d_hat_a = obs_a.update(dt_i, meas, applied)
+                    tau_cmd = ctl.attitude(dt_i, s, cmd, d_hat_a, wr)
+                    f_cmd = model.allocate(params, cmd.thrust_n, tau_cmd)
+                    if thrust_scale != 1.0:
+                        f_cmd = (
+                            f_cmd[0] * thrust_scale,
+                            f_cmd[1] * thrust_scale,
+                            f_cmd[2] * thrust_scale,
+                            f_cmd[3] * thrust_scale,
+                        )
+                    if min(f_cmd) < 0.0 or max(f_cmd) > f_max:
+                        saturated += 1
+                    t_obs_a.append(t)
+                    dh_a.append(d_hat_a)
+            j = 2 * k
+            plant.step(
+                h, f_cmd, dp_l[j], de_l[j], dp_l[j + 1], de_l[j + 1], dp_l[j + 2], de_l[j + 2]
+            )
+            mf = plant.mean_forces
+            fsum[0] += mf[0]
+            fsum[1] += mf[1]
+            fsum[2] += mf[2]
+            fsum[3] += mf[3]
+            fsum[4] += 1.0
+            x = plant.x
+            if not (
+                abs(x[0]) < 1e3 and abs(x[1]) < 1e3 and abs(x[2]) < 1e3 and math.isfinite(x[8])
+            ):
+                diverged = True
+                xs.append(x)
+                fs.append(plant.forces)
+                break
+            if not ideal:
+                sense.step(t + h, x, plant.accel(dp_l[j + 2]))
             xs.append(x)
             fs.append(plant.forces)
-            break
-        if not ideal:
-            sense.step(t + h, x, plant.accel(dp_l[j + 2]))
-        xs.append(x)
-        fs.append(plant.forces)
-        if progress is not None and t >= next_progress:
-            progress(t / duration)
-            next_progress = t + duration / 100.0
+            if progress is not None and t >= next_progress:
+                progress(t / duration)
+                next_progress = t + duration / 100.0
+    finally:
+        if gc_was_enabled:
+            gc.enable()
     wall = time.perf_counter() - wall0
     if progress is not None:
         progress(1.0)
