@@ -13,7 +13,6 @@ from offboard.app.progress import ProgressBar
 from offboard.config.errors import ConfigError
 from offboard.config.gains import load_gains
 from offboard.config.scenario import Scenario, load_scenario
-from offboard.core.types import ModelError
 from offboard.sim import closed_loop
 from offboard.sim.closed_loop import SimResult
 
@@ -62,7 +61,7 @@ def simulate(args: argparse.Namespace) -> tuple[Scenario, list[SimResult]]:
     model_error = sc.model_error
     if args.mass_scale:
         model_error = replace(model_error, mass_scale=args.mass_scale)
-    sc = replace(sc, sensing=sensing, model_error=model_error or ModelError())
+    sc = replace(sc, sensing=sensing, model_error=model_error)
     results = []
     pairs = _pairs(args, sc)
     for c, o in pairs:

@@ -23,6 +23,7 @@ import numpy as np
 
 from offboard.core import model
 from offboard.core.controllers import make_controller
+from offboard.core.frames import rotation_from_euler
 from offboard.core.gains import Gains
 from offboard.core.observers import make_observer
 from offboard.core.types import (
@@ -303,7 +304,7 @@ def run(
     return _result(
         scenario, ctl_name, obs_name, outer_hz, inner_hz, duration, wall, h, xs, fs,
         t_outer, cmds, t_obs_p, dh_p, t_obs_a, dh_a, infeasible, saturated, diverged,
-        sense.metrics(), d_fine, plant, keep_series,
+        sense.metrics(), d_fine, keep_series,
     )
 
 
@@ -359,7 +360,6 @@ def _result(
     diverged: bool,
     sensing_metrics: dict[str, float],
     d_fine: np.ndarray,
-    plant: Plant,
     keep_series: bool,
 ) -> SimResult:
     X = np.asarray(xs)
@@ -521,7 +521,7 @@ def _log_tick(
     writer.write({"type": "actuators", "t": t, "forces_n": plant.forces, "thrust_n": u1,
                   "torque_b": tau})
     # IMU: specific force in body FLU, f_b = R^T (a + g e_z)
-    R = _rot(x[6], x[7], x[8])
+    R = rotation_from_euler((x[6], x[7], x[8]))
     gz = plant.params.gravity_m_s2
     a = (acc[0], acc[1], acc[2] + gz)
     f_b = tuple(R[0][i] * a[0] + R[1][i] * a[1] + R[2][i] * a[2] for i in range(3))
@@ -530,12 +530,6 @@ def _log_tick(
                   "euler": (x[6], x[7], x[8])})
     writer.write({"type": "truth", "t": t, "state": {"p_L": x[0:3], "v_L": x[3:6],
                   "euler": x[6:9], "euler_rate": x[9:12]}, "d_p": d_p_true})
-
-
-def _rot(ph: float, th: float, ps: float) -> tuple[Vec3, Vec3, Vec3]:
-    from offboard.core.frames import rotation_from_euler
-
-    return rotation_from_euler((ph, th, ps))
 
 
 __all__ = ["IdealSensing", "SimResult", "make_sensing", "plant_params", "run", "state12"]
