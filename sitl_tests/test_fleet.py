@@ -42,7 +42,9 @@ def test_three_vehicles_one_ground_station(tmp_path: Path) -> None:
     pads = m["pads"]
     for vid in ids:
         r = m["flights"][vid]
-        assert r is not None and r["landed"] and r["mission_completed"], (vid, r)
+        assert r is not None, vid
+        why = (vid, r.get("reason"), r.get("vehicle_stats"), r.get("overruns"))
+        assert r["landed"] and r["mission_completed"], why
         assert r["pos_max_m"]["norm"] < 0.35, (vid, r["pos_max_m"])
     dists = [
         ((pads[i][0] - pads[j][0]) ** 2 + (pads[i][1] - pads[j][1]) ** 2) ** 0.5

@@ -100,6 +100,27 @@ class Ground:
         self.session.close()
 
 
+def _stop_vehicle(veh: subprocess.Popen[str]) -> dict[str, Any]:
+    """SIGTERM the simulated vehicle, wait for it, and return the run statistics it prints last
+    (real-time factor, lag events, internal errors; empty if it printed none)."""
+    if veh.poll() is None:
+        veh.send_signal(signal.SIGTERM)
+    try:
+        out, _err = veh.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        veh.kill()
+        out, _err = veh.communicate()
+    for line in reversed((out or "").splitlines()):
+        if line.startswith("stats: "):
+            try:
+                stats: dict[str, Any] = json.loads(line[len("stats: ") :])
+            except ValueError:
+                break
+            stats.pop("counters", None)
+            return stats
+    return {}
+
+
 def _load_trace(path: Path) -> dict[str, np.ndarray]:
     rows = []
     for line in path.read_text().splitlines():
@@ -188,13 +209,15 @@ def demo_flight(
     say: Any = None,
     start_xy: tuple[float, float] = (0.0, 0.0),
     ground: bool = True,
+    vehicle_priority: int = 0,
 ) -> tuple[dict[str, Any], Ground | None]:
     """Fly ``cfg`` against a simulated vehicle process with its virtual Kinect; return the
     figures (the ``offboard sim`` JSON object plus the service's own) and the ground station.
 
     ``start_xy``: the vehicle's pad in the lab (m). The virtual Kinect renders only when the
     service reads it (``camera.source: synthetic``). ``ground=False``: no ground station here
-    (``offboard demo --vehicles N`` runs one for the whole fleet)."""
+    (``offboard demo --vehicles N`` runs one for the whole fleet). ``vehicle_priority``: the
+    simulated vehicle's SCHED_FIFO priority (0: normal scheduling)."""
     import dataclasses
 
     from offboard.app.cmd_run import open_telemetry, source_factory
@@ -229,6 +252,8 @@ def demo_flight(
     ]
     if gust:
         cmd.append("--gust")
+    if vehicle_priority:
+        cmd.append(f"--realtime-priority={vehicle_priority}")
     note(
         f"offboard demo: vehicle (instance {instance}, inner {inner} {inner_rate:g} Hz, "
         f"{'gust' if gust else 'still air'}), "
@@ -261,12 +286,7 @@ def demo_flight(
     finally:
         if pub is not None:
             pub.close()
-        if veh.poll() is None:
-            veh.send_signal(signal.SIGTERM)
-            try:
-                veh.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                veh.kill()
+        veh_stats = _stop_vehicle(veh)
         if ground_station is not None:
             time.sleep(0.3)
             ground_station.close()
@@ -305,6 +325,7 @@ def demo_flight(
         "camera_to_setpoint_p50_ms": float(np.percentile(lat, 50)),
         "camera_fixes": len(svc.fix_latency),
         "telemetry_received": dict(ground_station.counts) if ground_station is not None else {},
+        "vehicle_stats": veh_stats,
         "log": str(log_path),
     }
     if plot and series is not None:

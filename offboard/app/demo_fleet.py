@@ -12,8 +12,11 @@ turn of a 0.2 m circle around it (10 s period, 2 s spin-up) and landing back on 
 CPU: on a 2-core machine 2N flight processes cannot all run the virtual Kinect and its vision
 pipeline; the fleet's services take their position from PX4's estimate over MAVLink
 (``camera: {source: px4}``, as in the SITL tests) and the vehicles render no camera frames.
-Everything else is the single demo's: the thesis' attitude SMC at 500 Hz as the inner loop
-(``--inner px4``: PX4's cascade at 250 Hz), the chapter-3 gust, bsmc + NDO at 100 Hz.
+The 2N processes share two cores, so the simulated vehicles run at a SCHED_FIFO priority above
+the services' (each stands for a Pixhawk, which has a CPU of its own): starved by the services'
+real-time loops they fell behind real time, which is a delay in the loop that real hardware
+does not have. Everything else is the single demo's: the thesis' attitude SMC at 500 Hz as the
+inner loop (``--inner px4``: PX4's cascade at 250 Hz), the chapter-3 gust, bsmc + NDO at 100 Hz.
 
 The ground station (:class:`offboard.app.ground.station.GroundStation`, ``vehicle="all"``)
 connects to every service's endpoint; ``offboard ground --connect ...`` (printed by the demo)
@@ -294,16 +297,18 @@ def print_table(m: dict[str, Any]) -> None:
     )
     print(
         f"{'vehicle':8}{'landed':>7}{'rms |e| m':>10}{'max |e| m':>10}{'jit p99 ms':>11}"
-        f"{'overruns':>9}{'ground rx state':>16}{'lost':>6}"
+        f"{'overruns':>9}{'vehicle rt':>11}{'ground rx state':>16}{'lost':>6}"
     )
     for vid in m["vehicles"]:
         r = m["flights"].get(vid) or {}
         g = m["ground_seen"].get(vid, {})
         rms = (r.get("pos_rms_m") or {}).get("norm")
         mx = (r.get("pos_max_m") or {}).get("norm")
+        vs = r.get("vehicle_stats") or {}
+        rt = f"{vs['real_time_factor']:.3f}" if "real_time_factor" in vs else "-"
         print(
             f"{vid:8}{r.get('landed', False)!s:>7}{fmt(rms):>10}{fmt(mx):>10}"
-            f"{fmt(r.get('loop_jitter_p99_ms')):>11}{r.get('overruns', '-'):>9}"
+            f"{fmt(r.get('loop_jitter_p99_ms')):>11}{r.get('overruns', '-'):>9}{rt:>11}"
             f"{g.get('received', {}).get('state', 0):>16}{sum(g.get('lost', {}).values()):>6}"
         )
     for vid in m["vehicles"]:
@@ -337,9 +342,10 @@ def main(argv: list[str] | None = None) -> int:
     def say(text: str) -> None:
         print(f"note: {text}", flush=True)
 
+    cfg = load_service_config(a.config)
     try:
         metrics, _ = demo_flight(
-            load_service_config(a.config),
+            cfg,
             Path(a.out),
             gust=not a.no_gust,
             inner=a.inner,
@@ -347,6 +353,9 @@ def main(argv: list[str] | None = None) -> int:
             say=say,
             start_xy=(sx, sy),
             ground=False,
+            # 2N real-time processes on two cores: the vehicles (the Pixhawks, each with a CPU
+            # of its own in reality) come first, or the services' SCHED_FIFO starves them
+            vehicle_priority=min(cfg.realtime_priority + 10, 99) if cfg.realtime_priority else 0,
         )
     except RuntimeError as exc:
         print(str(exc), file=sys.stderr)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import threading
@@ -97,7 +98,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--start", default="0,0", metavar="X,Y", help="start pad in the lab frame (m, on the floor)"
     )
+    p.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="SCHED_FIFO priority 1..99 of the vehicle (0: normal scheduling)",
+    )
     a = p.parse_args(argv)
+    if not 0 <= a.realtime_priority <= 99:
+        p.error(f"--realtime-priority {a.realtime_priority}: 0..99")
     try:
         sx, sy = (float(v) for v in a.start.split(","))
     except ValueError:
@@ -133,12 +143,21 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
+    if a.realtime_priority:
+        # The vehicle stands for the Pixhawk, which has a CPU of its own: a flight service with
+        # a real-time priority on the same cores must not starve the physics it is tested on.
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(a.realtime_priority))
+        except (OSError, AttributeError) as exc:
+            print(f"sim_vehicle: SCHED_FIFO {a.realtime_priority} refused ({exc})", file=sys.stderr)
     print("ready", flush=True)
     try:
-        runner.run(stop)
+        stats = runner.run(stop)
     finally:
         runner.close()
         out.close()
+    # the demo reads this line: a vehicle that fell behind real time is reported, not hidden
+    print(f"stats: {stats.as_json()}", flush=True)
     return 0
 
 

@@ -39,9 +39,26 @@ class PositionGains:
 
 
 class Px4PositionControl:
-    def __init__(self, params: VehicleParams, gains: PositionGains | None = None) -> None:
+    """Runs at ``rate_hz`` (PX4's ``mc_pos_control`` runs on each local-position estimate, about
+    100 Hz) and holds its output between runs, whatever the inner loop's rate. The D term acts on
+    the measured acceleration (the velocity's derivative, low-passed at ``vel_dot_lp_hz``), as
+    PX4's ``PositionControl`` does, not on the error's derivative: differencing the noisy
+    velocity at the inner loop's 500-1000 Hz fed the attitude loop tilt noise that the thesis'
+    SMC inner loop tracked until it lost the vehicle under the chapter-3 gust."""
+
+    def __init__(
+        self,
+        params: VehicleParams,
+        gains: PositionGains | None = None,
+        rate_hz: float = 100.0,
+        vel_dot_lp_hz: float = 5.0,
+    ) -> None:
+        if not rate_hz > 0.0 or not vel_dot_lp_hz > 0.0:
+            raise ValueError(f"rate_hz, vel_dot_lp_hz: must be > 0, got {rate_hz}, {vel_dot_lp_hz}")
         self.params = params
         self.g = gains or PositionGains()
+        self.period_s = 1.0 / rate_hz
+        self.vel_dot_lp_hz = vel_dot_lp_hz
         self.xy_vel_max = 12.0
         self.z_vel_max_up = 3.0
         self.z_vel_max_dn = 1.5
@@ -50,12 +67,27 @@ class Px4PositionControl:
 
     def reset(self) -> None:
         self._i = [0.0, 0.0, 0.0]
-        self._e_prev: list[float] | None = None
+        self._v_prev: Vec3 | None = None
+        self._vel_dot = [0.0, 0.0, 0.0]
+        self._since_s = math.inf  # time since the last run: the first call runs
+        self._out: tuple[Vec4, float, float] | None = None
 
     def update(
         self, dt: float, p: Vec3, v: Vec3, yaw: float, sp: PositionSetpoint
     ) -> tuple[Vec4, float, float]:
-        """-> (q_sp lab/FLU, thrust U1 in N, yaw-rate feed-forward rad/s)."""
+        """-> (q_sp lab/FLU, thrust U1 in N, yaw-rate feed-forward rad/s); ``dt`` is the
+        caller's period: the controller runs when ``period_s`` has passed since its last run."""
+        self._since_s += dt
+        if self._out is not None and self._since_s < self.period_s - 1e-9:
+            return self._out
+        step = self.period_s if not math.isfinite(self._since_s) else self._since_s
+        self._since_s = 0.0
+        self._out = self._run(step, p, v, yaw, sp)
+        return self._out
+
+    def _run(
+        self, dt: float, p: Vec3, v: Vec3, yaw: float, sp: PositionSetpoint
+    ) -> tuple[Vec4, float, float]:
         g = self.g
         vel_sp = [0.0, 0.0, 0.0]
         for i in range(3):
@@ -72,16 +104,18 @@ class Px4PositionControl:
             vel_sp[1] *= self.xy_vel_max / h
         vel_sp[2] = max(-self.z_vel_max_dn, min(self.z_vel_max_up, vel_sp[2]))
         e = [vel_sp[i] - v[i] for i in range(3)]
-        prev = self._e_prev if self._e_prev is not None else e
+        prev = self._v_prev if self._v_prev is not None else v
+        a_lp = 1.0 - math.exp(-2.0 * math.pi * self.vel_dot_lp_hz * dt)
         acc = [0.0, 0.0, 0.0]
         lim = g.vel_i_limit
         for i in range(3):
             self._i[i] = max(-lim, min(lim, self._i[i] + g.vel_i[i] * e[i] * dt))
-            de = (e[i] - prev[i]) / dt if dt > 0.0 else 0.0
-            acc[i] = g.vel_p[i] * e[i] + self._i[i] + g.vel_d[i] * de
+            raw = (v[i] - prev[i]) / dt if dt > 0.0 else 0.0
+            self._vel_dot[i] += a_lp * (raw - self._vel_dot[i])
+            acc[i] = g.vel_p[i] * e[i] + self._i[i] - g.vel_d[i] * self._vel_dot[i]
             if math.isfinite(sp.a[i]):
                 acc[i] += sp.a[i]
-        self._e_prev = e
+        self._v_prev = v
         gz = self.params.gravity_m_s2
         fz = acc[2] + gz
         fz = max(fz, 0.1 * gz)  # never ask for a downward thrust
