@@ -78,9 +78,13 @@ def test_nan_estimate_lands() -> None:
 
 def test_ground_commands_land_and_kill() -> None:
     sup = SafetySupervisor(LIM)
-    assert sup.assess(inputs(0.0, land_requested=True)).action == Action.LAND
+    v = sup.assess(inputs(0.0, land_requested=True, land_reason="circle: tracking error"))
+    assert v.action == Action.LAND
     assert sup.assess(inputs(0.1, kill_requested=True)).action == Action.KILL
-    assert [e.name for e in sup.take_events()] == ["land", "kill"]
+    ev = sup.take_events()
+    assert [e.name for e in ev] == ["land", "kill"]
+    # the reason says who asked (a mission abort is not the ground station)
+    assert ev[0].reason == "land requested: circle: tracking error"
 
 
 def test_u_zd_nonpositive_for_too_long_lands() -> None:

@@ -224,8 +224,10 @@ class SafetyInputs:
 
     estimate_age_s: time since a camera fix was last fused (inf before the first);
     overruns_recent: overruns in the last ``overrun_window`` ticks;
-    u_zd: the last commanded U_zd; land_requested/kill_requested: ground-station commands
-    (already authenticated); in_flight: False on the ground (geofence z below 0 is then fine).
+    u_zd: the last commanded U_zd; land_requested/kill_requested: requests from outside the
+    guard (a ground-station command, already authenticated; a mission abort; SIGTERM), with
+    ``land_reason`` saying which; in_flight: False on the ground (geofence z below 0 is then
+    fine).
     """
 
     t: float
@@ -236,6 +238,7 @@ class SafetyInputs:
     land_requested: bool = False
     kill_requested: bool = False
     in_flight: bool = True
+    land_reason: str = ""
 
 
 @dataclass(slots=True)
@@ -270,7 +273,7 @@ class SafetySupervisor:
             reasons.append("kill requested by the ground station")
         if inp.land_requested:
             latch = max(latch, Action.LAND)
-            reasons.append("land requested by the ground station")
+            reasons.append(f"land requested: {inp.land_reason or 'no reason given'}")
         if not state_is_finite(inp.state):
             latch = max(latch, Action.LAND)
             reasons.append("estimate not finite")
