@@ -387,6 +387,7 @@ class FlightService:
                     overruns_recent=self.ticker.overruns_recent(),
                     u_zd=self.last_u_zd,
                     land_requested=self.land_requested is not None,
+                    land_reason=self.land_requested or "",
                     kill_requested=self.kill_requested,
                     in_flight=self.mode == Mode.FLYING,
                 )
