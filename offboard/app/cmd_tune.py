@@ -19,7 +19,7 @@ from offboard.app.progress import ProgressBar
 from offboard.config.gains import load_gains
 from offboard.config.scenario import load_scenario
 from offboard.tune.cost import CostWeights
-from offboard.tune.evaluate import HELD_OUT_SEED0, TUNE_SEED0, VARIANTS
+from offboard.tune.evaluate import HELD_OUT_SEED0, STARTUP_SEED0, TUNE_SEED0, VARIANTS
 from offboard.tune.executors import make_executor
 from offboard.tune.problem import EvalSettings, GainsProblem, saturation_constraint
 from offboard.tune.report import (
@@ -54,6 +54,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=1,
         help=f"disturbance variants per trial, 1..{len(VARIANTS)} (default 1)",
     )
+    p.add_argument(
+        "--startup-seeds",
+        type=int,
+        default=0,
+        help="short start-up flights per trial (own noise seeds, from "
+        f"{STARTUP_SEED0}): where nearly all rotor saturation happens (default 0)",
+    )
+    p.add_argument(
+        "--startup-duration",
+        type=float,
+        default=3.0,
+        help="simulated seconds of a start-up flight (default 3)",
+    )
     p.add_argument("--trials", type=int, default=60, help="completed trials to reach")
     p.add_argument(
         "--batch",
@@ -77,6 +90,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, help="outer loop rate, Hz (default: scenario's)")
     p.add_argument("--inner-rate", type=float, help="inner loop rate, Hz")
     p.add_argument("--duration", type=float, help="simulated seconds per trial simulation")
+    p.add_argument(
+        "--enqueue",
+        metavar="GAINS[,GAINS...]",
+        help="gains files evaluated right after trial 0 in a new study (warm start)",
+    )
     p.add_argument(
         "--baseline",
         default="thesis",
@@ -150,6 +168,10 @@ def _study_name(args: argparse.Namespace, scenarios: list[str], c: str, o: str) 
     ]
     if args.sat_limit is not None:
         parts.append(f"satlimit{args.sat_limit:g}")
+    if args.startup_seeds:
+        parts.append(f"startup{args.startup_seeds}x{args.startup_duration:g}")
+    if args.enqueue:
+        parts.append(f"enqueue-{args.enqueue}")
     return "/".join(parts)
 
 
@@ -170,6 +192,10 @@ def run(args: argparse.Namespace) -> int:
     if args.seeds < 1:
         print("offboard tune: --seeds must be >= 1", file=sys.stderr)
         return 2
+    if args.startup_seeds < 0 or not args.startup_duration > 0.0:
+        print("offboard tune: --startup-seeds must be >= 0 and --startup-duration > 0",
+              file=sys.stderr)
+        return 2
     base = load_gains(args.baseline)
     space = SearchSpace(c, o, args.structure)
     weights = CostWeights(
@@ -189,7 +215,14 @@ def run(args: argparse.Namespace) -> int:
         seeds=tuple(range(TUNE_SEED0, TUNE_SEED0 + args.seeds)),
         variants=args.variants,
         settings=settings,
+        startup_seeds=tuple(range(STARTUP_SEED0, STARTUP_SEED0 + args.startup_seeds)),
+        startup_duration_s=args.startup_duration,
     )
+    warm = [
+        space.from_gains(load_gains(g.strip()))
+        for g in (args.enqueue or "").split(",")
+        if g.strip()
+    ]
     paths = _paths(args)
     study = open_study(paths["study"], _study_name(args, scenarios, c, o), args.sampler, args.seed)
     n_before = len(completed(study))
@@ -219,6 +252,7 @@ def run(args: argparse.Namespace) -> int:
             start=space.from_gains(base),
             progress=lambda d, n: bar.update(d / max(n, 1)),
             constraint=(None if args.sat_limit is None else saturation_constraint(args.sat_limit)),
+            enqueue=warm,
             on_batch=None
             if bar.enabled
             else (
@@ -242,6 +276,9 @@ def run(args: argparse.Namespace) -> int:
             f"effort {args.w_effort:g} sat {args.w_sat:g} feas {args.w_feas:g}"
             + (f", saturation <= {args.sat_limit:g} x baseline" if args.sat_limit is not None
                else "")
+            + (f", start-up flights {args.startup_seeds} x {args.startup_duration:g} s"
+               if args.startup_seeds else "")
+            + (f", warm start {args.enqueue}" if args.enqueue else "")
         )
         write_gains(tuned, space.families(), paths["gains"], header + "\n" + detail)
         values = [float(t.value or 0.0) for t in completed(study)]

@@ -36,8 +36,10 @@ VARIANTS: tuple[tuple[float, float, float], ...] = (
 )
 TURBULENCE_CORRELATION_S = 0.5
 
-# Seeds: tuning draws noise seeds from TUNE_SEED0 on; reports and acceptance use HELD_OUT_SEED0 on.
+# Seeds: tuning draws noise seeds from TUNE_SEED0 on (its start-up flights from STARTUP_SEED0 on);
+# reports and acceptance use HELD_OUT_SEED0 on.
 TUNE_SEED0 = 100
+STARTUP_SEED0 = 500
 HELD_OUT_SEED0 = 10_000
 
 
@@ -186,6 +188,7 @@ def run_task(task: SimTask) -> dict[str, Any]:
 
 __all__ = [
     "HELD_OUT_SEED0",
+    "STARTUP_SEED0",
     "TUNE_SEED0",
     "VARIANTS",
     "SimTask",

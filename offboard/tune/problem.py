@@ -1,7 +1,13 @@
 """What ``offboard tune`` optimises: the gains problem, and a toy problem with a known optimum.
 
 :class:`GainsProblem`: a search point -> gains -> one :class:`SimTask` per (scenario, noise seed,
-disturbance variant); the trial's cost is the mean J (:mod:`offboard.tune.cost`).
+disturbance variant); the trial's cost is the mean J (:mod:`offboard.tune.cost`). Optionally
+(``startup_seeds``) each trial also flies short start-up flights (nominal disturbance, their own
+noise seeds): with Kinect sensing nearly every saturated rotor command falls in the first 2 s
+(hover start, gust switched on, estimator and observer converging) and their number varies
+several-fold with the noise seed, so "no more saturation" needs many seeds, and short flights
+give them cheaply. They add w_sat x their mean saturated fraction to the cost and their ticks to
+the trial's total, which the saturation constraint compares with trial 0's on the same flights.
 
 :class:`ToyProblem`: f(x) = sum_i (log10 x_i - log10 c_i)^2 over the same kind of log-uniform
 parameters, evaluated by the same executors and study; its optimum is x = c exactly (tests and
@@ -12,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -55,6 +61,18 @@ def make_tasks(scenarios: Sequence[str], controller: str, observer: str, gains: 
     return out
 
 
+def make_startup_tasks(scenarios: Sequence[str], controller: str, observer: str, gains: Gains,
+                       seeds: Sequence[int], duration_s: float,
+                       settings: EvalSettings) -> list[SimTask]:
+    """One short flight per (scenario, start-up seed): nominal disturbance, ``duration_s``,
+    tagged ``startup``."""
+    if seeds and not duration_s > 0.0:
+        raise ValueError(f"startup duration: must be > 0 s, got {duration_s}")
+    short = replace(settings, duration_s=float(duration_s))
+    out = make_tasks(scenarios, controller, observer, gains, seeds, 1, short)
+    return [replace(t, tag={**t.tag, "startup": True}) for t in out]
+
+
 def summarise(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Mean cost and figures over a trial's simulations (JSON-ready)."""
     costs = [r["cost"] for r in results]
@@ -76,13 +94,43 @@ def summarise(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def summarise_trial(results: Sequence[dict[str, Any]],
+                    weights: CostWeights | None = None) -> dict[str, Any]:
+    """:func:`summarise` over the trial's main flights, plus its start-up flights (tag
+    ``startup``): their ticks go into ``saturation_ticks_all`` (every flight of the trial), and
+    the cost gains w_sat x their mean saturated fraction (the divergence cost if one diverged;
+    J stays <= the divergence cost)."""
+    w = weights or CostWeights()
+    main = [r for r in results if not r["tag"].get("startup")]
+    start = [r for r in results if r["tag"].get("startup")]
+    s = summarise(main)
+    s["saturation_ticks_all"] = s["saturation_ticks"]
+    if start:
+        sat = float(np.mean([r["saturation_fraction"] for r in start]))
+        diverged = int(sum(bool(r["diverged"]) for r in start))
+        extra = w.divergence_cost if diverged else w.w_sat * sat
+        s["startup_saturation_ticks"] = int(sum(r["saturation_ticks"] for r in start))
+        s["startup_saturation_fraction_mean"] = sat
+        s["startup_diverged"] = diverged
+        s["startup_n"] = len(start)
+        s["saturation_ticks_all"] += s["startup_saturation_ticks"]
+        s["cost"] = min(s["cost"] + extra, w.divergence_cost)
+    return s
+
+
 def saturation_constraint(rel: float) -> Any:
-    """Feasible (<= 0) when a trial's mean saturated fraction of inner ticks is at most ``rel``
-    times trial 0's (the baseline gains): "no more rotor saturation than the thesis gains"."""
+    """Feasible (<= 0) when a trial's saturated inner ticks, summed over all its flights, are at
+    most ``rel`` times trial 0's (the baseline gains on the same seeds, durations and
+    variants: like with like): "no more rotor saturation than the thesis gains". The value is
+    ticks / baseline ticks - rel (a baseline without any saturated tick counts as 1)."""
+
+    def ticks(a: dict[str, Any]) -> float:
+        return float(a.get("saturation_ticks_all", a["saturation_ticks"]))
 
     def constraint(attrs: dict[str, Any], base: dict[str, Any]) -> float:
-        return float(attrs["saturation_fraction_mean"]) - rel * float(
-            base["saturation_fraction_mean"])
+        if attrs.get("startup_diverged"):
+            return 1.0e3
+        return ticks(attrs) / max(ticks(base), 1.0) - rel
 
     return constraint
 
@@ -95,6 +143,8 @@ class GainsProblem:
     seeds: tuple[int, ...] = tuple(range(TUNE_SEED0, TUNE_SEED0 + 2))
     variants: int = 1
     settings: EvalSettings = field(default_factory=EvalSettings)
+    startup_seeds: tuple[int, ...] = ()
+    startup_duration_s: float = 3.0
     worker = staticmethod(run_task)
 
     @property
@@ -105,12 +155,15 @@ class GainsProblem:
         return self.space.to_gains(values, self.base)
 
     def tasks(self, values: dict[str, float]) -> list[Any]:
-        return list(make_tasks(self.scenarios, self.space.controller, self.space.observer,
-                               self.gains(values), self.seeds, self.variants, self.settings))
+        g = self.gains(values)
+        c, o = self.space.controller, self.space.observer
+        return [*make_tasks(self.scenarios, c, o, g, self.seeds, self.variants, self.settings),
+                *make_startup_tasks(self.scenarios, c, o, g, self.startup_seeds,
+                                    self.startup_duration_s, self.settings)]
 
     def aggregate(self, values: dict[str, float],
                   results: Sequence[dict[str, Any]]) -> tuple[float, dict[str, Any]]:
-        s = summarise(results)
+        s = summarise_trial(results, self.settings.weights)
         return s["cost"], s
 
 
@@ -150,5 +203,5 @@ class ToyProblem:
         return c, {"cost": c, **values}
 
 
-__all__ = ["EvalSettings", "GainsProblem", "ToyProblem", "make_tasks", "saturation_constraint",
-           "summarise", "toy_worker"]
+__all__ = ["EvalSettings", "GainsProblem", "ToyProblem", "make_startup_tasks", "make_tasks",
+           "saturation_constraint", "summarise", "summarise_trial", "toy_worker"]

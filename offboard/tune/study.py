@@ -136,9 +136,11 @@ def optimise(
     progress: ProgressFn | None = None,
     constraint: ConstraintFn | None = None,
     on_batch: Callable[[int, float], None] | None = None,
+    enqueue: Sequence[dict[str, float]] = (),
 ) -> OptimiseResult:
     """Run ``study`` until it holds ``n_trials`` completed trials. ``start`` (a point of the
-    space) is evaluated first in a new study. ``constraint`` compares a trial's figures with
+    space) is evaluated first in a new study, then the points of ``enqueue`` (a warm start, e.g.
+    an earlier tuning's gains), then the sampler's. ``constraint`` compares a trial's figures with
     trial 0's (the start point): the best trial is the best feasible one. ``on_batch(trials
     completed, best cost)`` is called after every batch."""
     if n_trials < 1 or batch < 1:
@@ -147,8 +149,9 @@ def optimise(
         p.name: optuna.distributions.FloatDistribution(p.low, p.high, log=p.log)
         for p in problem.params}
     requeue_unfinished(study)
-    if start is not None and not study.get_trials(deepcopy=False):
-        study.enqueue_trial(start)
+    if not study.get_trials(deepcopy=False):
+        for point in ([start] if start is not None else []) + list(enqueue):
+            study.enqueue_trial(point)
     n_done = len(completed(study))
     remaining = max(0, n_trials - n_done)
     per_trial = len(problem.tasks(start or {p.name: p.low for p in problem.params}))
