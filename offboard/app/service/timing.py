@@ -34,7 +34,10 @@ class TimingStats:
 
 class Ticker:
     """``await ticker.wait_next()`` returns at each deadline: an asyncio sleep of whole
-    milliseconds (epoll's resolution), then a spin of about ``spin_s`` + 1-2 ms to the deadline."""
+    milliseconds (epoll's resolution), a blocking ``time.sleep`` of the 1-2 ms left but
+    ``spin_s`` (nanosleep: tens of microseconds late, none under SCHED_FIFO), then a spin of
+    ``spin_s`` to the deadline. The spin used to cover the whole 1-2 ms: 10-20 % of a core per
+    service at 100 Hz, which starved the vehicles and services next to it on two cores."""
 
     def __init__(
         self,
@@ -92,6 +95,10 @@ class Ticker:
             await asyncio.sleep(math.floor((rem_wall - self.spin_s - 1e-3) * 1e3) * 1e-3)
         elif rem_wall > self.spin_s:
             await asyncio.sleep(0)
+        # datagrams arriving now wait in the socket buffer and are read right after the tick
+        rem_wall = (due - self.clock()) / self.time_scale
+        if rem_wall > self.spin_s:
+            time.sleep(rem_wall - self.spin_s)  # noqa: ASYNC251 (at most 2.2 ms, on purpose)
         while self.clock() < due:  # the last fraction of a millisecond: spin
             pass
         t = self.clock()
