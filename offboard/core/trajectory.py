@@ -245,15 +245,20 @@ class Takeoff:
                 f"Takeoff.altitude_m: must be above the start height {p0[2]:g}, "
                 f"got {self.altitude_m}"
             )
-        object.__setattr__(self, "p0", p0)
-        move = MinJerk(p0, (p0[0], p0[1], self.altitude_m), self.duration_s, self.yaw, self.yaw)
-        object.__setattr__(self, "_move", move)
+        _set_vertical(self, p0, self.altitude_m)
 
     def at(self, t: float) -> TrajectoryPoint:
         return self._move.at(t)
 
     def sample(self, t: npt.ArrayLike) -> TrajectorySamples:
         return self._move.sample(t)
+
+
+def _set_vertical(obj: Takeoff | Landing, p0: Vec3, z1: float) -> None:
+    """The frozen dataclass's checked start and its vertical minimum-jerk move to height z1."""
+    object.__setattr__(obj, "p0", p0)
+    move = MinJerk(p0, (p0[0], p0[1], z1), obj.duration_s, obj.yaw, obj.yaw)
+    object.__setattr__(obj, "_move", move)
 
 
 @dataclass(frozen=True)
@@ -269,9 +274,7 @@ class Landing:
         p0 = _check_vec3(self.p0, "Landing.p0")
         if not p0[2] > 0.0:
             raise ValueError(f"Landing.p0: must start above the floor (z > 0), got z = {p0[2]}")
-        object.__setattr__(self, "p0", p0)
-        move = MinJerk(p0, (p0[0], p0[1], 0.0), self.duration_s, self.yaw, self.yaw)
-        object.__setattr__(self, "_move", move)
+        _set_vertical(self, p0, 0.0)
 
     def at(self, t: float) -> TrajectoryPoint:
         return self._move.at(t)
