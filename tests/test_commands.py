@@ -7,7 +7,7 @@ import json
 import logging
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -22,15 +22,7 @@ from offboard.io.commands import (
     parse_command,
 )
 from offboard.io.zenoh_link import Session, ZenohAuth, ground_link, open_session, service_link
-
-
-def wait_for(pred: Callable[[], bool], timeout_s: float = 5.0) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.01)
-    return pred()
+from tests.waiting import wait_for
 
 
 @pytest.fixture

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -17,18 +17,10 @@ from offboard.core.types import State
 from offboard.io.commands import Command, CommandClient, CommandServer, Verdict
 from offboard.io.telemetry_pub import TelemetryPublisher
 from offboard.io.zenoh_link import ZenohAuth, client_link, open_session
+from tests.waiting import wait_for
 
 DEPLOY = Path(__file__).resolve().parent.parent / "deploy" / "zenoh"
 EP = "tcp/127.0.0.1:7530"
-
-
-def wait_for(pred: Callable[[], bool], timeout_s: float = 5.0) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.01)
-    return pred()
 
 
 @pytest.fixture

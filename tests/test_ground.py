@@ -11,7 +11,7 @@ import threading
 import time
 import urllib.request
 from collections import defaultdict
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -25,15 +25,7 @@ from offboard.app.ground.view import frame, render
 from offboard.app.ground.web import Dashboard
 from offboard.io.telemetry_pub import TelemetryPublisher
 from offboard.io.zenoh_link import Session, ground_link, open_session, service_link
-
-
-def wait_for(pred: Callable[[], bool], timeout_s: float = 5.0) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.01)
-    return pred()
+from tests.waiting import wait_for
 
 
 class Fleet:

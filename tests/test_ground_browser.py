@@ -17,6 +17,7 @@ from offboard.app.ground.station import GroundStation
 from offboard.app.ground.web import Dashboard
 from offboard.io.telemetry_pub import TelemetryPublisher
 from offboard.io.zenoh_link import ground_link, open_session, service_link
+from tests.waiting import wait_for as _wait_for
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 DRIVER = shutil.which("chromedriver")
@@ -31,12 +32,7 @@ pytestmark = [
 
 
 def wait_for(pred: Callable[[], bool], timeout_s: float = 10.0) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.05)
-    return pred()
+    return _wait_for(pred, timeout_s, poll_s=0.05)  # a page needs longer than a socket
 
 
 def chrome(user_dir: str):  # type: ignore[no-untyped-def]

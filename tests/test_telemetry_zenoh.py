@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import threading
 import time
-from collections.abc import Callable
 
 import pytest
 
@@ -21,15 +20,7 @@ from offboard.io.zenoh_link import (
     open_session,
     service_link,
 )
-
-
-def wait_for(pred: Callable[[], bool], timeout_s: float = 5.0) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.01)
-    return pred()
+from tests.waiting import wait_for
 
 
 def test_default_links_are_loopback_without_scouting() -> None:
