@@ -93,6 +93,7 @@ class Vehicle:
         if gust:
             cmd.append("--gust")
         cmd += ["--inner", inner, "--inner-rate", str(inner_rate_hz), "--gcs-port", str(gcs_port)]
+        cmd.append("--log-requests")
         if camera_port:
             cmd += ["--camera-port", str(camera_port)]
         self.trace_path = trace
@@ -114,13 +115,21 @@ class Vehicle:
                 self.proc.kill()
                 self.proc.wait()
 
-    def trace(self) -> list[dict[str, Any]]:
-        """Truth samples (simulated time); read after :meth:`stop`."""
+    def _records(self) -> list[dict[str, Any]]:
         out = []
         for line in self.trace_path.read_text().splitlines():
             with contextlib.suppress(json.JSONDecodeError):  # a last line cut by a kill
                 out.append(json.loads(line))
         return out
+
+    def trace(self) -> list[dict[str, Any]]:
+        """Truth samples (simulated time); read after :meth:`stop`."""
+        return [r for r in self._records() if "p_L" in r]
+
+    def requests(self) -> list[dict[str, Any]]:
+        """Commands and parameter requests the vehicle received, with their sender
+        (``src`` = [system, component]); read after :meth:`stop`."""
+        return [r for r in self._records() if "req" in r]
 
     def final(self) -> dict[str, Any]:
         return self.trace()[-1]

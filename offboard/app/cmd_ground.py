@@ -3,6 +3,7 @@
     offboard ground [--connect EP ...] [--vehicle ID|all] [--record FILE] [--web PORT]
     offboard ground replay FILE [--speed X] [--publish EP] [--web PORT]
     offboard ground send COMMAND [NAME] --vehicle ID --auth FILE [--connect EP]
+    offboard ground send kill --yes --vehicle ID --auth FILE     (emergency motor stop)
     offboard ground feed [--listen EP] [--vehicles N] [--accept-commands DICT]
 
 ``feed`` runs simulated vehicles that publish telemetry (no flight service needed). Endpoints
@@ -68,6 +69,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="feed: require auth with this dictionary and answer commands",
     )
     p.add_argument("--timeout", type=float, default=3.0, help="send: seconds to wait for the ack")
+    p.add_argument(
+        "--yes",
+        action="store_true",
+        help="send kill: confirm the emergency motor stop (the vehicle falls)",
+    )
 
 
 def _auth(args: argparse.Namespace) -> ZenohAuth | None:
@@ -201,7 +207,8 @@ def run_send(args: argparse.Namespace) -> int:
 
     if not args.args:
         print(
-            "offboard ground send: give a COMMAND (land, hold, abort-mission, start-mission NAME)",
+            "offboard ground send: give a COMMAND (land, hold, abort-mission, start-mission NAME,"
+            " kill --yes)",
             file=sys.stderr,
         )
         return 2
@@ -209,6 +216,13 @@ def run_send(args: argparse.Namespace) -> int:
         print("offboard ground send: name one --vehicle", file=sys.stderr)
         return 2
     name, arg = args.args[0], " ".join(args.args[1:])
+    if name == "kill" and not args.yes:
+        print(
+            "offboard ground send kill: stops the motors in flight (the vehicle falls); "
+            "add --yes to confirm",
+            file=sys.stderr,
+        )
+        return 2
     link = _link(args)
     with open_session(link) as session:
         client = CommandClient(session, sender=(link.auth and link.auth.user) or "ground")

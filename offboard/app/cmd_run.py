@@ -147,6 +147,9 @@ async def fly(cfg: ServiceConfig, args: argparse.Namespace) -> FlightResult:
                 if cmd.name == "land" or cmd.name == "abort-mission":
                     svc.request_land(f"ground station: {cmd.name}")
                     return Verdict(True, "landing")
+                if cmd.name == "kill":  # acknowledged once the motors are off (or not)
+                    ok, how = await svc.kill(f"ground station: kill from {cmd.sender}")
+                    return Verdict(ok, how)
                 return Verdict(False, f"{cmd.name} not supported in flight")
 
             server = CommandServer(

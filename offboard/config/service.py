@@ -7,7 +7,7 @@ the dotted key and the rule. Paths inside the file are relative to the file.
     vehicle_id: s500-1
     vehicle: ../vehicles/s500.yaml
     link: {url: "udpin://0.0.0.0:14540", target_system: 1, vision_message: odometry,
-           vision_rate_hz: 30}
+           vision_rate_hz: 30, mavsdk: auto}  # mavsdk: auto | on | off (actions, parameters)
     camera: {source: synthetic, rate_hz: 30}          # synthetic | kinect | px4 | none
     estimator: {name: imu}                            # imu | cv
     controller: {name: bsmc}                          # offboard.core.controllers
@@ -55,6 +55,11 @@ from offboard.core.types import VehicleParams
 
 SCHEMA = "offboard.service/1"
 VISION_MESSAGES = ("odometry", "vision_position_estimate", "none")
+# link.mavsdk: MAVSDK for actions, parameters and non-critical telemetry (never the setpoints).
+# auto: when mavsdk 4.x imports and finds the vehicle, else pymavlink (an event says so);
+# on: required before arming (in flight a failed action still falls back to pymavlink);
+# off: pymavlink only.
+MAVSDK_MODES = ("auto", "on", "off")
 CAMERA_SOURCES = ("synthetic", "kinect", "px4", "none")
 ESTIMATORS = ("imu", "cv")
 
@@ -67,6 +72,7 @@ class LinkConfig:
     vision_message: str = "odometry"
     vision_rate_hz: float = 30.0
     offboard_timeout_s: float = 5.0  # wait this long for PX4 to confirm OFFBOARD
+    mavsdk: str = "auto"  # MAVSDK_MODES
 
 
 @dataclass(frozen=True)
@@ -129,6 +135,15 @@ def _path(
     return p
 
 
+def _mavsdk_mode(lk: Mapping[str, object]) -> str:
+    raw = lk.get("mavsdk", "auto")
+    if isinstance(raw, bool):  # YAML reads a bare on/off as a boolean
+        raw = "on" if raw else "off"
+    if not isinstance(raw, str) or raw not in MAVSDK_MODES:
+        raise SpecError("link.mavsdk", f"must be one of {', '.join(MAVSDK_MODES)}, got {raw!r}")
+    return raw
+
+
 def _section(m: Mapping[str, object], key: str, allowed: tuple[str, ...]) -> Mapping[str, object]:
     sec = get_mapping(m, key, "", default={})
     check_keys(sec, allowed, key)
@@ -177,6 +192,7 @@ def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
             "vision_message",
             "vision_rate_hz",
             "offboard_timeout_s",
+            "mavsdk",
         ),
     )
     url = get_str(lk, "url", "link", default="udpin://0.0.0.0:14540")
@@ -193,6 +209,7 @@ def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
         ),
         vision_rate_hz=get_float(lk, "vision_rate_hz", "link", default=30.0, min=30.0, max=50.0),
         offboard_timeout_s=get_float(lk, "offboard_timeout_s", "link", default=5.0, gt=0.0),
+        mavsdk=_mavsdk_mode(lk),
     )
     cam = _section(
         m, "camera", ("source", "rate_hz", "calibration", "pos_sigma_m", "frame_port", "latency_s")

@@ -1,7 +1,8 @@
 """Ground -> drone commands over ``offboard/<vehicle_id>/cmd/<name>``, acknowledged on
 ``offboard/<vehicle_id>/ack`` (DESIGN sections 6 and 7).
 
-Commands: ``land``, ``hold``, ``abort-mission``, ``start-mission NAME``. A command is a JSON
+Commands: ``land``, ``hold``, ``abort-mission``, ``start-mission NAME``, ``kill`` (emergency
+motor stop: a forced disarm, the vehicle falls; same authentication). A command is a JSON
 document (encoding ``application/json;offboard.cmd/1``)::
 
     {"schema": "offboard.cmd/1", "name": "start-mission", "arg": "figure8",
@@ -55,7 +56,7 @@ from offboard.io.zenoh_link import Session
 
 log = logging.getLogger(__name__)
 
-COMMAND_NAMES = ("land", "hold", "abort-mission", "start-mission")
+COMMAND_NAMES = ("land", "hold", "abort-mission", "start-mission", "kill")
 CMD_SCHEMA = "offboard.cmd/1"
 ACK_SCHEMA = "offboard.ack/1"
 CMD_ENCODING = "application/json;offboard.cmd/1"

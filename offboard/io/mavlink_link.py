@@ -17,6 +17,11 @@ Everything here is asyncio on the event loop thread: UDP through a datagram endp
 through ``loop.add_reader`` on a raw tty file descriptor. pymavlink is used only as the codec.
 Frames: the caller passes NED/FRD values (convert in ``offboard.core.frames``); telemetry comes
 back in NED/FRD too, with the monotonic receive time ``t`` of this process.
+
+Other MAVLink clients of the same vehicle (MAVSDK, ``offboard.io.mavsdk_client``) share this
+link the way mavlink-router shares a serial port: :meth:`MavlinkLink.add_frame_tap` hands them
+the frames received from PX4, :meth:`MavlinkLink.send_raw` sends their frames to PX4, and a
+COMMAND_ACK addressed to another component never completes one of this link's commands.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from __future__ import annotations
 import asyncio
 import math
 import os
+import struct
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -221,6 +227,9 @@ class MavlinkLink:
         self.rx_errors = 0
         self._acks: dict[int, asyncio.Future[tuple[int, int]]] = {}
         self._listeners: list[Callable[[Any, float], None]] = []
+        self._taps: list[tuple[Callable[[bytes], None], frozenset[int]]] = []
+        self.params: dict[str, float] = {}  # every PARAM_VALUE seen (PX4 broadcasts changes)
+        self._param_waits: dict[str, asyncio.Future[float]] = {}
 
     # --- open / close ---------------------------------------------------------------------------
 
@@ -264,10 +273,22 @@ class MavlinkLink:
         """Call ``fn(msg, t)`` for every message received (on the event loop thread)."""
         self._listeners.append(fn)
 
+    def add_frame_tap(self, fn: Callable[[bytes], None], skip_ids: frozenset[int]) -> None:
+        """Call ``fn(frames)`` with the raw bytes of every batch of frames received from PX4,
+        less the message ids in ``skip_ids`` (on the event loop thread: ``fn`` must not block).
+        This is how a second MAVLink client (MAVSDK) shares the link."""
+        self._taps.append((fn, skip_ids))
+
+    def remove_frame_tap(self, fn: Callable[[bytes], None]) -> None:
+        self._taps = [(f, s) for f, s in self._taps if f != fn]
+
     # --- sending --------------------------------------------------------------------------------
 
     def _send(self, msg: Any) -> bool:
-        data = msg.pack(self.mav)
+        return self.send_raw(msg.pack(self.mav))
+
+    def send_raw(self, data: bytes) -> bool:
+        """Send already-framed MAVLink bytes (another client's frames) to PX4; never blocks."""
         if self._udp is not None:
             return self._udp.send(data)
         if self._serial is not None:
@@ -433,6 +454,52 @@ class MavlinkLink:
             mav.MAV_CMD_SET_MESSAGE_INTERVAL, (float(msg_id), 1e6 / rate_hz), retries=2
         )
 
+    async def get_param(self, name: str, timeout_s: float = 0.5, retries: int = 3) -> float:
+        """PARAM_REQUEST_READ by name; the value (PX4's INT32 decoded bytewise). Raises
+        CommandError (command 0) when PX4 never answers."""
+        loop = asyncio.get_running_loop()
+        for _attempt in range(retries):
+            fut = self._param_waits.get(name)
+            if fut is None or fut.done():
+                fut = loop.create_future()
+                self._param_waits[name] = fut
+            self._send(
+                self.mav.param_request_read_encode(
+                    self.target_system, self.target_component, name.encode(), -1
+                )
+            )
+            try:
+                return await asyncio.wait_for(asyncio.shield(fut), timeout_s)
+            except TimeoutError:
+                continue
+        self._param_waits.pop(name, None)
+        raise CommandError(0, None, f"parameter {name}: no PARAM_VALUE after {retries} tries")
+
+    async def set_param(
+        self, name: str, value: float, is_int: bool, timeout_s: float = 0.5, retries: int = 3
+    ) -> float:
+        """PARAM_SET (INT32 encoded bytewise, as PX4 wants); the value PX4 reports back."""
+        loop = asyncio.get_running_loop()
+        if is_int:
+            raw = struct.unpack("<f", struct.pack("<i", int(value)))[0]
+            ptype = mav.MAV_PARAM_TYPE_INT32
+        else:
+            raw, ptype = float(value), mav.MAV_PARAM_TYPE_REAL32
+        for _attempt in range(retries):
+            fut: asyncio.Future[float] = loop.create_future()
+            self._param_waits[name] = fut
+            self._send(
+                self.mav.param_set_encode(
+                    self.target_system, self.target_component, name.encode(), raw, ptype
+                )
+            )
+            try:
+                return await asyncio.wait_for(asyncio.shield(fut), timeout_s)
+            except TimeoutError:
+                continue
+        self._param_waits.pop(name, None)
+        raise CommandError(0, None, f"parameter {name}: set not confirmed after {retries} tries")
+
     # --- receiving ------------------------------------------------------------------------------
 
     def _on_data(self, data: bytes) -> None:
@@ -447,6 +514,15 @@ class MavlinkLink:
             try:
                 self._dispatch(msg, t)
             except Exception:
+                self.rx_errors += 1
+        for fn, skip in self._taps:
+            try:
+                frames = b"".join(
+                    m.get_msgbuf() for m in msgs if m.get_msgId() >= 0 and m.get_msgId() not in skip
+                )
+                if frames:
+                    fn(frames)
+            except Exception:  # a second client's trouble never stops the link
                 self.rx_errors += 1
 
     def _dispatch(self, msg: Any, t: float) -> None:
@@ -487,9 +563,27 @@ class MavlinkLink:
         elif kind == "ATTITUDE_TARGET":
             self.attitude_target.set(msg, t)
         elif kind == "COMMAND_ACK":
+            # an ACK addressed to another component (MAVSDK on the same link) is not ours
+            ts, tc = int(getattr(msg, "target_system", 0)), int(getattr(msg, "target_component", 0))
             fut = self._acks.get(msg.command)
-            if fut is not None and not fut.done():
+            if (
+                fut is not None
+                and not fut.done()
+                and ts in (0, self.mav.srcSystem)
+                and tc in (0, self.mav.srcComponent)
+            ):
                 fut.set_result((int(msg.result), int(getattr(msg, "progress", 0))))
+        elif kind == "PARAM_VALUE":
+            pname = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
+            pname = pname.split("\x00", 1)[0]
+            if msg.param_type == mav.MAV_PARAM_TYPE_INT32:
+                value = float(struct.unpack("<i", struct.pack("<f", msg.param_value))[0])
+            else:
+                value = float(msg.param_value)
+            self.params[pname] = value
+            pfut = self._param_waits.pop(pname, None)
+            if pfut is not None and not pfut.done():
+                pfut.set_result(value)
         elif kind == "STATUSTEXT":
             text = (
                 msg.text if isinstance(msg.text, str) else bytes(msg.text).decode(errors="replace")

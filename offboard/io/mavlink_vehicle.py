@@ -342,6 +342,10 @@ class MavlinkVehicleEndpoint:
         self._last_reject_text = -math.inf
         self._wall0 = time.time()
         self._faults_seen: Any = None
+        # who asked for what: (t, kind, what, (src system, src component), detail), kind
+        # "command" (what = MAV_CMD, detail = (param1, param2, result)) or "param-read" /
+        # "param-set" (what = name); drained by the truth trace of the SITL tests
+        self.requests: deque[tuple[float, str, Any, tuple[int, int], Any]] = deque(maxlen=4096)
         self.apply_faults()
 
     def _now(self) -> float:
@@ -488,6 +492,7 @@ class MavlinkVehicleEndpoint:
     def _command(self, link: UdpLink, msg: Any, command: int, p: tuple[float, ...]) -> None:
         v = self.vehicle
         c = v.counters
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
         if command == MavCmd.SET_MESSAGE_INTERVAL:
             result = self._set_interval(link, p[0], p[1])
         elif command == MavCmd.REQUEST_MESSAGE:
@@ -512,6 +517,7 @@ class MavlinkVehicleEndpoint:
             c.unsupported_commands += 1
         elif result != MavResult.ACCEPTED:
             c.rejected_commands += 1
+        self.requests.append((v.t, "command", int(command), src, (p[0], p[1], int(result))))
         self._ack(link, msg, command, int(result))
 
     def _set_interval(self, link: UdpLink, msg_id_f: float, interval_us: float) -> MavResult:
@@ -584,6 +590,8 @@ class MavlinkVehicleEndpoint:
         if name is None:
             self.vehicle.counters.rejected_params += 1
             return
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        self.requests.append((self.vehicle.t, "param-read", name, src, None))
         self._send_param(link, name)
 
     def _param_set(self, link: UdpLink, msg: Any) -> None:
@@ -607,6 +615,8 @@ class MavlinkVehicleEndpoint:
                 self._send_param(link, name)
                 return
             value = float(msg.param_value)
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        self.requests.append((self.vehicle.t, "param-set", name, src, value))
         try:
             ps.set(name, value)
         except ValueError:

@@ -9,7 +9,14 @@ Tasks:
   :class:`offboard.core.safety.SafetySupervisor`; it only *requests* hold/land/kill;
 - ``flight``: pre-flight checks, OFFBOARD + arm, mission supervision, landing, disarm;
 - ``heartbeat``: the companion's 1 Hz HEARTBEAT; ``notify``: systemd READY and WATCHDOG (petted
-  only while the loop ticks on time).
+  only while the loop ticks on time);
+- ``status``: PX4's flight mode, armed, landed state, battery and health at 2 Hz (MAVSDK's
+  telemetry where present): changes go to the flight log and the events.
+
+Actions (arm, disarm, land, kill) and parameters go through :class:`VehicleActions`: MAVSDK when
+``link.mavsdk`` allows it and it is up (sharing the pymavlink link's port through a ``raw://``
+connection), pymavlink otherwise or when MAVSDK fails (an event says which). The setpoint
+stream, vision forwarding and the telemetry the loop reads are pymavlink's alone.
 
 Link receive, position fixes (vision worker bridge), the estimator's IMU prediction and vision
 forwarding to PX4 run as callbacks on the loop (cheap, never blocking); telemetry goes to the
@@ -33,6 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from offboard.app.service.actions import MavsdkRequired, VehicleActions, VehicleStatus
 from offboard.app.service.control import (
     ControlCore,
     cmd_record,
@@ -40,6 +48,8 @@ from offboard.app.service.control import (
     ref_record,
     state_record,
 )
+from offboard.app.service.px4_checks import INT_PARAMS, check_px4_params
+from offboard.app.service.px4_checks import PARAMS as PX4_PARAMS
 from offboard.app.service.sdnotify import Notifier, watchdog_period_s
 from offboard.app.service.timing import Ticker
 from offboard.config.service import ServiceConfig
@@ -62,6 +72,13 @@ MSG_ATTITUDE_QUATERNION = 31
 MSG_HIGHRES_IMU = 105
 MSG_LOCAL_POSITION_NED = 32
 MSG_EXTENDED_SYS_STATE = 245
+# the streams the service asks PX4 for (message id -> Hz); MAVSDK may not change them
+STREAM_RATES_HZ = {
+    MSG_ATTITUDE_QUATERNION: 250.0,
+    MSG_HIGHRES_IMU: 250.0,
+    MSG_LOCAL_POSITION_NED: 50.0,
+    MSG_EXTENDED_SYS_STATE: 10.0,
+}
 
 
 class Mode(enum.Enum):
@@ -118,6 +135,17 @@ class FlightService:
             target_system=cfg.link.target_system,
             clock=self.clock,
         )
+        self.actions = VehicleActions(
+            self.link,
+            cfg.link.mavsdk,
+            self.event,
+            system_id=cfg.link.system_id,
+            target_system=cfg.link.target_system,
+            protected_streams=frozenset(STREAM_RATES_HZ),
+        )
+        self.px4_params: dict[str, float | None] = {}
+        self.px4_status: VehicleStatus | None = None
+        self._kill_task: asyncio.Future[tuple[bool, str]] | None = None
         self.core = ControlCore(cfg.vehicle, cfg.controller, cfg.observer, cfg.gains, cfg.safety)
         self.supervisor = SafetySupervisor(cfg.safety)
         self.ticker = Ticker(cfg.rate_hz, clock=self.clock, time_scale=time_scale)
@@ -172,8 +200,56 @@ class FlightService:
                 self.result_reason = reason
 
     def request_kill(self, reason: str) -> None:
+        """Emergency motor stop (latched): the stream stops, then a forced disarm."""
+        with contextlib.suppress(RuntimeError):  # no loop running: the flag alone
+            self._start_kill(reason)
         self.kill_requested = True
-        self.event("kill-request", reason, level="error")
+
+    async def kill(self, reason: str) -> tuple[bool, str]:
+        """The ground station's ``kill``: stop the setpoint stream and force-disarm now
+        (MAV_CMD_COMPONENT_ARM_DISARM param2 21196: motors off, in the air too). Returns
+        (motors stopped, how). The service never arms again after it."""
+        return await asyncio.shield(self._start_kill(reason))
+
+    def _start_kill(self, reason: str) -> asyncio.Future[tuple[bool, str]]:
+        if self._kill_task is None:
+            self.kill_requested = True
+            self.event("kill-request", reason, level="error")
+            self._kill_task = asyncio.ensure_future(self._kill_motors())
+        return self._kill_task
+
+    async def _kill_motors(self) -> tuple[bool, str]:
+        self.mode = Mode.DONE  # not one more setpoint
+        if not self.armed():
+            self.result_reason = self.result_reason or "killed"
+            self.event("killed", "not armed: motors already stopped", level="error")
+            return True, "not armed: motors already stopped"
+        via = ""
+        for attempt in range(3):
+            try:
+                if attempt == 0:
+                    via = await self.actions.kill()
+                else:  # PX4 still armed: straight through pymavlink
+                    await self.link.disarm(force=True)
+                    via = "pymavlink"
+            except CommandError as exc:
+                self.event("kill", f"forced disarm refused: {exc}", level="error")
+            else:
+                t_end = self.clock() + 1.0
+                while self.armed() and self.clock() < t_end:  # noqa: ASYNC110 (PX4's heartbeat)
+                    await asyncio.sleep(0.02)
+                if not self.armed():
+                    break
+        self.result_reason = self.result_reason or "killed"
+        if self.armed():
+            self.event(
+                "killed",
+                "PX4 still armed after the kill: stream stopped, PX4's failsafe takes over",
+                level="error",
+            )
+            return False, "PX4 still armed (stream stopped: PX4's failsafe takes over)"
+        self.event("killed", f"motors stopped (forced disarm through {via})", level="error")
+        return True, f"motors stopped (through {via})"
 
     # --- estimator feed (callbacks on the loop) -------------------------------------------------
 
@@ -442,6 +518,39 @@ class FlightService:
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self.done.wait(), period)
 
+    async def _status_task(self) -> None:
+        """PX4's non-critical status at 2 Hz (MAVSDK's telemetry where present): a change of
+        flight mode, armed or landed state goes to the flight log and the events, and so do a
+        battery below 20 % and a lost local position."""
+        last: VehicleStatus | None = None
+        battery_warned = False
+        while not self.done.is_set():
+            try:
+                st = await asyncio.wait_for(self.actions.status(), 2.0)
+            except Exception:  # status is never worth stopping for
+                st = None
+            if st is not None:
+                self.px4_status = st
+                key = (st.flight_mode, st.armed, st.landed_state)
+                if last is None or key != (last.flight_mode, last.armed, last.landed_state):
+                    self.event(
+                        "px4-status",
+                        f"{st.flight_mode}, {'armed' if st.armed else 'disarmed'}, "
+                        f"{st.landed_state} ({st.via})",
+                    )
+                if self.writer is not None and (last is None or st != last):
+                    self.writer.write({"type": "px4", "t": self.clock(), **dataclasses.asdict(st)})
+                if st.battery_pct < 20.0 and not battery_warned:
+                    battery_warned = True
+                    self.event(
+                        "battery", f"{st.battery_pct:.0f} % ({st.battery_v:.2f} V)", level="warning"
+                    )
+                if st.local_position_ok is False and last is not None and last.local_position_ok:
+                    self.event("px4-health", "PX4 reports no local position", level="warning")
+                last = st
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self.done.wait(), 0.5)
+
     # --- the flight -----------------------------------------------------------------------------
 
     def px4_mode(self) -> Px4Mode | None:
@@ -459,6 +568,8 @@ class FlightService:
         while not cond():
             if self.done.is_set():
                 raise PreflightError(f"pre-flight: stopped while waiting: {what}")
+            if self.kill_requested:
+                raise PreflightError(f"pre-flight: killed while waiting: {what}")
             if self.clock() > t_end:
                 raise PreflightError(f"pre-flight: {what} (waited {timeout_s:g} s)")
             await asyncio.sleep(0.02)
@@ -470,12 +581,12 @@ class FlightService:
             f"no PX4 heartbeat on {self.cfg.link.url}",
         )
         self.event("link", f"PX4 heartbeat on {self.cfg.link.url}")
-        for msg_id, hz in (
-            (MSG_ATTITUDE_QUATERNION, 250.0),
-            (MSG_HIGHRES_IMU, 250.0),
-            (MSG_LOCAL_POSITION_NED, 50.0),
-            (MSG_EXTENDED_SYS_STATE, 10.0),
-        ):
+        try:
+            await self.actions.wait_ready(min(5.0, self.preflight_timeout_s))
+        except MavsdkRequired as exc:
+            raise PreflightError(f"pre-flight: {exc}") from None
+        await self._check_px4_params()
+        for msg_id, hz in STREAM_RATES_HZ.items():
             with contextlib.suppress(CommandError):
                 await self.link.request_interval(msg_id, hz)
         await self._wait(
@@ -503,7 +614,20 @@ class FlightService:
         self.event("preflight", f"ok: start at {tuple(round(c, 3) for c in p)}")
         return (float(p[0]), float(p[1]), float(p[2]))
 
+    async def _check_px4_params(self) -> None:
+        values, via = await self.actions.get_params(PX4_PARAMS, INT_PARAMS)
+        self.px4_params = values
+        vision_to_px4 = self.cfg.link.vision_message != "none" and self.cfg.camera.source != "px4"
+        chk = check_px4_params(values, vision_to_px4)
+        self.event("px4-params", f"{chk.summary} (read through {via})")
+        for w in chk.warnings:
+            self.event("px4-params", w, level="warning")
+        if chk.errors:
+            raise PreflightError("pre-flight: " + "; ".join(chk.errors))
+
     async def _enter_offboard_and_arm(self) -> None:
+        if self.kill_requested:
+            raise PreflightError("pre-flight: killed before arming")
         self.mode = Mode.IDLE
         await asyncio.sleep(1.0)  # PX4 wants the stream before OFFBOARD
         for attempt in range(5):
@@ -514,16 +638,19 @@ class FlightService:
                 if attempt == 4:
                     raise PreflightError(f"OFFBOARD refused: {exc}") from None
                 await asyncio.sleep(0.3)
+        via = ""
         for attempt in range(5):
+            if self.kill_requested:
+                raise PreflightError("pre-flight: killed before arming")
             try:
-                await self.link.arm()
+                via = await self.actions.arm()
                 break
             except CommandError as exc:
                 if attempt == 4:
                     raise PreflightError(f"arming refused: {exc}") from None
                 await asyncio.sleep(0.3)
         await self._wait(self.armed, 3.0, "PX4 does not report armed")
-        self.event("armed", f"mode {self.px4_mode()}")
+        self.event("armed", f"mode {self.px4_mode()} (armed through {via})")
 
     async def _flight_task(self) -> None:
         try:
@@ -559,18 +686,27 @@ class FlightService:
     async def _supervise(self) -> None:
         """Watch the flight until the vehicle is down and disarmed."""
         px4_land_tried = False
+        kill_tried = False
         t_touch = math.nan
         disarm_tries = 0
         while True:
             await asyncio.sleep(0.05)
             t = self.clock()
-            if self.kill_requested or self.supervisor.action == Action.KILL:
-                self.mode = Mode.DONE
-                with contextlib.suppress(CommandError):
-                    await self.link.disarm(force=True)
-                self.result_reason = self.result_reason or "killed"
-                self.event("killed", "motors stopped", level="error")
-                return
+            if (self.kill_requested or self.supervisor.action == Action.KILL) and not kill_tried:
+                kill_tried = True
+                stopped, _how = await self._start_kill(
+                    self.supervisor.last_reason or "kill requested"
+                )
+                if stopped:
+                    self.mode = Mode.DONE
+                    return
+                self.mode = Mode.PX4_LANDING  # still armed, no stream: watch PX4's failsafe
+                px4_land_tried = True
+                try:
+                    via = await self.actions.land()
+                    self.event("px4-land", f"NAV_LAND accepted after a failed kill ({via})")
+                except CommandError as exc:
+                    self.event("px4-land", f"{exc}; PX4's failsafe flies on", "warning")
             if self.supervisor.action >= Action.LAND and self.mode == Mode.FLYING:
                 self.mode = Mode.LANDING
                 why = self.supervisor.last_reason
@@ -580,9 +716,9 @@ class FlightService:
             if self.mode == Mode.LANDING and not px4_land_tried:
                 px4_land_tried = True
                 try:
-                    await self.link.land()
+                    via = await self.actions.land()
                     self.mode = Mode.PX4_LANDING
-                    self.event("px4-land", "NAV_LAND accepted: PX4 lands")
+                    self.event("px4-land", f"NAV_LAND accepted: PX4 lands (through {via})")
                 except CommandError as exc:
                     self.event("px4-land", f"{exc}; landing from the companion")
             if self.mode == Mode.LANDING:
@@ -602,11 +738,13 @@ class FlightService:
                 if t - t_touch > 1.0 and disarm_tries == 0:
                     disarm_tries = 1
                     with contextlib.suppress(CommandError):
-                        await self.link.disarm()
+                        via = await self.actions.disarm()
+                        self.event("disarm", f"disarm accepted (through {via})")
                 if t - t_touch > 5.0 and disarm_tries == 1:
                     disarm_tries = 2
                     with contextlib.suppress(CommandError):
-                        await self.link.disarm(force=True)
+                        via = await self.actions.disarm(force=True)
+                        self.event("disarm", f"forced disarm on the ground (through {via})")
             if self.mode == Mode.PX4_LANDING and not self.armed():
                 self.mode = Mode.DONE
                 self.event("disarmed", "PX4 landed")
@@ -632,8 +770,8 @@ class FlightService:
                 if not px4_land_tried:  # PX4's failsafe may only hold: make sure it lands
                     px4_land_tried = True
                     try:
-                        await self.link.land()
-                        self.event("px4-land", "NAV_LAND accepted after PX4's failsafe")
+                        via = await self.actions.land()
+                        self.event("px4-land", f"NAV_LAND accepted after PX4's failsafe ({via})")
                     except CommandError as exc:
                         self.event("px4-land", f"{exc}; PX4's failsafe flies on", "warning")
 
@@ -666,6 +804,12 @@ class FlightService:
         await self.link.open()
         self.link.add_listener(self._on_msg)
         self._open_log()
+        try:  # MAVSDK's threads start here, before the loop thread raises its priority
+            await self.actions.start()
+        except MavsdkRequired as exc:
+            self.result_reason = f"pre-flight: {exc}"
+            self.event("abort", self.result_reason, level="error")
+            self.done.set()
         if self.source_factory is not None:
             self.source = self.source_factory(self)
             self.source.start(loop, self.on_fix)
@@ -679,7 +823,9 @@ class FlightService:
                 tg.create_task(self._control_task(), name="control")
                 tg.create_task(self._guard_task(), name="guard")
                 tg.create_task(self._notify_task(), name="notify")
-                tg.create_task(self._flight_task(), name="flight")
+                tg.create_task(self._status_task(), name="status")
+                if not self.done.is_set():
+                    tg.create_task(self._flight_task(), name="flight")
         finally:
             self.notifier.stopping()
             if self.handle_signals:
@@ -687,6 +833,7 @@ class FlightService:
                     loop.remove_signal_handler(sig)
             if self.source is not None:
                 self.source.stop()
+            self.actions.close()
             self.link.close()
             if self.writer is not None:
                 self.writer.close()

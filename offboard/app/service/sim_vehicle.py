@@ -6,7 +6,9 @@ plant never competes with the service for the GIL), with a truth trace in simula
 
 The trace has one JSON line per change of mode/armed and one every 20 ms of simulated time:
 ``{"t", "p_L", "v_L", "mode", "armed", "landed", "t_sp"}`` (``t_sp``: simulated time of the last
-offboard setpoint the vehicle took). ``--gust`` applies the chapter-3 gust (section 3.8) from
+offboard setpoint the vehicle took); with ``--log-requests`` also one line per command or
+parameter request with its sender: ``{"t", "req": "command"|"param-read"|"param-set", "what",
+"src": [sys, comp], "detail"}``. ``--gust`` applies the chapter-3 gust (section 3.8) from
 the moment the vehicle climbs above 0.8 m (near the end of its take-off). Prints ``ready`` once
 its sockets are open; exits cleanly on SIGTERM.
 """
@@ -47,9 +49,17 @@ class AirborneOnly:
 class Tracer:
     """Plugs into the runner's per-tick camera hook; forwards to a real camera if given."""
 
-    def __init__(self, out: IO[str], vehicle: Any, camera: Any = None, period_s: float = 0.02):
+    def __init__(
+        self,
+        out: IO[str],
+        vehicle: Any,
+        camera: Any = None,
+        period_s: float = 0.02,
+        endpoint: Any = None,
+    ) -> None:
         self.out = out
         self.vehicle = vehicle
+        self.endpoint = endpoint
         self.camera = camera
         self.period = period_s  # 50 Hz of simulated time
         self.next_t = 0.0
@@ -59,6 +69,15 @@ class Tracer:
         if self.camera is not None:
             self.camera.maybe_render(t, state)
         v = self.vehicle
+        reqs = self.endpoint.requests if self.endpoint is not None else None
+        while reqs:
+            t_r, kind, what, src, detail = reqs.popleft()
+            self.out.write(
+                json.dumps(
+                    {"t": t_r, "req": kind, "what": what, "src": list(src), "detail": detail}
+                )
+                + "\n"
+            )
         key = (v.mode.name, bool(v.armed))
         if key != self.last or t >= self.next_t:
             self.last = key
@@ -95,6 +114,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--inner", choices=("px4", "smc"), default="px4", help="attitude inner loop")
     p.add_argument("--gcs-port", type=int, default=0, help="ground-station port (0: none)")
     p.add_argument("--inner-rate", type=float, default=250.0, help="inner loop rate (Hz)")
+    p.add_argument(
+        "--log-requests",
+        action="store_true",
+        help="trace every command and parameter request with its sender (system, component)",
+    )
     p.add_argument(
         "--start", default="0,0", metavar="X,Y", help="start pad in the lab frame (m, on the floor)"
     )
@@ -139,7 +163,9 @@ def main(argv: list[str] | None = None) -> int:
 
         camera = VehicleCamera(port=a.camera_port, seed=a.seed)
     out = open(a.trace, "w", encoding="utf-8")  # noqa: SIM115 (closed in finally)
-    runner.camera = Tracer(out, runner.vehicle, camera)
+    runner.camera = Tracer(
+        out, runner.vehicle, camera, endpoint=runner.endpoint if a.log_requests else None
+    )
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
