@@ -300,7 +300,7 @@ class MavsdkClient:
     def _create(self) -> None:  # worker thread
         from mavsdk import Configuration, ConnectionResult, Mavsdk, log_subscribe
 
-        log_subscribe(_mavsdk_log)  # into Python logging, never onto stdout
+        _route_mavsdk_log(log_subscribe)
         cfg = Configuration.create_manual(self.system_id, self.component_id, True)
         sdk = Mavsdk(cfg)
         self.version = str(sdk.version())
@@ -496,6 +496,20 @@ def _destroy(sdk: Any) -> None:
         sdk.destroy()
     except Exception as exc:
         log.debug("MAVSDK destroy: %s", exc)
+
+
+_log_lock = threading.Lock()
+_log_routed = False
+
+
+def _route_mavsdk_log(log_subscribe: Callable[[Any], None]) -> None:
+    """MAVSDK's log callback is process-wide: set it once. (Subscribing again frees the previous
+    ctypes thunk while another instance's thread may be calling it.)"""
+    global _log_routed
+    with _log_lock:
+        if not _log_routed:
+            log_subscribe(_mavsdk_log)  # into Python logging, never onto stdout
+            _log_routed = True
 
 
 def _mavsdk_log(level: Any, message: str, _file: str | None, _line: int) -> bool:
