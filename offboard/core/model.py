@@ -11,8 +11,9 @@ Rotational (eq. 3.2b, DESIGN 3.1-3.3): Theta'' = Phi + Psi T_prop + d_Theta,
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
-from offboard.core.types import ZERO3, MotorCurve, Vec3, Vec4, VehicleParams
+from offboard.core.types import MotorCurve, Vec3, Vec4, VehicleParams
 
 State12 = tuple[float, ...]  # (x, y, z, vx, vy, vz, phi, theta, psi, dphi, dtheta, dpsi)
 State12Like = tuple[float, ...] | list[float]
@@ -60,9 +61,49 @@ def n_term(euler: Vec3, euler_rate: Vec3) -> Vec3:
 def phi_term(params: VehicleParams, euler: Vec3, euler_rate: Vec3, omega_r: float) -> Vec3:
     """Phi(Theta, Theta') = -(I W)^-1 [I N + Omega x I Omega + T_g] (eq. 3.2b, DESIGN 3.3):
     the Euler-angle acceleration with no propeller torque and no disturbance."""
-    x = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, *euler, *euler_rate)
-    dx = derivative_c(constants(params), x, 0.0, ZERO3, omega_r, ZERO3, ZERO3)
-    return (dx[9], dx[10], dx[11])
+    p = phi_trig(constants(params), euler, euler_rate, omega_r)
+    return (p[0], p[1], p[2])
+
+
+PhiTrig = tuple[float, float, float, float, float, float, float]
+
+
+def phi_trig(c: Constants, euler: Vec3, euler_rate: Vec3, omega_r: float) -> PhiTrig:
+    """(Phi_1, Phi_2, Phi_3, cos phi, sin phi, cos theta, sin theta): :func:`phi_term` with the
+    constants pre-extracted and the trigonometry handed back for the caller's W or W^-1.
+
+    The rotational rows of :func:`derivative_c` with T_prop = 0 and d_Theta = 0 (eq. 3.2b),
+    operation for operation."""
+    _, ix, iy, iz, jr, _ = c
+    ph, th = euler[0], euler[1]
+    dph, dth, dps = euler_rate
+    cph, sph, cth, sth = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
+    p = dph - sth * dps
+    q = cph * dth + sph * cth * dps
+    r = -sph * dth + cph * cth * dps
+    n1 = -cth * dth * dps
+    n2 = -sph * dph * dth + cph * cth * dph * dps - sph * sth * dth * dps
+    n3 = -cph * dph * dth - sph * cth * dph * dps - cph * sth * dth * dps
+    h = jr * omega_r
+    g1 = q * (iz * r) - r * (iy * q) + q * h
+    g2 = r * (ix * p) - p * (iz * r) - p * h
+    g3 = p * (iy * q) - q * (ix * p)
+    b1 = -g1 / ix - n1
+    b2 = -g2 / iy - n2
+    b3 = -g3 / iz - n3
+    s = b2 * sph + b3 * cph
+    return (b1 + s * sth / cth, b2 * cph - b3 * sph, s / cth, cph, sph, cth, sth)
+
+
+def euler_accel_c(
+    c: Constants, euler: Vec3, euler_rate: Vec3, torque_b: Vec3, omega_r: float
+) -> Vec3:
+    """Phi + Psi T_prop (eq. 3.2b, 5.6, 5.8): the Euler-angle acceleration without disturbance,
+    as ``phi_term`` plus ``psi_apply`` (the same arithmetic) with one set of trigonometry."""
+    p0, p1, p2, cph, sph, cth, sth = phi_trig(c, euler, euler_rate, omega_r)
+    tp, tq, tr = torque_b[0] / c[1], torque_b[1] / c[2], torque_b[2] / c[3]
+    a = tq * sph + tr * cph  # W^-1 (eq. 3.1 inverted)
+    return (p0 + (tp + a * sth / cth), p1 + (tq * cph - tr * sph), p2 + a / cth)
 
 
 def _w_inverse(
@@ -244,6 +285,36 @@ def allocate(params: VehicleParams, thrust_n: float, torque_b: Vec3) -> Vec4:
     )
 
 
+def allocator(params: VehicleParams) -> Callable[[float, Vec3], Vec4]:
+    """:func:`allocate` for one vehicle, its constants worked out once (same arithmetic)."""
+    h, c = params.arm_m, params.drag_ratio_m
+    c4 = 4.0 * c
+    if params.layout == "plus":
+        h2 = 2.0 * h
+
+        def plus(thrust_n: float, torque_b: Vec3) -> Vec4:
+            t0 = thrust_n / 4.0
+            tx, ty, tz = torque_b
+            yz = tz / c4
+            return (t0 - ty / h2 - yz, t0 - tx / h2 + yz, t0 + ty / h2 - yz, t0 + tx / h2 + yz)
+
+        return plus
+    k = 4.0 * h / math.sqrt(2.0)
+
+    def x_layout(thrust_n: float, torque_b: Vec3) -> Vec4:
+        t0 = thrust_n / 4.0
+        tx, ty, tz = torque_b
+        yz = tz / c4
+        return (
+            t0 - tx / k + ty / k - yz,
+            t0 - tx / k - ty / k + yz,
+            t0 + tx / k - ty / k - yz,
+            t0 + tx / k + ty / k + yz,
+        )
+
+    return x_layout
+
+
 def saturate_forces(f: Vec4, f_max: float) -> Vec4:
     """Clamp rotor forces to 0 <= f_i <= f_max (DESIGN 3.7)."""
     return (
@@ -314,3 +385,114 @@ def motor_lag_step(f: Vec4, f_cmd: Vec4, decay: float) -> Vec4:
         f[2] + (f_cmd[2] - f[2]) * k,
         f[3] + (f_cmd[3] - f[3]) * k,
     )
+
+
+# --- one RK4 step of the full dynamics (the simulator's hot path) ---------------------------------
+
+#: What one RK4 stage holds: (U1, tau_x, tau_y, tau_z, omega_r, d_p, d_Theta).
+StageInput = tuple[float, float, float, float, float, Vec3, Vec3]
+
+
+def rk4_step(
+    c: Constants,
+    x: State12Like,
+    h: float,
+    s0: StageInput,
+    s_mid: StageInput,
+    s_end: StageInput,
+) -> list[float]:
+    """One classical RK4 step of eq. (3.2a-b) (DESIGN 3.1-3.6): the stages at t, t + h/2 (twice)
+    and t + h take the inputs ``s0``, ``s_mid``, ``s_mid``, ``s_end``.
+
+    The same arithmetic, operation for operation, as four :func:`derivative_c` calls combined by
+    ``x + h/6 (k1 + 2 k2 + 2 k3 + k4)``, written over plain floats in one function: the stage
+    states are never built as 12-tuples (the positions do not enter the derivative) and nothing
+    is looked up twice. ``tests/test_sim_kernels.py`` holds it to the generic form bit for bit.
+    """
+    m, ix, iy, iz, jr, gravity = c
+    x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = x
+    hh = 0.5 * h
+    # the stage state (velocities, angles, Euler rates); the stage-1 state is x itself
+    vx, vy, vz, ph, th, ps, dph, dth, dps = x3, x4, x5, x6, x7, x8, x9, x10, x11
+    # k1 + 2 k2 + 2 k3 + k4, accumulated left to right like the generic sum
+    q0 = q1 = q2 = q3 = q4 = q5 = q6 = q7 = q8 = q9 = q10 = q11 = 0.0
+    stages = (s0, s_mid, s_mid, s_end)
+    for i in range(4):
+        thrust_n, t0, t1, t2, omega_r, d_p, d_euler = stages[i]
+        # derivative_c, inlined (eq. 3.2a: translation; eq. 3.2b with W, N, gyroscopic term)
+        cph, sph, cth, sth = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
+        cps, sps = math.cos(ps), math.sin(ps)
+        # products shared by several terms, each the leading factor pair of every term it
+        # serves, so the rounding is that of derivative_c
+        cs, cc, sc = cph * sth, cph * cth, sph * cth
+        a = thrust_n / m
+        ax = (cs * cps + sph * sps) * a + d_p[0]
+        ay = (cs * sps - sph * cps) * a + d_p[1]
+        az = cc * a - gravity + d_p[2]
+        p = dph - sth * dps
+        q = cph * dth + sc * dps
+        r = -sph * dth + cc * dps
+        n1 = -cth * dth * dps
+        n2 = -sph * dph * dth + cc * dph * dps - sph * sth * dth * dps
+        n3 = -cph * dph * dth - sc * dph * dps - cs * dth * dps
+        hr = jr * omega_r
+        ixp, iyq, izr = ix * p, iy * q, iz * r
+        g1 = q * izr - r * iyq + q * hr
+        g2 = r * ixp - p * izr - p * hr
+        g3 = p * iyq - q * ixp
+        b1 = (t0 - g1) / ix - n1
+        b2 = (t1 - g2) / iy - n2
+        b3 = (t2 - g3) / iz - n3
+        s = b2 * sph + b3 * cph
+        e1 = b1 + s * sth / cth + d_euler[0]
+        e2 = b2 * cph - b3 * sph + d_euler[1]
+        e3 = s / cth + d_euler[2]
+        if i == 0:
+            q0, q1, q2, q3, q4, q5 = vx, vy, vz, ax, ay, az
+            q6, q7, q8, q9, q10, q11 = dph, dth, dps, e1, e2, e3
+        elif i == 3:
+            q0 += vx
+            q1 += vy
+            q2 += vz
+            q3 += ax
+            q4 += ay
+            q5 += az
+            q6 += dph
+            q7 += dth
+            q8 += dps
+            q9 += e1
+            q10 += e2
+            q11 += e3
+            break
+        else:
+            q0 += 2.0 * vx
+            q1 += 2.0 * vy
+            q2 += 2.0 * vz
+            q3 += 2.0 * ax
+            q4 += 2.0 * ay
+            q5 += 2.0 * az
+            q6 += 2.0 * dph
+            q7 += 2.0 * dth
+            q8 += 2.0 * dps
+            q9 += 2.0 * e1
+            q10 += 2.0 * e2
+            q11 += 2.0 * e3
+        w = hh if i < 2 else h
+        vx, vy, vz = x3 + w * ax, x4 + w * ay, x5 + w * az
+        ph, th, ps = x6 + w * dph, x7 + w * dth, x8 + w * dps
+        dph, dth, dps = x9 + w * e1, x10 + w * e2, x11 + w * e3
+    h6 = h / 6.0
+    return [
+        x0 + h6 * q0,
+        x1 + h6 * q1,
+        x2 + h6 * q2,
+        x3 + h6 * q3,
+        x4 + h6 * q4,
+        x5 + h6 * q5,
+        x6 + h6 * q6,
+        x7 + h6 * q7,
+        x8 + h6 * q8,
+        x9 + h6 * q9,
+        x10 + h6 * q10,
+        x11 + h6 * q11,
+    ]

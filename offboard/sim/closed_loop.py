@@ -10,6 +10,7 @@ integrated by the plant): what they integrate; the flight service gives its comm
 
 from __future__ import annotations
 
+import functools
 import gc
 import importlib
 import math
@@ -17,7 +18,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar, cast
 
 import numpy as np
 
@@ -36,6 +37,7 @@ from offboard.core.types import (
     State,
     TrajectoryPoint,
     Vec3,
+    Vec4,
     VehicleParams,
 )
 from offboard.sim.metrics import observer_figures, tracking_figures
@@ -111,19 +113,55 @@ def _tick_steps(duration_s: float, period_s: float, h: float, n: int) -> list[in
     """Plant-step indices of a loop ticking at absolute multiples of its period."""
     k = np.arange(0.0, duration_s, period_s)
     idx = np.unique(np.round(k / h).astype(np.int64))
-    return [int(i) for i in idx if i < n]
+    out: list[int] = idx[idx < n].tolist()
+    return out
 
 
 def _points(traj: Any, t: np.ndarray) -> list[TrajectoryPoint]:
     s = traj.sample(t)
-    p, v, a = s.p.tolist(), s.v.tolist(), s.a.tolist()
-    yaw, yr, ya = s.yaw.tolist(), s.yaw_rate.tolist(), s.yaw_acc.tolist()
-    return [
-        TrajectoryPoint(tuple(p[i]), tuple(v[i]), tuple(a[i]), yaw[i], yr[i], ya[i])
-        for i in range(len(yaw))
-    ]
+    return list(
+        map(
+            TrajectoryPoint,
+            map(tuple, s.p.tolist()),
+            map(tuple, s.v.tolist()),
+            map(tuple, s.a.tolist()),
+            s.yaw.tolist(),
+            s.yaw_rate.tolist(),
+            s.yaw_acc.tolist(),
+        )
+    )
 
 
+def _rows3(a: np.ndarray) -> list[Vec3]:
+    """The rows of an (N, 3) array as tuples of floats."""
+    return cast(list[Vec3], list(map(tuple, a.tolist())))
+
+
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+def _gc_paused(fn: Callable[P, R]) -> Callable[P, R]:
+    """Run ``fn`` with the cyclic garbage collector paused.
+
+    A run allocates millions of short-lived objects while keeping ~10^6 alive (the references,
+    the disturbance samples, the logs): the collector would rescan those again and again (15 %
+    of the loop, and more in the set-up). Nothing here makes reference cycles."""
+
+    @functools.wraps(fn)
+    def paused(*args: P.args, **kwargs: P.kwargs) -> R:
+        was_enabled = gc.isenabled()
+        gc.disable()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            if was_enabled:
+                gc.enable()
+
+    return paused
+
+
+@_gc_paused
 def run(
     scenario: Scenario,
     controller: str | None = None,
@@ -173,8 +211,8 @@ def run(
     # Disturbances at plant steps and half steps (RK4 stages), references at outer ticks.
     dist = scenario.build_disturbance(seed_v)
     d_fine = dist.sample(np.arange(2 * n + 1) * (0.5 * h))
-    dp_l: list[Vec3] = [(r[0], r[1], r[2]) for r in d_fine[:, :3].tolist()]
-    de_l: list[Vec3] = [(r[0], r[1], r[2]) for r in d_fine[:, 3:].tolist()]
+    dp_l = _rows3(d_fine[:, :3])
+    de_l = _rows3(d_fine[:, 3:])
 
     outer_steps = _tick_steps(duration, 1.0 / outer_hz, h, n)
     inner_steps = _tick_steps(duration, 1.0 / inner_hz, h, n)
@@ -212,89 +250,88 @@ def run(
     obs_p.reset(d0)
     obs_a.reset(d0)
 
-    # The loop allocates millions of short-lived objects while keeping ~10^5 alive in the logs:
-    # the cyclic collector would rescan those again and again (15 % of the run). Nothing here
-    # makes reference cycles, so it is paused for the loop.
-    gc_was_enabled = gc.isenabled()
-    gc.disable()
-    try:
-        ideal = isinstance(sense, IdealSensing)
-        # running sums of the rotor forces' step means (and the step count): each observer is given
-        # the mean over its own interval from the difference since its last tick
-        fsum = [0.0, 0.0, 0.0, 0.0, 0.0]
-        last_p = list(fsum)
-        last_a = list(fsum)
-        last_p_prev: list[float] = []  # the outer observer's previous mark, to share its mean input
-        for k in range(n):
-            t = k * h
-            outer = outer_flags[k]
-            if outer or inner_flags[k]:
-                s = state_of(plant.x) if ideal else sense.state(t)
-                u1, tau, wr = plant.wrench()
-                meas = Measurement(t, s)
-                if outer:
-                    # the mean input over the observer's interval (what it integrates)
-                    applied = _mean_input(plant, fsum, last_p, u1, tau, wr, believed)
-                    last_p_prev = last_p
-                    last_p = list(fsum)
-                    d_hat_p = obs_p.update(dt_o, meas, applied)
-                    cmd = ctl.position(dt_o, s, refs[i_ref], d_hat_p)
-                    i_ref += 1
-                    if not cmd.feasible:
-                        infeasible += 1
-                    t_outer.append(t)
-                    cmds.append(cmd)
-                    t_obs_p.append(t)
-                    dh_p.append(d_hat_p)
-                    if writer is not None:
-                        ref_k = refs[i_ref - 1]
-                        _log_tick(writer, t, s, ref_k, cmd, d_hat_p, d_hat_a, plant, dp_l[2 * k])
-                if inner_flags[k]:
-                    if not (outer and last_a == last_p_prev):
-                        applied = _mean_input(plant, fsum, last_a, u1, tau, wr, believed)
-                    last_a = list(fsum)
-                    d_hat_a = obs_a.update(dt_i, meas, applied)
-                    tau_cmd = ctl.attitude(dt_i, s, cmd, d_hat_a, wr)
-                    f_cmd = model.allocate(params, cmd.thrust_n, tau_cmd)
-                    if thrust_scale != 1.0:
-                        f_cmd = (
-                            f_cmd[0] * thrust_scale,
-                            f_cmd[1] * thrust_scale,
-                            f_cmd[2] * thrust_scale,
-                            f_cmd[3] * thrust_scale,
-                        )
-                    if min(f_cmd) < 0.0 or max(f_cmd) > f_max:
-                        saturated += 1
-                    t_obs_a.append(t)
-                    dh_a.append(d_hat_a)
-            j = 2 * k
-            plant.step(
-                h, f_cmd, dp_l[j], de_l[j], dp_l[j + 1], de_l[j + 1], dp_l[j + 2], de_l[j + 2]
-            )
-            mf = plant.mean_forces
-            fsum[0] += mf[0]
-            fsum[1] += mf[1]
-            fsum[2] += mf[2]
-            fsum[3] += mf[3]
-            fsum[4] += 1.0
-            x = plant.x
-            if not (
-                abs(x[0]) < 1e3 and abs(x[1]) < 1e3 and abs(x[2]) < 1e3 and math.isfinite(x[8])
-            ):
-                diverged = True
-                xs.append(x)
-                fs.append(plant.forces)
-                break
-            if not ideal:
-                sense.step(t + h, x, plant.accel(dp_l[j + 2]))
+    ideal = isinstance(sense, IdealSensing)
+    # running sums of the rotor forces' step means and the step count (s0..s3, sn): each
+    # observer is given the mean over its own interval from the difference since its mark,
+    # the sums at its last tick
+    s0 = s1 = s2 = s3 = sn = 0.0
+    mark_p: Mark = (0.0, 0.0, 0.0, 0.0, 0.0)
+    mark_a: Mark = mark_p
+    mark_p_prev: Mark | None = None  # the outer observer's previous mark, to share its input
+    step, wrench = plant.step, plant.wrench
+    obs_p_update, obs_a_update = obs_p.update, obs_a.update
+    ctl_position, ctl_attitude = ctl.position, ctl.attitude
+    allocate = model.allocator(params)
+    applied = AppliedInput(0.0)
+    for k in range(n):
+        t = k * h
+        outer = outer_flags[k]
+        inner = inner_flags[k]
+        if outer or inner:
+            s = state_of(plant.x) if ideal else sense.state(t)
+            u1, tau, wr = wrench()
+            meas = Measurement(t, s)
+            mark: Mark = (s0, s1, s2, s3, sn)
+            if outer:
+                # the mean input over the observer's interval (what it integrates)
+                applied = _mean_input(wrench, mark, mark_p, u1, tau, wr, believed)
+                mark_p_prev = mark_p
+                mark_p = mark
+                d_hat_p = obs_p_update(dt_o, meas, applied)
+                ref_k = refs[i_ref]
+                cmd = ctl_position(dt_o, s, ref_k, d_hat_p)
+                i_ref += 1
+                if not cmd.feasible:
+                    infeasible += 1
+                t_outer.append(t)
+                cmds.append(cmd)
+                t_obs_p.append(t)
+                dh_p.append(d_hat_p)
+                if writer is not None:
+                    _log_tick(writer, t, s, ref_k, cmd, d_hat_p, d_hat_a, plant, dp_l[2 * k])
+            if inner:
+                if not (outer and mark_a == mark_p_prev):
+                    applied = _mean_input(wrench, mark, mark_a, u1, tau, wr, believed)
+                mark_a = mark
+                d_hat_a = obs_a_update(dt_i, meas, applied)
+                tau_cmd = ctl_attitude(dt_i, s, cmd, d_hat_a, wr)
+                f_cmd = allocate(cmd.thrust_n, tau_cmd)
+                if thrust_scale != 1.0:
+                    f_cmd = (
+                        f_cmd[0] * thrust_scale,
+                        f_cmd[1] * thrust_scale,
+                        f_cmd[2] * thrust_scale,
+                        f_cmd[3] * thrust_scale,
+                    )
+                if min(f_cmd) < 0.0 or max(f_cmd) > f_max:
+                    saturated += 1
+                t_obs_a.append(t)
+                dh_a.append(d_hat_a)
+        j = 2 * k
+        step(h, f_cmd, dp_l[j], de_l[j], dp_l[j + 1], de_l[j + 1], dp_l[j + 2], de_l[j + 2])
+        mf = plant.mean_forces
+        s0 += mf[0]
+        s1 += mf[1]
+        s2 += mf[2]
+        s3 += mf[3]
+        sn += 1.0
+        x = plant.x
+        # |p| < 1 km and a finite yaw (NaN fails every comparison)
+        if not (
+            -1e3 < x[0] < 1e3 and -1e3 < x[1] < 1e3 and -1e3 < x[2] < 1e3
+            and -math.inf < x[8] < math.inf
+        ):
+            diverged = True
             xs.append(x)
             fs.append(plant.forces)
-            if progress is not None and t >= next_progress:
-                progress(t / duration)
-                next_progress = t + duration / 100.0
-    finally:
-        if gc_was_enabled:
-            gc.enable()
+            break
+        if not ideal:
+            sense.step(t + h, x, plant.accel(dp_l[j + 2]))
+        xs.append(x)
+        fs.append(plant.forces)
+        if progress is not None and t >= next_progress:
+            progress(t / duration)
+            next_progress = t + duration / 100.0
     wall = time.perf_counter() - wall0
     if progress is not None:
         progress(1.0)
@@ -308,33 +345,36 @@ def run(
     )
 
 
+Mark = tuple[float, float, float, float, float]  # running sums of rotor forces, step count
+
+
 def _mean_input(
-    plant: Plant,
-    fsum: list[float],
-    last: list[float],
+    wrench: Callable[[Vec4], tuple[float, Vec3, float]],
+    sums: Mark,
+    last: Mark,
     u1: float,
     tau: Vec3,
     wr: float,
     believed: float,
 ) -> AppliedInput:
-    """The mean input over the plant steps since the last tick (the exact integral an observer
-    needs over its interval); at the first tick, the input in effect.
+    """The mean input over the plant steps since the mark ``last`` (the exact integral an
+    observer needs over its interval); at the first tick, the input in effect.
 
     ``believed`` = 1 / thrust_scale maps the airframe's forces back to what the controller
     believes it commanded (the same lag and saturation, the nominal motor curve): a motor-curve
     error must reach the observer as a disturbance, as it would in flight."""
-    n = fsum[4] - last[4]
+    n = sums[4] - last[4]
     if n <= 0.0:
         return AppliedInput(u1 * believed, (tau[0] * believed, tau[1] * believed,
                                             tau[2] * believed), wr)
     k = believed / n
     f = (
-        (fsum[0] - last[0]) * k,
-        (fsum[1] - last[1]) * k,
-        (fsum[2] - last[2]) * k,
-        (fsum[3] - last[3]) * k,
+        (sums[0] - last[0]) * k,
+        (sums[1] - last[1]) * k,
+        (sums[2] - last[2]) * k,
+        (sums[3] - last[3]) * k,
     )
-    mu, mt, _ = plant.wrench(f)
+    mu, mt, _ = wrench(f)
     return AppliedInput(mu, mt, wr)
 
 

@@ -68,23 +68,30 @@ class Plant:
             c = self._wrench_cache
             if c is not None and c[0] is self.forces:
                 return c[1]
-        f = self.forces if forces is None else forces
+            forces = self.forces
+        return self._wrench4(forces[0], forces[1], forces[2], forces[3])
+
+    def _wrench4(
+        self, a: float, b: float, c: float, d: float
+    ) -> tuple[float, Vec3, float]:
         e = self.efficiency
         m = self._mix
-        f0, f1, f2, f3 = f[0] * e[0], f[1] * e[1], f[2] * e[2], f[3] * e[3]
+        f0, f1, f2, f3 = a * e[0], b * e[1], c * e[2], d * e[3]
         inv_b = self._inv_b
+        sqrt = math.sqrt
         wr = (
-            math.sqrt(max(f[0], 0.0) * inv_b)
-            - math.sqrt(max(f[1], 0.0) * inv_b)
-            + math.sqrt(max(f[2], 0.0) * inv_b)
-            - math.sqrt(max(f[3], 0.0) * inv_b)
+            sqrt((a if a > 0.0 else 0.0) * inv_b)
+            - sqrt((b if b > 0.0 else 0.0) * inv_b)
+            + sqrt((c if c > 0.0 else 0.0) * inv_b)
+            - sqrt((d if d > 0.0 else 0.0) * inv_b)
         )
+        r1, r2, r3 = m[1], m[2], m[3]
         return (
             f0 + f1 + f2 + f3,
             (
-                m[1][0] * f0 + m[1][1] * f1 + m[1][2] * f2 + m[1][3] * f3,
-                m[2][0] * f0 + m[2][1] * f1 + m[2][2] * f2 + m[2][3] * f3,
-                m[3][0] * f0 + m[3][1] * f1 + m[3][2] * f2 + m[3][3] * f3,
+                r1[0] * f0 + r1[1] * f1 + r1[2] * f2 + r1[3] * f3,
+                r2[0] * f0 + r2[1] * f1 + r2[2] * f2 + r2[3] * f3,
+                r3[0] * f0 + r3[1] * f1 + r3[2] * f2 + r3[3] * f3,
             ),
             wr,
         )
@@ -92,7 +99,7 @@ class Plant:
     def accel(self, d_p: Vec3 = ZERO3) -> Vec3:
         """Current translational acceleration (L), for the IMU model."""
         u1, tau, wr = self.wrench()
-        dx = model.derivative(self.params, self.x, u1, tau, wr, d_p, ZERO3)
+        dx = model.derivative_c(self._consts, self.x, u1, tau, wr, d_p, ZERO3)
         if self.ground and self.x[2] <= 0.0 and dx[5] < 0.0:
             return (0.0, 0.0, 0.0)
         return (dx[3], dx[4], dx[5])
@@ -121,38 +128,69 @@ class Plant:
         """Advance by dt. Disturbances at t, t + dt/2 and t + dt may be given for RK4 accuracy."""
         fm = self.f_max
         a, b, c, d = f_cmd
-        fc4: Vec4 = (
-            0.0 if a < 0.0 else fm if a > fm else a,
-            0.0 if b < 0.0 else fm if b > fm else b,
-            0.0 if c < 0.0 else fm if c > fm else c,
-            0.0 if d < 0.0 else fm if d > fm else d,
-        )
+        a = 0.0 if a < 0.0 else fm if a > fm else a
+        b = 0.0 if b < 0.0 else fm if b > fm else b
+        c = 0.0 if c < 0.0 else fm if c > fm else c
+        d = 0.0 if d < 0.0 else fm if d > fm else d
         dec_half, dec_full = self._decays(dt)
         f0 = self.forces
-        f_half = model.motor_lag_step(f0, fc4, dec_half)
-        f_end = model.motor_lag_step(f0, fc4, dec_full)
+        # exact first-order motor lag to the stage times (model.motor_lag_step, inlined)
+        kh, ke = 1.0 - dec_half, 1.0 - dec_full
+        g0, g1, g2, g3 = f0
+        h0, h1 = g0 + (a - g0) * kh, g1 + (b - g1) * kh
+        h2, h3 = g2 + (c - g2) * kh, g3 + (d - g3) * kh
+        e0, e1 = g0 + (a - g0) * ke, g1 + (b - g1) * ke
+        e2, e3 = g2 + (c - g2) * ke, g3 + (d - g3) * ke
+        f_end: Vec4 = (e0, e1, e2, e3)
         dpm = d_p if d_p_mid is None else d_p_mid
         dem = d_euler if d_euler_mid is None else d_euler_mid
         dpe = dpm if d_p_end is None else d_p_end
         dee = dem if d_euler_end is None else d_euler_end
-        p = self._consts
-        x = self.x
         w_start = self._wrench_cache
         if w_start is None or w_start[0] is not f0:
             u0, t0, w0 = self.wrench(f0)
         else:
             u0, t0, w0 = w_start[1]
-        uh, th, wh = self.wrench(f_half)
-        ue, te, we = self.wrench(f_end)
+        # the wrench at t + dt/2 and t + dt (_wrench4, inlined twice)
+        ef = self.efficiency
+        r1, r2, r3 = self._mix[1], self._mix[2], self._mix[3]
+        inv_b = self._inv_b
+        sqrt = math.sqrt
+        n0, n1, n2, n3 = h0 * ef[0], h1 * ef[1], h2 * ef[2], h3 * ef[3]
+        s_mid: model.StageInput = (
+            n0 + n1 + n2 + n3,
+            r1[0] * n0 + r1[1] * n1 + r1[2] * n2 + r1[3] * n3,
+            r2[0] * n0 + r2[1] * n1 + r2[2] * n2 + r2[3] * n3,
+            r3[0] * n0 + r3[1] * n1 + r3[2] * n2 + r3[3] * n3,
+            sqrt((h0 if h0 > 0.0 else 0.0) * inv_b)
+            - sqrt((h1 if h1 > 0.0 else 0.0) * inv_b)
+            + sqrt((h2 if h2 > 0.0 else 0.0) * inv_b)
+            - sqrt((h3 if h3 > 0.0 else 0.0) * inv_b),
+            dpm,
+            dem,
+        )
+        n0, n1, n2, n3 = e0 * ef[0], e1 * ef[1], e2 * ef[2], e3 * ef[3]
+        te: Vec3 = (
+            r1[0] * n0 + r1[1] * n1 + r1[2] * n2 + r1[3] * n3,
+            r2[0] * n0 + r2[1] * n1 + r2[2] * n2 + r2[3] * n3,
+            r3[0] * n0 + r3[1] * n1 + r3[2] * n2 + r3[3] * n3,
+        )
+        ue = n0 + n1 + n2 + n3
+        we = (
+            sqrt((e0 if e0 > 0.0 else 0.0) * inv_b)
+            - sqrt((e1 if e1 > 0.0 else 0.0) * inv_b)
+            + sqrt((e2 if e2 > 0.0 else 0.0) * inv_b)
+            - sqrt((e3 if e3 > 0.0 else 0.0) * inv_b)
+        )
         self._wrench_cache = (f_end, (ue, te, we))
-        hh = 0.5 * dt
-        deriv = model.derivative_c
-        k1 = deriv(p, x, u0, t0, w0, d_p, d_euler)
-        k2 = deriv(p, [xi + hh * ki for xi, ki in zip(x, k1)], uh, th, wh, dpm, dem)
-        k3 = deriv(p, [xi + hh * ki for xi, ki in zip(x, k2)], uh, th, wh, dpm, dem)
-        k4 = deriv(p, [xi + dt * ki for xi, ki in zip(x, k3)], ue, te, we, dpe, dee)
-        h6 = dt / 6.0
-        xn = [xi + h6 * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
+        xn = model.rk4_step(
+            self._consts,
+            self.x,
+            dt,
+            (u0, t0[0], t0[1], t0[2], w0, d_p, d_euler),
+            s_mid,
+            (ue, te[0], te[1], te[2], we, dpe, dee),
+        )
         if self.ground and xn[2] <= 0.0:
             # Floor contact: no penetration, no sliding, no tipping while resting.
             xn[2] = 0.0
@@ -164,9 +202,9 @@ class Plant:
         self.forces = f_end
         # mean rotor forces over the step (Simpson on the exponential lag: exact to ~1e-7)
         self.mean_forces = (
-            (f0[0] + 4.0 * f_half[0] + f_end[0]) / 6.0,
-            (f0[1] + 4.0 * f_half[1] + f_end[1]) / 6.0,
-            (f0[2] + 4.0 * f_half[2] + f_end[2]) / 6.0,
-            (f0[3] + 4.0 * f_half[3] + f_end[3]) / 6.0,
+            (g0 + 4.0 * h0 + e0) / 6.0,
+            (g1 + 4.0 * h1 + e1) / 6.0,
+            (g2 + 4.0 * h2 + e2) / 6.0,
+            (g3 + 4.0 * h3 + e3) / 6.0,
         )
         self.t += dt

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from offboard.core.controllers.common import CommandFilter, attitude_smc, make_command
+from offboard.core import model
+from offboard.core.controllers.common import CommandFilter, attitude_smc_c, make_command
 from offboard.core.gains import ControllerGains
 from offboard.core.types import AttitudeCommand, State, TrajectoryPoint, Vec3, VehicleParams
 
@@ -18,6 +19,7 @@ class BSMC:
         self.params = params
         self.gains = gains
         self.filter = CommandFilter(gains.attitude.filter_rad_s)
+        self._c = model.constants(params)
 
     def reset(self) -> None:
         self.filter.reset()
@@ -42,10 +44,10 @@ class BSMC:
         # Filtering Theta_r too would add the filter's lag to the attitude loop.
         (_, dph, ddph), (_, dth, ddth) = self.filter.step(dt, cmd.euler_r[0], cmd.euler_r[1])
         ref = (cmd.euler_r, (dph, dth, cmd.yaw_rate_r), (ddph, ddth, cmd.yaw_acc_r))
-        return attitude_smc(
-            self.params,
+        return attitude_smc_c(
+            self._c,
             self.gains.attitude,
-            self.attitude_form,
+            self.attitude_form == "ch3",
             state,
             ref,
             d_hat_euler,

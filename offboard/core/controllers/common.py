@@ -19,18 +19,19 @@ def position_law(
     ch5 (eq. 5.79):  U_p = (K1 + K2) e1' + K1 K2 e1 + p_r'' - d_hat - G
     """
     p, v = state.p_L, state.v_L
+    rp, rv, ra = ref.p, ref.v, ref.a
+    gk1, gk2 = g.k1, g.k2
     out = [0.0, 0.0, 0.0]
     ch3 = g.form == "ch3"
-    for i in range(3):
-        e1 = ref.p[i] - p[i]
-        de1 = ref.v[i] - v[i]
-        k1, k2 = g.k1[i], g.k2[i]
+    for i in (0, 1, 2):
+        e1 = rp[i] - p[i]
+        de1 = rv[i] - v[i]
+        k1, k2 = gk1[i], gk2[i]
         if ch3:
-            out[i] = e1 + k2 * (de1 + k1 * e1) + k1 * de1 + ref.a[i] - d_hat[i]
+            out[i] = e1 + k2 * (de1 + k1 * e1) + k1 * de1 + ra[i] - d_hat[i]
         else:
-            out[i] = (k1 + k2) * de1 + k1 * k2 * e1 + ref.a[i] - d_hat[i]
-    out[2] += gravity
-    return (out[0], out[1], out[2])
+            out[i] = (k1 + k2) * de1 + k1 * k2 * e1 + ra[i] - d_hat[i]
+    return (out[0], out[1], out[2] + gravity)
 
 
 def virtual_attitude(
@@ -97,19 +98,20 @@ class CommandFilter:
 
     def step(self, dt: float, phi_r: float, theta_r: float) -> tuple[Vec3, Vec3]:
         """Returns ((phi_f, dphi_f, ddphi_f), (theta_f, dtheta_f, ddtheta_f))."""
-        if self.x is None:
-            self.x = [phi_r, 0.0, theta_r, 0.0]
+        x = self.x
+        if x is None:
+            x = self.x = [phi_r, 0.0, theta_r, 0.0]
         elif dt > 0.0:
             if dt != self._dt:
                 self._discretise(dt)
             a11, a12, a21, a22 = self._ad
             b1, b2 = self._bd
-            x = self.x
-            for j, u in ((0, phi_r), (2, theta_r)):
-                p, d = x[j], x[j + 1]
-                x[j] = a11 * p + a12 * d + b1 * u
-                x[j + 1] = a21 * p + a22 * d + b2 * u
-        x = self.x
+            p, d = x[0], x[1]
+            x[0] = a11 * p + a12 * d + b1 * phi_r
+            x[1] = a21 * p + a22 * d + b2 * phi_r
+            p, d = x[2], x[3]
+            x[2] = a11 * p + a12 * d + b1 * theta_r
+            x[3] = a21 * p + a22 * d + b2 * theta_r
         w2, w2x = self.omega * self.omega, 2.0 * self.omega
         dd_phi = w2 * (phi_r - x[0]) - w2x * x[1]
         dd_th = w2 * (theta_r - x[2]) - w2x * x[3]
@@ -140,24 +142,49 @@ def attitude_smc(
     ``sliding=False`` drops the A sign(s) term: the standard backstepping attitude law.
     ref = (Theta_r, Theta_r', Theta_r'').
     """
+    return attitude_smc_c(
+        model.constants(params), g, form == "ch3", state, ref, d_hat, rotor_speed_sum, sliding
+    )
+
+
+def attitude_smc_c(
+    c: model.Constants,
+    g: AttitudeGains,
+    ch3: bool,
+    state: State,
+    ref: tuple[Vec3, Vec3, Vec3],
+    d_hat: Vec3,
+    rotor_speed_sum: float,
+    sliding: bool = True,
+) -> Vec3:
+    """:func:`attitude_smc` with the model constants pre-extracted (the controllers' hot path)."""
     th_r, dth_r, ddth_r = ref
-    phi = model.phi_term(params, state.euler, state.euler_rate, rotor_speed_sum)
+    euler, rate = state.euler, state.euler_rate
+    phi0, phi1, phi2, cph, sph, cth, sth = model.phi_trig(c, euler, rate, rotor_speed_sum)
+    phi = (phi0, phi1, phi2)
+    gk1, gk2, ga, vs = g.k1, g.k2, g.a, g.varsigma
     u = [0.0, 0.0, 0.0]
-    for i in range(3):
-        e = th_r[i] - state.euler[i]
+    for i in (0, 1, 2):
+        e = th_r[i] - euler[i]
         if i == 2:  # yaw error on the circle
             e = (e + math.pi) % (2.0 * math.pi) - math.pi
-        de = dth_r[i] - state.euler_rate[i]
-        k1, k2, a = g.k1[i], g.k2[i], g.a[i]
+        de = dth_r[i] - rate[i]
+        k1, k2 = gk1[i], gk2[i]
         s = de + k1 * e
-        if form == "ch3":
+        if ch3:
             ui = e + k1 * de + k2 * s
         else:
             ui = (k1 + k2) * de + k1 * k2 * e
         if sliding:
-            ui += a * sat(s, g.varsigma)
+            ui += ga[i] * (s / (abs(s) + vs))  # A sat(s), eq. 3.75
         u[i] = ui + ddth_r[i] - d_hat[i] - phi[i]
-    return model.psi_inverse_apply(params, state.euler, (u[0], u[1], u[2]))
+    # T_prop = I W U_Theta (eq. 4.92): model.psi_inverse_apply with the trigonometry above
+    u1, u2, u3 = u
+    return (
+        c[1] * (u1 - sth * u3),
+        c[2] * (cph * u2 + sph * cth * u3),
+        c[3] * (-sph * u2 + cph * cth * u3),
+    )
 
 
 def make_command(

@@ -6,6 +6,8 @@ Attitude (eq. 5.6, 5.8): Theta'' = Phi(Theta, Theta') + U_Theta + d_Theta, U_The
 
 from __future__ import annotations
 
+import math
+
 from offboard.core import model
 from offboard.core.observers.base import Subsystem
 from offboard.core.types import AppliedInput, State, Vec3, VehicleParams
@@ -15,13 +17,27 @@ def known_accel(
     params: VehicleParams, subsystem: Subsystem, state: State, applied: AppliedInput
 ) -> Vec3:
     """The model acceleration without disturbance, for the subsystem's channels."""
-    if subsystem == "position":
-        ez = model.thrust_direction(state.euler)
-        a = applied.thrust_n / params.mass_kg
-        return (ez[0] * a, ez[1] * a, ez[2] * a - params.gravity_m_s2)
-    phi = model.phi_term(params, state.euler, state.euler_rate, applied.rotor_speed_sum)
-    u = model.psi_apply(params, state.euler, applied.torque_b)
-    return (phi[0] + u[0], phi[1] + u[1], phi[2] + u[2])
+    return known_accel_c(model.constants(params), subsystem == "position", state, applied)
+
+
+def known_accel_c(
+    c: model.Constants, position: bool, state: State, applied: AppliedInput
+) -> Vec3:
+    """:func:`known_accel` with the constants pre-extracted (the observers' hot path)."""
+    if position:
+        ph, th, ps = state.euler
+        cph, sph, cth, sth = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
+        cps, sps = math.cos(ps), math.sin(ps)
+        a = applied.thrust_n / c[0]
+        # R(Theta) e_z U1 / m - g e_z (eq. 5.5, 5.7)
+        return (
+            (cph * sth * cps + sph * sps) * a,
+            (cph * sth * sps - sph * cps) * a,
+            cph * cth * a - c[5],
+        )
+    return model.euler_accel_c(
+        c, state.euler, state.euler_rate, applied.torque_b, applied.rotor_speed_sum
+    )
 
 
 def rate_of(subsystem: Subsystem, state: State) -> Vec3:

@@ -10,9 +10,10 @@ disturbance decays exactly like (1 - L dt)^k.
 
 from __future__ import annotations
 
+from offboard.core import model
 from offboard.core.gains import ObserverGains
 from offboard.core.observers.base import Subsystem
-from offboard.core.observers.common import clamp3, known_accel, rate_of
+from offboard.core.observers.common import clamp3, known_accel_c
 from offboard.core.types import AppliedInput, Measurement, State, Vec3, VehicleParams
 
 
@@ -27,6 +28,8 @@ class NDO:
         self.d0 = gains.d0
         self._z: list[float] | None = None
         self._prev: State | None = None
+        self._c = model.constants(params)
+        self._position = subsystem == "position"
 
     def reset(self, d0: float | None = None) -> None:
         if d0 is not None:
@@ -36,15 +39,23 @@ class NDO:
 
     def update(self, dt: float, meas: Measurement, applied: AppliedInput) -> Vec3:
         L = self.gain
-        v = rate_of(self.subsystem, meas.state)
+        st = meas.state
+        v0, v1, v2 = st.v_L if self._position else st.euler_rate  # rate_of
         z = self._z
-        if z is None or self._prev is None:
+        prev = self._prev
+        if z is None or prev is None:
             # d_hat(0) = d0: z(0) = d0 - L x'(0)
-            z = self._z = [self.d0 - L * v[0], self.d0 - L * v[1], self.d0 - L * v[2]]
+            z = self._z = [self.d0 - L * v0, self.d0 - L * v1, self.d0 - L * v2]
         else:
-            vp = rate_of(self.subsystem, self._prev)
-            k = known_accel(self.params, self.subsystem, self._prev, applied)
-            for i in range(3):  # eq. 3.6a/3.6b, explicit Euler
-                z[i] += dt * (-L * z[i] - L * (L * vp[i] + k[i]))
-        self._prev = meas.state
-        return clamp3((z[0] + L * v[0], z[1] + L * v[1], z[2] + L * v[2]), self.limit)
+            vp = prev.v_L if self._position else prev.euler_rate
+            k = known_accel_c(self._c, self._position, prev, applied)
+            # eq. 3.6a/3.6b, explicit Euler
+            z[0] += dt * (-L * z[0] - L * (L * vp[0] + k[0]))
+            z[1] += dt * (-L * z[1] - L * (L * vp[1] + k[1]))
+            z[2] += dt * (-L * z[2] - L * (L * vp[2] + k[2]))
+        self._prev = st
+        lim = self.limit
+        a, b, c = z[0] + L * v0, z[1] + L * v1, z[2] + L * v2
+        if -lim <= a <= lim and -lim <= b <= lim and -lim <= c <= lim:
+            return (a, b, c)
+        return clamp3((a, b, c), lim)

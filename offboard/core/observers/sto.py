@@ -14,9 +14,10 @@ from __future__ import annotations
 
 import math
 
+from offboard.core import model
 from offboard.core.gains import ObserverGains
 from offboard.core.observers.base import Subsystem
-from offboard.core.observers.common import clamp3, known_accel, rate_of
+from offboard.core.observers.common import clamp3, known_accel_c
 from offboard.core.types import AppliedInput, Measurement, State, Vec3, VehicleParams
 
 
@@ -48,6 +49,8 @@ class STO:
         self._u = [0.0, 0.0, 0.0]
         self._prev: State | None = None
         self._d: Vec3 = (0.0, 0.0, 0.0)
+        self._c = model.constants(params)
+        self._position = subsystem == "position"
 
     def reset(self, d0: float | None = None) -> None:
         if d0 is not None:
@@ -56,24 +59,38 @@ class STO:
         self._prev = None
 
     def update(self, dt: float, meas: Measurement, applied: AppliedInput) -> Vec3:
-        v = rate_of(self.subsystem, meas.state)
-        if self._xh is None or self._prev is None:
+        st = meas.state
+        v = st.v_L if self._position else st.euler_rate  # rate_of
+        prev = self._prev
+        if self._xh is None or prev is None:
             self._xh = list(v)
             self._u = [self.d0, self.d0, self.d0]
             self._d = (self.d0, self.d0, self.d0)
-            self._prev = meas.state
+            self._prev = st
             return self._d
-        k = known_accel(self.params, self.subsystem, self._prev, applied)
+        k = known_accel_c(self._c, self._position, prev, applied)
         xh, u = self._xh, self._u
         lam, alpha = self.lam, self.alpha
+        # implicit_super_twisting_step, inlined: its constants are the same for the three axes
+        a = dt * dt * alpha
+        hl = dt * lam
+        hl2 = hl * hl
         d = [0.0, 0.0, 0.0]
         for i in range(3):
             w = xh[i] + dt * (k[i] + u[i]) - v[i]
-            e, sgn = implicit_super_twisting_step(w, dt, lam, alpha)
-            u[i] -= dt * alpha * sgn  # eq. 4.13: u' = -alpha sign(e)
-            vi = -lam * math.sqrt(abs(e)) * (1.0 if e > 0.0 else -1.0 if e < 0.0 else 0.0) + u[i]
+            if abs(w) <= a:
+                sgn = w / a if a > 0.0 else 0.0
+                u[i] -= dt * alpha * sgn  # eq. 4.13: u' = -alpha sign(e)
+                vi = u[i]  # e = 0: the sqrt term vanishes
+            else:
+                sgn = 1.0 if w > 0.0 else -1.0
+                r = 0.5 * (-hl + math.sqrt(hl2 + 4.0 * (abs(w) - a)))
+                e = sgn * r * r
+                u[i] -= dt * alpha * sgn  # eq. 4.13
+                vi = -lam * math.sqrt(abs(e)) * (1.0 if e > 0.0 else -1.0 if e < 0.0 else 0.0)
+                vi += u[i]
             xh[i] += dt * (k[i] + vi)  # eq. 4.11
             d[i] = vi  # eq. 4.14
-        self._prev = meas.state
+        self._prev = st
         self._d = clamp3((d[0], d[1], d[2]), self.limit)
         return self._d
