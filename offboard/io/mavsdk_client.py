@@ -22,12 +22,16 @@ for the streams the service configures (``protected_streams``) that request is a
 with an ACCEPTED and never reaches PX4, so the control loop's rates stay as it asked.
 
 Never blocking the loop: the loop thread only appends to a bounded drop-oldest queue (the
-feeder thread calls into MAVSDK) and parses MAVSDK's few outgoing frames. Every MAVSDK call runs
-on this client's own daemon worker threads (normal scheduling, even when the loop thread runs
-SCHED_FIFO) and is awaited with a timeout: a hung MAVSDK costs a worker, never the loop, and
-never holds the process at exit. Errors come back as :class:`MavsdkRefused` (the vehicle said
-no: the same answer pymavlink would get) or :class:`MavsdkFailed` (MAVSDK could not do it:
-timeout, no system, connection; the caller falls back to pymavlink).
+feeder thread calls into MAVSDK, at most every :data:`FEED_PERIOD_S`) and parses MAVSDK's few
+outgoing frames. Every MAVSDK call runs on this client's own daemon worker threads and is
+awaited with a timeout: a hung MAVSDK costs a worker, never the loop, and never holds the
+process at exit. The feeder and the workers take the GIL, so with a real-time loop they run
+SCHED_FIFO just below it (``rt_priority``, as the vision bridge does): a busy machine cannot
+preempt them while they hold the GIL the loop waits for.
+
+Errors come back as :class:`MavsdkRefused` (the vehicle said no: the same answer pymavlink
+would get) or :class:`MavsdkFailed` (MAVSDK could not do it: timeout, no system, connection;
+the caller falls back to pymavlink).
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ import logging
 import os
 import queue
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -86,6 +91,7 @@ ACTION_REFUSALS = frozenset(
     }
 )
 ACTIONS = ("arm", "disarm", "kill", "land", "hold")
+FEED_PERIOD_S = 0.01  # the feeder hands MAVSDK what arrived in the last 10 ms in one call
 
 
 class MavsdkUnavailable(RuntimeError):
@@ -131,7 +137,8 @@ class Px4Status:
 class _Workers:
     """A few daemon threads running blocking MAVSDK calls; results land on the asyncio loop."""
 
-    def __init__(self, n: int) -> None:
+    def __init__(self, n: int, rt_priority: int = 0) -> None:
+        self.rt_priority = rt_priority
         self._q: queue.Queue[Any] = queue.Queue()
         self._threads = [
             threading.Thread(target=self._run, name=f"mavsdk-call-{i}", daemon=True)
@@ -141,7 +148,7 @@ class _Workers:
             t.start()
 
     def _run(self) -> None:
-        _normal_scheduling()
+        _thread_scheduling(self.rt_priority)
         while True:
             item = self._q.get()
             if item is None:
@@ -178,10 +185,13 @@ def _settle(loop: asyncio.AbstractEventLoop, fut: asyncio.Future[Any], res: Any,
         loop.call_soon_threadsafe(done)
 
 
-def _normal_scheduling() -> None:
-    """Threads created by a SCHED_FIFO thread inherit its policy: helpers drop back to normal."""
+def _thread_scheduling(rt_priority: int) -> None:
+    """SCHED_FIFO ``rt_priority`` for this thread (below the loop's), or normal scheduling when
+    0 (a thread created by a SCHED_FIFO thread would inherit its policy otherwise)."""
     try:
-        if os.sched_getscheduler(0) != os.SCHED_OTHER:
+        if rt_priority > 0:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
+        elif os.sched_getscheduler(0) != os.SCHED_OTHER:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     except (OSError, AttributeError):
         pass
@@ -190,8 +200,11 @@ def _normal_scheduling() -> None:
 class _Feeder:
     """Hands PX4's frames to MAVSDK on its own thread through a bounded drop-oldest queue."""
 
-    def __init__(self, sink: Callable[[bytes], None], maxlen: int = 512) -> None:
+    def __init__(
+        self, sink: Callable[[bytes], None], maxlen: int = 512, rt_priority: int = 0
+    ) -> None:
         self._sink = sink
+        self.rt_priority = rt_priority
         self._q: collections.deque[bytes] = collections.deque(maxlen=maxlen)
         self._ev = threading.Event()
         self._stop = False
@@ -208,17 +221,22 @@ class _Feeder:
         self._ev.set()
 
     def _run(self) -> None:
-        _normal_scheduling()
+        _thread_scheduling(self.rt_priority)
         while not self._stop:
-            self._ev.wait(0.5)
+            if not self._ev.wait(0.5):
+                continue
+            time.sleep(FEED_PERIOD_S)  # gather a batch: one GIL round trip per period
             self._ev.clear()
-            while self._q and not self._stop:
-                data = self._q.popleft()
-                try:
-                    self._sink(data)
-                    self.fed += 1
-                except Exception:
-                    self.errors += 1
+            chunks = []
+            while self._q:
+                chunks.append(self._q.popleft())
+            if not chunks or self._stop:
+                continue
+            try:
+                self._sink(b"".join(chunks))
+                self.fed += len(chunks)
+            except Exception:
+                self.errors += 1
 
     def stop(self) -> None:
         self._stop = True
@@ -241,9 +259,11 @@ class MavsdkClient:
         target_system: int = 1,
         call_timeout_s: float = 3.0,
         protected_streams: frozenset[int] = frozenset(),
+        rt_priority: int = 0,
     ) -> None:
         self.link = link
         self.protected_streams = protected_streams
+        self.rt_priority = rt_priority
         self.blocked_intervals = 0
         self._acker = mav.MAVLink(None, srcSystem=target_system, srcComponent=1)
         self.system_id = system_id
@@ -285,7 +305,7 @@ class MavsdkClient:
         if why is not None:
             raise MavsdkUnavailable(f"mavsdk does not import ({why})")
         self._loop = asyncio.get_running_loop()
-        self._workers = _Workers(3)
+        self._workers = _Workers(3, self.rt_priority)
         try:
             await self._workers.call(timeout_s, self._create)
         except TimeoutError:
@@ -294,7 +314,7 @@ class MavsdkClient:
         except Exception as exc:
             self.close()
             raise MavsdkUnavailable(f"MAVSDK did not start: {exc}") from exc
-        self._feeder = _Feeder(self._sdk.pass_received_raw_bytes)
+        self._feeder = _Feeder(self._sdk.pass_received_raw_bytes, rt_priority=self.rt_priority)
         self.link.add_frame_tap(self._feeder.put, NOT_FORWARDED)
 
     def _create(self) -> None:  # worker thread

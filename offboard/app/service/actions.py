@@ -74,6 +74,7 @@ class VehicleActions:
         system_id: int = 1,
         target_system: int = 1,
         protected_streams: frozenset[int] = frozenset(),
+        rt_priority: int = 0,
     ) -> None:
         if mode not in ("auto", "on", "off"):
             raise ValueError(f"link.mavsdk: {mode!r}")
@@ -83,6 +84,7 @@ class VehicleActions:
         self.system_id = system_id
         self.target_system = target_system
         self.protected_streams = protected_streams  # message rates the service sets itself
+        self.rt_priority = rt_priority  # MAVSDK's Python threads (below the loop's priority)
         self.sdk: MavsdkClient | None = None
         self.failures = 0
         self.used: dict[str, str] = {}  # action or parameter -> backend that served it last
@@ -110,6 +112,7 @@ class VehicleActions:
             system_id=self.system_id,
             target_system=self.target_system,
             protected_streams=self.protected_streams,
+            rt_priority=self.rt_priority,
         )
         try:
             await sdk.start()

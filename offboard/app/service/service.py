@@ -142,6 +142,7 @@ class FlightService:
             system_id=cfg.link.system_id,
             target_system=cfg.link.target_system,
             protected_streams=frozenset(STREAM_RATES_HZ),
+            rt_priority=max(cfg.realtime_priority - 10, 0),  # below the control loop
         )
         self.px4_params: dict[str, float | None] = {}
         self.px4_status: VehicleStatus | None = None
