@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
 import socket
+import threading
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from typing import Any
@@ -236,6 +238,51 @@ def test_actions_fall_back_to_pymavlink_when_mavsdk_stops_hearing_the_vehicle() 
     assert sum("kill failed through MAVSDK" in d for d in text) == 3
     assert any("3 MAVSDK failures in a row" in d for d in text)
     assert out["ticks"] > 10  # the loop was never blocked while MAVSDK timed out
+
+
+@needs_mavsdk
+def test_a_hung_mavsdk_costs_only_its_timeout_and_its_queued_calls_never_run_late() -> None:
+    """Every MAVSDK worker stuck (a call that never returns): arm and kill go out through
+    pymavlink after their timeouts, and when MAVSDK comes back the calls that waited in its
+    queue are dropped: no late arm re-arms the killed vehicle."""
+    events: list[tuple[str, str, str]] = []
+
+    async def go() -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        loop = asyncio.get_running_loop()
+        async with sim_link() as (link, h):
+            acts = VehicleActions(link, "on", lambda *e: events.append(e), target_system=SYSID)
+            await acts.start()
+            gate = threading.Event()
+            try:
+                await acts.wait_ready(5.0)
+                assert acts.sdk is not None and acts.sdk._workers is not None
+                workers = acts.sdk._workers
+                for _ in range(3):  # each worker now sits in a call that does not return
+                    workers._q.put((gate.wait, (), loop, loop.create_future(), math.inf))
+                out["arm_via"] = await acts.arm()
+                await _until(lambda: h.vehicle.armed, 2.0)
+                out["kill_via"] = await acts.kill()
+                await _until(lambda: not h.vehicle.armed, 2.0)
+                gate.set()  # MAVSDK is back
+                await asyncio.sleep(0.5)
+                out["expired"] = workers.expired
+                out["armed_after"] = h.vehicle.armed
+            finally:
+                gate.set()
+                acts.close()
+            out["requests"] = _requests(h)
+        return out
+
+    out = asyncio.run(go())
+    assert out["arm_via"] == "pymavlink" and out["kill_via"] == "pymavlink"
+    assert out["expired"] == 2 and not out["armed_after"]
+    srcs = [(src, d[0], d[1]) for what, src, d in out["requests"] if what == 400]
+    assert srcs == [((1, 191), 1.0, 0.0), ((1, 191), 0.0, 21196.0)]  # nothing from MAVSDK
+    assert [d for n, d, _ in events if "failed through MAVSDK" in d] == [
+        "arm failed through MAVSDK (arm: no answer within 3 s); pymavlink instead",
+        "kill failed through MAVSDK (kill: no answer within 1 s); pymavlink instead",
+    ]
 
 
 def test_mavsdk_on_without_a_vehicle_is_refused_and_auto_falls_back() -> None:

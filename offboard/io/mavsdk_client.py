@@ -135,10 +135,15 @@ class Px4Status:
 
 
 class _Workers:
-    """A few daemon threads running blocking MAVSDK calls; results land on the asyncio loop."""
+    """A few daemon threads running blocking MAVSDK calls; results land on the asyncio loop.
+
+    A call still queued when its caller gave up (timeout) is dropped, never run late: with the
+    workers stuck in a hung MAVSDK, an ``arm`` must not go out seconds after the service fell
+    back to pymavlink and moved on."""
 
     def __init__(self, n: int, rt_priority: int = 0) -> None:
         self.rt_priority = rt_priority
+        self.expired = 0  # calls dropped unrun: their caller had given up
         self._q: queue.Queue[Any] = queue.Queue()
         self._threads = [
             threading.Thread(target=self._run, name=f"mavsdk-call-{i}", daemon=True)
@@ -153,7 +158,10 @@ class _Workers:
             item = self._q.get()
             if item is None:
                 return
-            fn, args, loop, fut = item
+            fn, args, loop, fut, deadline = item
+            if time.monotonic() > deadline:
+                self.expired += 1
+                continue
             try:
                 res = fn(*args)
             except BaseException as exc:  # handed to the awaiting task
@@ -164,7 +172,7 @@ class _Workers:
     async def call(self, timeout_s: float, fn: Callable[..., Any], *args: Any) -> Any:
         loop = asyncio.get_running_loop()
         fut: asyncio.Future[Any] = loop.create_future()
-        self._q.put((fn, args, loop, fut))
+        self._q.put((fn, args, loop, fut, time.monotonic() + timeout_s))
         return await asyncio.wait_for(fut, timeout_s)
 
     def stop(self) -> None:
