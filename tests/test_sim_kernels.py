@@ -66,7 +66,7 @@ def test_rk4_step_is_the_generic_rk4_bit_for_bit(
         (u1 * 1.01, tau_m[0], tau_m[1], tau_m[2], wr * 0.99, dpm, dem),
         (u1 * 0.98, tau[0], tau[1], tau[2], -wr, de, dp),
     )
-    assert got == ref
+    assert list(got) == ref
 
 
 def _old_plant_step(

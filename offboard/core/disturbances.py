@@ -18,8 +18,6 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import numpy.typing as npt
-from scipy.integrate import solve_ivp
-from scipy.signal import lfilter
 
 from offboard.core.spec import (
     SpecError,
@@ -284,6 +282,9 @@ class Chaotic:
         n = math.ceil((self.horizon_s + 1.0) / self.grid_s) + 1
         grid = np.arange(n) * self.grid_s
         ts = self.time_scale
+        # imported here: scipy.integrate costs ~0.5 s at start-up and only Chaotic needs it
+        from scipy.integrate import solve_ivp
+
         sol = solve_ivp(
             lambda _t, a: _lorenz_pair(a, ts),
             (0.0, float(grid[-1])),
@@ -369,6 +370,8 @@ class Turbulence:
         # stationary start x_0 = sigma n_0 (a first-order recursive filter over the noise)
         step = sig * q * noise
         step[0] = sig * noise[0]
+        from scipy.signal import lfilter  # here: ~0.6 s to import, only Turbulence needs it
+
         y = np.asarray(lfilter([1.0], [1.0, -phi], step, axis=0), dtype=np.float64)
         object.__setattr__(self, "_table", _Table(h, y, None))
 

@@ -400,7 +400,7 @@ def rk4_step(
     s0: StageInput,
     s_mid: StageInput,
     s_end: StageInput,
-) -> list[float]:
+) -> State12:
     """One classical RK4 step of eq. (3.2a-b) (DESIGN 3.1-3.6): the stages at t, t + h/2 (twice)
     and t + h take the inputs ``s0``, ``s_mid``, ``s_mid``, ``s_end``.
 
@@ -482,7 +482,7 @@ def rk4_step(
         ph, th, ps = x6 + w * dph, x7 + w * dth, x8 + w * dps
         dph, dth, dps = x9 + w * e1, x10 + w * e2, x11 + w * e3
     h6 = h / 6.0
-    return [
+    return (
         x0 + h6 * q0,
         x1 + h6 * q1,
         x2 + h6 * q2,
@@ -495,4 +495,4 @@ def rk4_step(
         x9 + h6 * q9,
         x10 + h6 * q10,
         x11 + h6 * q11,
-    ]
+    )

@@ -37,7 +37,6 @@ from offboard.core.types import (
     State,
     TrajectoryPoint,
     Vec3,
-    Vec4,
     VehicleParams,
 )
 from offboard.sim.metrics import observer_figures, tracking_figures
@@ -258,7 +257,7 @@ def run(
     mark_p: Mark = (0.0, 0.0, 0.0, 0.0, 0.0)
     mark_a: Mark = mark_p
     mark_p_prev: Mark | None = None  # the outer observer's previous mark, to share its input
-    step, wrench = plant.step, plant.wrench
+    step, wrench, thrust_torque = plant.step, plant.wrench, plant.thrust_torque
     obs_p_update, obs_a_update = obs_p.update, obs_a.update
     ctl_position, ctl_attitude = ctl.position, ctl.attitude
     allocate = model.allocator(params)
@@ -274,7 +273,7 @@ def run(
             mark: Mark = (s0, s1, s2, s3, sn)
             if outer:
                 # the mean input over the observer's interval (what it integrates)
-                applied = _mean_input(wrench, mark, mark_p, u1, tau, wr, believed)
+                applied = _mean_input(thrust_torque, mark, mark_p, u1, tau, wr, believed)
                 mark_p_prev = mark_p
                 mark_p = mark
                 d_hat_p = obs_p_update(dt_o, meas, applied)
@@ -291,7 +290,7 @@ def run(
                     _log_tick(writer, t, s, ref_k, cmd, d_hat_p, d_hat_a, plant, dp_l[2 * k])
             if inner:
                 if not (outer and mark_a == mark_p_prev):
-                    applied = _mean_input(wrench, mark, mark_a, u1, tau, wr, believed)
+                    applied = _mean_input(thrust_torque, mark, mark_a, u1, tau, wr, believed)
                 mark_a = mark
                 d_hat_a = obs_a_update(dt_i, meas, applied)
                 tau_cmd = ctl_attitude(dt_i, s, cmd, d_hat_a, wr)
@@ -349,7 +348,7 @@ Mark = tuple[float, float, float, float, float]  # running sums of rotor forces,
 
 
 def _mean_input(
-    wrench: Callable[[Vec4], tuple[float, Vec3, float]],
+    thrust_torque: Callable[[float, float, float, float], tuple[float, Vec3]],
     sums: Mark,
     last: Mark,
     u1: float,
@@ -368,13 +367,12 @@ def _mean_input(
         return AppliedInput(u1 * believed, (tau[0] * believed, tau[1] * believed,
                                             tau[2] * believed), wr)
     k = believed / n
-    f = (
+    mu, mt = thrust_torque(
         (sums[0] - last[0]) * k,
         (sums[1] - last[1]) * k,
         (sums[2] - last[2]) * k,
         (sums[3] - last[3]) * k,
     )
-    mu, mt, _ = wrench(f)
     return AppliedInput(mu, mt, wr)
 
 

@@ -71,6 +71,21 @@ class Plant:
             forces = self.forces
         return self._wrench4(forces[0], forces[1], forces[2], forces[3])
 
+    def thrust_torque(self, a: float, b: float, c: float, d: float) -> tuple[float, Vec3]:
+        """(U1, torque_b) of the rotor forces (a, b, c, d): :meth:`wrench` without omega_r."""
+        e = self.efficiency
+        m = self._mix
+        f0, f1, f2, f3 = a * e[0], b * e[1], c * e[2], d * e[3]
+        r1, r2, r3 = m[1], m[2], m[3]
+        return (
+            f0 + f1 + f2 + f3,
+            (
+                r1[0] * f0 + r1[1] * f1 + r1[2] * f2 + r1[3] * f3,
+                r2[0] * f0 + r2[1] * f1 + r2[2] * f2 + r2[3] * f3,
+                r3[0] * f0 + r3[1] * f1 + r3[2] * f2 + r3[3] * f3,
+            ),
+        )
+
     def _wrench4(
         self, a: float, b: float, c: float, d: float
     ) -> tuple[float, Vec3, float]:
@@ -132,7 +147,8 @@ class Plant:
         b = 0.0 if b < 0.0 else fm if b > fm else b
         c = 0.0 if c < 0.0 else fm if c > fm else c
         d = 0.0 if d < 0.0 else fm if d > fm else d
-        dec_half, dec_full = self._decays(dt)
+        dc = self._decay_cache
+        dec_half, dec_full = (dc[1], dc[2]) if dc[0] == dt else self._decays(dt)
         f0 = self.forces
         # exact first-order motor lag to the stage times (model.motor_lag_step, inlined)
         kh, ke = 1.0 - dec_half, 1.0 - dec_full
@@ -193,12 +209,14 @@ class Plant:
         )
         if self.ground and xn[2] <= 0.0:
             # Floor contact: no penetration, no sliding, no tipping while resting.
-            xn[2] = 0.0
-            if xn[5] < 0.0:
-                xn[3] = xn[4] = xn[5] = 0.0
-                xn[6] = xn[7] = 0.0
-                xn[9] = xn[10] = xn[11] = 0.0
-        self.x = tuple(xn)
+            xl = list(xn)
+            xl[2] = 0.0
+            if xl[5] < 0.0:
+                xl[3] = xl[4] = xl[5] = 0.0
+                xl[6] = xl[7] = 0.0
+                xl[9] = xl[10] = xl[11] = 0.0
+            xn = tuple(xl)
+        self.x = xn
         self.forces = f_end
         # mean rotor forces over the step (Simpson on the exponential lag: exact to ~1e-7)
         self.mean_forces = (

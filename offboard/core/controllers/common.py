@@ -18,20 +18,26 @@ def position_law(
         U_p / m = e1 + K2 e2 + K1 e1' + p_r'' + g e_z - d_hat
     ch5 (eq. 5.79):  U_p = (K1 + K2) e1' + K1 K2 e1 + p_r'' - d_hat - G
     """
-    p, v = state.p_L, state.v_L
-    rp, rv, ra = ref.p, ref.v, ref.a
-    gk1, gk2 = g.k1, g.k2
-    out = [0.0, 0.0, 0.0]
-    ch3 = g.form == "ch3"
-    for i in (0, 1, 2):
-        e1 = rp[i] - p[i]
-        de1 = rv[i] - v[i]
-        k1, k2 = gk1[i], gk2[i]
-        if ch3:
-            out[i] = e1 + k2 * (de1 + k1 * e1) + k1 * de1 + ra[i] - d_hat[i]
-        else:
-            out[i] = (k1 + k2) * de1 + k1 * k2 * e1 + ra[i] - d_hat[i]
-    return (out[0], out[1], out[2] + gravity)
+    p0, p1, p2 = state.p_L
+    v0, v1, v2 = state.v_L
+    r0, r1, r2 = ref.p
+    w0, w1, w2 = ref.v
+    a0, a1, a2 = ref.a
+    k10, k11, k12 = g.k1
+    k20, k21, k22 = g.k2
+    e0, e1, e2 = r0 - p0, r1 - p1, r2 - p2  # e1 of each axis
+    d0, d1, d2 = w0 - v0, w1 - v1, w2 - v2  # its derivative e1'
+    if g.form == "ch3":
+        return (
+            e0 + k20 * (d0 + k10 * e0) + k10 * d0 + a0 - d_hat[0],
+            e1 + k21 * (d1 + k11 * e1) + k11 * d1 + a1 - d_hat[1],
+            e2 + k22 * (d2 + k12 * e2) + k12 * d2 + a2 - d_hat[2] + gravity,
+        )
+    return (
+        (k10 + k20) * d0 + k10 * k20 * e0 + a0 - d_hat[0],
+        (k11 + k21) * d1 + k11 * k21 * e1 + a1 - d_hat[1],
+        (k12 + k22) * d2 + k12 * k22 * e2 + a2 - d_hat[2] + gravity,
+    )
 
 
 def virtual_attitude(
@@ -158,32 +164,41 @@ def attitude_smc_c(
     sliding: bool = True,
 ) -> Vec3:
     """:func:`attitude_smc` with the model constants pre-extracted (the controllers' hot path)."""
-    th_r, dth_r, ddth_r = ref
-    euler, rate = state.euler, state.euler_rate
-    phi0, phi1, phi2, cph, sph, cth, sth = model.phi_trig(c, euler, rate, rotor_speed_sum)
-    phi = (phi0, phi1, phi2)
-    gk1, gk2, ga, vs = g.k1, g.k2, g.a, g.varsigma
-    u = [0.0, 0.0, 0.0]
-    for i in (0, 1, 2):
-        e = th_r[i] - euler[i]
-        if i == 2:  # yaw error on the circle
-            e = (e + math.pi) % (2.0 * math.pi) - math.pi
-        de = dth_r[i] - rate[i]
-        k1, k2 = gk1[i], gk2[i]
-        s = de + k1 * e
-        if ch3:
-            ui = e + k1 * de + k2 * s
-        else:
-            ui = (k1 + k2) * de + k1 * k2 * e
-        if sliding:
-            ui += ga[i] * (s / (abs(s) + vs))  # A sat(s), eq. 3.75
-        u[i] = ui + ddth_r[i] - d_hat[i] - phi[i]
+    (r0, r1, r2), (w0, w1, w2), (a0, a1, a2) = ref
+    ph, th, ps = state.euler
+    dph, dth, dps = state.euler_rate
+    phi0, phi1, phi2, cph, sph, cth, sth = model.phi_trig(
+        c, state.euler, state.euler_rate, rotor_speed_sum
+    )
+    k10, k11, k12 = g.k1
+    k20, k21, k22 = g.k2
+    # e3 = Theta_r - Theta (the yaw error on the circle) and its derivative, per axis
+    e0, e1 = r0 - ph, r1 - th
+    e2 = (r2 - ps + math.pi) % (2.0 * math.pi) - math.pi
+    d0, d1, d2 = w0 - dph, w1 - dth, w2 - dps
+    s0, s1, s2 = d0 + k10 * e0, d1 + k11 * e1, d2 + k12 * e2
+    if ch3:
+        u0 = e0 + k10 * d0 + k20 * s0
+        u1 = e1 + k11 * d1 + k21 * s1
+        u2 = e2 + k12 * d2 + k22 * s2
+    else:
+        u0 = (k10 + k20) * d0 + k10 * k20 * e0
+        u1 = (k11 + k21) * d1 + k11 * k21 * e1
+        u2 = (k12 + k22) * d2 + k12 * k22 * e2
+    if sliding:  # A sat(s), eq. 3.75
+        A0, A1, A2 = g.a
+        vs = g.varsigma
+        u0 += A0 * (s0 / (abs(s0) + vs))
+        u1 += A1 * (s1 / (abs(s1) + vs))
+        u2 += A2 * (s2 / (abs(s2) + vs))
+    u0 = u0 + a0 - d_hat[0] - phi0
+    u1 = u1 + a1 - d_hat[1] - phi1
+    u2 = u2 + a2 - d_hat[2] - phi2
     # T_prop = I W U_Theta (eq. 4.92): model.psi_inverse_apply with the trigonometry above
-    u1, u2, u3 = u
     return (
-        c[1] * (u1 - sth * u3),
-        c[2] * (cph * u2 + sph * cth * u3),
-        c[3] * (-sph * u2 + cph * cth * u3),
+        c[1] * (u0 - sth * u2),
+        c[2] * (cph * u1 + sph * cth * u2),
+        c[3] * (-sph * u1 + cph * cth * u2),
     )
 
 

@@ -25,16 +25,25 @@ def known_accel_c(
 ) -> Vec3:
     """:func:`known_accel` with the constants pre-extracted (the observers' hot path)."""
     if position:
-        ph, th, ps = state.euler
-        cph, sph, cth, sth = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
-        cps, sps = math.cos(ps), math.sin(ps)
-        a = applied.thrust_n / c[0]
-        # R(Theta) e_z U1 / m - g e_z (eq. 5.5, 5.7)
-        return (
-            (cph * sth * cps + sph * sps) * a,
-            (cph * sth * sps - sph * cps) * a,
-            cph * cth * a - c[5],
-        )
+        return known_accel_position(c, state, applied)
+    return known_accel_attitude(c, state, applied)
+
+
+def known_accel_position(c: model.Constants, state: State, applied: AppliedInput) -> Vec3:
+    """G + U_p = R(Theta) e_z U1 / m - g e_z (eq. 5.5, 5.7)."""
+    ph, th, ps = state.euler
+    cph, sph, cth, sth = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
+    cps, sps = math.cos(ps), math.sin(ps)
+    a = applied.thrust_n / c[0]
+    return (
+        (cph * sth * cps + sph * sps) * a,
+        (cph * sth * sps - sph * cps) * a,
+        cph * cth * a - c[5],
+    )
+
+
+def known_accel_attitude(c: model.Constants, state: State, applied: AppliedInput) -> Vec3:
+    """Phi + U_Theta = Phi(Theta, Theta') + Psi T_prop (eq. 5.6, 5.8)."""
     return model.euler_accel_c(
         c, state.euler, state.euler_rate, applied.torque_b, applied.rotor_speed_sum
     )

@@ -13,7 +13,11 @@ from __future__ import annotations
 from offboard.core import model
 from offboard.core.gains import ObserverGains
 from offboard.core.observers.base import Subsystem
-from offboard.core.observers.common import clamp3, known_accel_c
+from offboard.core.observers.common import (
+    clamp3,
+    known_accel_attitude,
+    known_accel_position,
+)
 from offboard.core.types import AppliedInput, Measurement, State, Vec3, VehicleParams
 
 
@@ -30,6 +34,7 @@ class NDO:
         self._prev: State | None = None
         self._c = model.constants(params)
         self._position = subsystem == "position"
+        self._known = known_accel_position if self._position else known_accel_attitude
 
     def reset(self, d0: float | None = None) -> None:
         if d0 is not None:
@@ -48,7 +53,7 @@ class NDO:
             z = self._z = [self.d0 - L * v0, self.d0 - L * v1, self.d0 - L * v2]
         else:
             vp = prev.v_L if self._position else prev.euler_rate
-            k = known_accel_c(self._c, self._position, prev, applied)
+            k = self._known(self._c, prev, applied)
             # eq. 3.6a/3.6b, explicit Euler
             z[0] += dt * (-L * z[0] - L * (L * vp[0] + k[0]))
             z[1] += dt * (-L * z[1] - L * (L * vp[1] + k[1]))

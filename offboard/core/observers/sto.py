@@ -17,7 +17,11 @@ import math
 from offboard.core import model
 from offboard.core.gains import ObserverGains
 from offboard.core.observers.base import Subsystem
-from offboard.core.observers.common import clamp3, known_accel_c
+from offboard.core.observers.common import (
+    clamp3,
+    known_accel_attitude,
+    known_accel_position,
+)
 from offboard.core.types import AppliedInput, Measurement, State, Vec3, VehicleParams
 
 
@@ -51,6 +55,7 @@ class STO:
         self._d: Vec3 = (0.0, 0.0, 0.0)
         self._c = model.constants(params)
         self._position = subsystem == "position"
+        self._known = known_accel_position if self._position else known_accel_attitude
 
     def reset(self, d0: float | None = None) -> None:
         if d0 is not None:
@@ -68,7 +73,7 @@ class STO:
             self._d = (self.d0, self.d0, self.d0)
             self._prev = st
             return self._d
-        k = known_accel_c(self._c, self._position, prev, applied)
+        k = self._known(self._c, prev, applied)
         xh, u = self._xh, self._u
         lam, alpha = self.lam, self.alpha
         # implicit_super_twisting_step, inlined: its constants are the same for the three axes
