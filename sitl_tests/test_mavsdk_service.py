@@ -27,7 +27,7 @@ from offboard.app.service.service import FlightResult, FlightService
 from offboard.config.service import ServiceConfig, load_service_config
 from offboard.io.flightlog import read_flight_log
 from offboard.io.mavsdk_client import MAVSDK_COMPONENT_ID, mavsdk_import_error
-from sitl_tests.harness import REAL_PX4, ROOT, SPEED, fly, make_service, names, run_config, vehicle
+from sitl_tests.harness import REAL_PX4, ROOT, SPEED, fly, make_service, run_config, vehicle
 
 pytestmark = [
     pytest.mark.sitl,
@@ -76,6 +76,12 @@ def detail(res: FlightResult, name: str) -> list[str]:
     return [d for _t, n, d in res.events if n == name]
 
 
+def px4_status(tmp: Path) -> list[dict[str, Any]]:
+    """The flight log's PX4 status records (the service's ``status`` task)."""
+    _meta, recs = read_flight_log(tmp / "hover.jsonl")
+    return [r for r in recs if r["type"] == "px4"]
+
+
 @needs_mavsdk
 def test_the_service_arms_lands_and_reads_parameters_through_mavsdk(tmp_path: Path) -> None:
     res, reqs = fly_and_land(tmp_path, 51, "on")
@@ -106,6 +112,9 @@ def test_the_service_arms_lands_and_reads_parameters_through_mavsdk(tmp_path: Pa
     assert detail(res, "px4-land") == ["NAV_LAND accepted: PX4 lands (through mavsdk)"]
     assert all(d.endswith("(mavsdk)") for d in detail(res, "px4-status"))
     assert "HOLD, disarmed, ON_GROUND (mavsdk)" in detail(res, "px4-status")
+    st = px4_status(tmp_path)
+    assert st and all(r["via"] == "mavsdk" for r in st)
+    assert 14.0 < st[-1]["battery_v"] < 17.0  # 4S (None = NaN until the first report)
 
 
 def test_the_same_flight_with_mavsdk_off_is_all_pymavlink(tmp_path: Path) -> None:
@@ -123,7 +132,10 @@ def test_the_same_flight_with_mavsdk_off_is_all_pymavlink(tmp_path: Path) -> Non
     assert detail(res, "px4-params")[0].endswith("(read through pymavlink)")
     assert detail(res, "armed")[0].endswith("(armed through pymavlink)")
     assert detail(res, "px4-land") == ["NAV_LAND accepted: PX4 lands (through pymavlink)"]
-    assert "px4-status" in names(res)
+    assert "AUTO_LAND, armed, LANDING (pymavlink)" in detail(res, "px4-status")
+    st = px4_status(tmp_path)  # the link's own SYS_STATUS: the battery without MAVSDK too
+    assert st and all(r["via"] == "pymavlink" for r in st)
+    assert 14.0 < st[-1]["battery_v"] < 17.0  # 4S (None = NaN until the first report)
 
 
 @pytest.mark.skipif(os.environ.get("OFFBOARD_SKIP_ZENOH") == "1", reason="zenoh disabled")

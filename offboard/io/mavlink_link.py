@@ -111,6 +111,14 @@ class Heartbeat:
 
 
 @dataclass(frozen=True, slots=True)
+class Battery:
+    """SYS_STATUS's battery: voltage (NaN when unknown) and remaining % (NaN when unknown)."""
+
+    voltage_v: float
+    remaining_pct: float
+
+
+@dataclass(frozen=True, slots=True)
 class LocalPosition:
     p_ned: Vec3
     v_ned: Vec3
@@ -219,6 +227,7 @@ class MavlinkLink:
         self.landed_state: Latest[int] = Latest()
         self.local_position: Latest[LocalPosition] = Latest()
         self.attitude_target: Latest[Any] = Latest()
+        self.battery: Latest[Battery] = Latest()
         self.statustext: asyncio.Queue[str] = asyncio.Queue(maxsize=100)
         self.setpoints_sent = 0
         self.last_setpoint_t = -math.inf
@@ -562,6 +571,15 @@ class MavlinkLink:
             )
         elif kind == "ATTITUDE_TARGET":
             self.attitude_target.set(msg, t)
+        elif kind == "SYS_STATUS":
+            mv, rem = int(msg.voltage_battery), int(msg.battery_remaining)
+            self.battery.set(
+                Battery(
+                    mv * 1e-3 if mv not in (0, 0xFFFF) else math.nan,
+                    float(rem) if rem >= 0 else math.nan,
+                ),
+                t,
+            )
         elif kind == "COMMAND_ACK":
             # an ACK addressed to another component (MAVSDK on the same link) is not ours
             ts, tc = int(getattr(msg, "target_system", 0)), int(getattr(msg, "target_component", 0))

@@ -244,7 +244,7 @@ class VehicleActions:
 
     async def status(self) -> VehicleStatus | None:
         """Mode, armed, landed state, battery, health: MAVSDK's telemetry plugin, or what the
-        pymavlink link knows (no battery); None before PX4's first heartbeat."""
+        pymavlink link knows (no health); None before PX4's first heartbeat."""
         sdk = self.sdk
         if sdk is not None and sdk.ready:
             try:
@@ -270,9 +270,12 @@ class VehicleActions:
             landed = LandedState(ls).name if ls is not None else "UNKNOWN"
         except ValueError:
             landed = "UNKNOWN"
+        bat = self.link.battery.value
         return VehicleStatus(
             "pymavlink",
             mode.name if mode is not None else f"custom {hb.custom_mode}",
             hb.armed,
             landed,
+            bat.voltage_v if bat is not None else math.nan,
+            bat.remaining_pct if bat is not None else math.nan,
         )
