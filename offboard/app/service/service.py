@@ -233,8 +233,8 @@ class FlightService:
                 else:  # PX4 still armed: straight through pymavlink
                     await self.link.disarm(force=True)
                     via = "pymavlink"
-            except CommandError as exc:
-                self.event("kill", f"forced disarm refused: {exc}", level="error")
+            except Exception as exc:  # refused (CommandError), or anything else: try again
+                self.event("kill", f"forced disarm failed: {exc}", level="error")
             else:
                 t_end = self.clock() + 1.0
                 while self.armed() and self.clock() < t_end:  # noqa: ASYNC110 (PX4's heartbeat)
@@ -522,35 +522,39 @@ class FlightService:
     async def _status_task(self) -> None:
         """PX4's non-critical status at 2 Hz (MAVSDK's telemetry where present): a change of
         flight mode, armed or landed state goes to the flight log and the events, and so do a
-        battery below 20 % and a lost local position."""
+        battery below 20 % and a lost local position. Nothing here may end the TaskGroup."""
         last: VehicleStatus | None = None
         battery_warned = False
         while not self.done.is_set():
             try:
                 st = await asyncio.wait_for(self.actions.status(), 2.0)
-            except Exception:  # status is never worth stopping for
-                st = None
-            if st is not None:
-                self.px4_status = st
-                key = (st.flight_mode, st.armed, st.landed_state)
-                if last is None or key != (last.flight_mode, last.armed, last.landed_state):
-                    self.event(
-                        "px4-status",
-                        f"{st.flight_mode}, {'armed' if st.armed else 'disarmed'}, "
-                        f"{st.landed_state} ({st.via})",
-                    )
-                if self.writer is not None and (last is None or st != last):
-                    self.writer.write({"type": "px4", "t": self.clock(), **dataclasses.asdict(st)})
-                if st.battery_pct < 20.0 and not battery_warned:
-                    battery_warned = True
-                    self.event(
-                        "battery", f"{st.battery_pct:.0f} % ({st.battery_v:.2f} V)", level="warning"
-                    )
-                if st.local_position_ok is False and last is not None and last.local_position_ok:
-                    self.event("px4-health", "PX4 reports no local position", level="warning")
-                last = st
+                if st is not None:
+                    battery_warned = self._note_status(st, last, battery_warned)
+                    last = st
+            except Exception as exc:  # status is never worth stopping for
+                log.debug("status: %s", exc)
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self.done.wait(), 0.5)
+
+    def _note_status(
+        self, st: VehicleStatus, last: VehicleStatus | None, battery_warned: bool
+    ) -> bool:
+        self.px4_status = st
+        key = (st.flight_mode, st.armed, st.landed_state)
+        if last is None or key != (last.flight_mode, last.armed, last.landed_state):
+            self.event(
+                "px4-status",
+                f"{st.flight_mode}, {'armed' if st.armed else 'disarmed'}, "
+                f"{st.landed_state} ({st.via})",
+            )
+        if self.writer is not None and (last is None or st != last):
+            self.writer.write({"type": "px4", "t": self.clock(), **dataclasses.asdict(st)})
+        if st.battery_pct < 20.0 and not battery_warned:
+            battery_warned = True
+            self.event("battery", f"{st.battery_pct:.0f} % ({st.battery_v:.2f} V)", "warning")
+        if st.local_position_ok is False and last is not None and last.local_position_ok:
+            self.event("px4-health", "PX4 reports no local position", level="warning")
+        return battery_warned
 
     # --- the flight -----------------------------------------------------------------------------
 
