@@ -3,7 +3,8 @@
 schema: offboard.service/1
 vehicle_id: s500-1
 vehicle: ../vehicles/s500.yaml
-link: {url: "serial:///dev/ttyACM0:921600", target_system: 1, vision_message: odometry, vision_rate_hz: 30}
+link: {url: "serial:///dev/ttyACM0:921600", target_system: 1, vision_message: odometry, vision_rate_hz: 30,
+       mavsdk: auto}   # MAVSDK for actions/parameters where mavsdk 4.x exists (not armhf)
 camera: {source: kinect, rate_hz: 30}
 estimator: {name: imu}
 controller: {name: bsmc}

@@ -68,7 +68,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="DICT",
         help="feed: require auth with this dictionary and answer commands",
     )
-    p.add_argument("--timeout", type=float, default=3.0, help="send: seconds to wait for the ack")
+    p.add_argument(
+        "--timeout",
+        type=float,
+        help="send: seconds to wait for the ack (default 3; kill 10: acknowledged once PX4 "
+        "reports disarmed, retried through pymavlink if MAVSDK fails)",
+    )
     p.add_argument(
         "--yes",
         action="store_true",
@@ -223,6 +228,8 @@ def run_send(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    if args.timeout is None:
+        args.timeout = 10.0 if name == "kill" else 3.0
     link = _link(args)
     with open_session(link) as session:
         client = CommandClient(session, sender=(link.auth and link.auth.user) or "ground")
