@@ -54,9 +54,11 @@ log = logging.getLogger("offboard.mavsdk")
 
 MAVSDK_COMPONENT_ID = 192  # MAV_COMP_ID_ONBOARD_COMPUTER2; the pymavlink link is 191
 # High-rate streams the control loop reads from the pymavlink link: MAVSDK has no use for them
-# here, and leaving them out keeps its share of the CPU small.
+# here, and leaving them out keeps its share of the CPU small. TIMESYNC too: the link answers
+# PX4's time-sync requests (vision timestamps depend on it), and two answers would confuse PX4.
 NOT_FORWARDED = frozenset(
     {
+        mav.MAVLINK_MSG_ID_TIMESYNC,
         mav.MAVLINK_MSG_ID_ATTITUDE,
         mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
         mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
