@@ -13,9 +13,10 @@ from __future__ import annotations
 import functools
 import gc
 import importlib
+import itertools
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar, cast
@@ -111,7 +112,9 @@ def plant_params(params: VehicleParams, err: ModelError) -> VehicleParams:
 def _tick_steps(duration_s: float, period_s: float, h: float, n: int) -> list[int]:
     """Plant-step indices of a loop ticking at absolute multiples of its period."""
     k = np.arange(0.0, duration_s, period_s)
-    idx = np.unique(np.round(k / h).astype(np.int64))
+    idx = np.round(k / h).astype(np.int64)  # non-decreasing: drop repeats (np.unique, no sort)
+    if len(idx) > 1:
+        idx = idx[np.concatenate(([True], idx[1:] != idx[:-1]))]
     out: list[int] = idx[idx < n].tolist()
     return out
 
@@ -129,6 +132,13 @@ def _points(traj: Any, t: np.ndarray) -> list[TrajectoryPoint]:
             s.yaw_acc.tolist(),
         )
     )
+
+
+def _stack(rows: Sequence[tuple[float, ...]], width: int) -> np.ndarray:
+    """(len(rows), width) float array of equal-length tuples (np.asarray, without its per-row
+    type discovery)."""
+    flat = itertools.chain.from_iterable(rows)
+    return np.fromiter(flat, np.float64, count=width * len(rows)).reshape(len(rows), width)
 
 
 def _rows3(a: np.ndarray) -> list[Vec3]:
@@ -400,8 +410,8 @@ def _result(
     d_fine: np.ndarray,
     keep_series: bool,
 ) -> SimResult:
-    X = np.asarray(xs)
-    F = np.asarray(fs)
+    X = _stack(xs, 12)
+    F = _stack(fs, 4)
     m = len(X)
     t = np.arange(m, dtype=np.float64) * h
     samples = scenario.trajectory.sample(t)
@@ -423,7 +433,7 @@ def _result(
     metrics.update(tracking_figures(t, err, from_s))
     # Attitude error against the (held) virtual attitude command.
     T_o = np.asarray(t_outer)
-    E_cmd = np.asarray([c.euler_r for c in cmds]) if cmds else np.zeros((0, 3))
+    E_cmd = _stack([c.euler_r for c in cmds], 3)
     if len(T_o):
         idx = np.clip(np.searchsorted(T_o, t, side="right") - 1, 0, len(T_o) - 1)
         att_err = E_cmd[idx] - X[:, 6:9]
@@ -449,7 +459,7 @@ def _result(
         d_hat_steps = np.zeros((m, 6))
     else:
         tp, ta = np.asarray(t_obs_p), np.asarray(t_obs_a)
-        Dp, Da = np.asarray(dh_p), np.asarray(dh_a)
+        Dp, Da = _stack(dh_p, 3), _stack(dh_a, 3)
         ip = np.round(tp / h).astype(np.int64)
         ia = np.round(ta / h).astype(np.int64)
         # one common time base per subsystem: evaluate each on its own ticks

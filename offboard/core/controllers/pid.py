@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 
-from offboard.core import model
 from offboard.core.controllers.common import thrust_from_reference, virtual_attitude
 from offboard.core.gains import ControllerGains
 from offboard.core.types import AttitudeCommand, State, TrajectoryPoint, Vec3, VehicleParams
@@ -33,17 +32,23 @@ class PID:
         self, dt: float, state: State, ref: TrajectoryPoint, d_hat_p: Vec3
     ) -> AttitudeCommand:
         g = self.gains.pid
-        acc = [0.0, 0.0, 0.0]
-        err = [0.0, 0.0, 0.0]
-        for i in range(3):
-            v_sp = ref.v[i] + g.pos_p[i] * (ref.p[i] - state.p_L[i])
-            err[i] = v_sp - state.v_L[i]
+        rp, rv, ra = ref.p, ref.v, ref.a
+        p, v = state.p_L, state.v_L
+        pos_p = g.pos_p
+        err = [
+            rv[0] + pos_p[0] * (rp[0] - p[0]) - v[0],
+            rv[1] + pos_p[1] * (rp[1] - p[1]) - v[1],
+            rv[2] + pos_p[2] * (rp[2] - p[2]) - v[2],
+        ]
         prev = self._vel_err_prev if self._vel_err_prev is not None else err
         lim = g.vel_i_limit_m_s2
-        for i in range(3):
-            self._vel_i[i] = max(-lim, min(lim, self._vel_i[i] + g.vel_i[i] * err[i] * dt))
+        acc = [0.0, 0.0, 0.0]
+        vi = self._vel_i
+        vel_p, vel_i, vel_d = g.vel_p, g.vel_i, g.vel_d
+        for i in (0, 1, 2):
+            vi[i] = max(-lim, min(lim, vi[i] + vel_i[i] * err[i] * dt))
             de = (err[i] - prev[i]) / dt if dt > 0.0 else 0.0
-            acc[i] = ref.a[i] + g.vel_p[i] * err[i] + self._vel_i[i] + g.vel_d[i] * de - d_hat_p[i]
+            acc[i] = ra[i] + vel_p[i] * err[i] + vi[i] + vel_d[i] * de - d_hat_p[i]
         self._vel_err_prev = err
         acc[2] += self.params.gravity_m_s2
         pg = self.gains.position
@@ -64,22 +69,31 @@ class PID:
         rotor_speed_sum: float = 0.0,
     ) -> Vec3:
         g = self.gains.pid
-        e = [cmd.euler_r[i] - state.euler[i] for i in range(3)]
-        e[2] = (e[2] + math.pi) % (2.0 * math.pi) - math.pi
-        # P attitude gives Euler-rate set-points (yaw rate feed-forward), mapped to body rates.
-        rate_sp_euler = (g.att_p[0] * e[0], g.att_p[1] * e[1], g.att_p[2] * e[2] + cmd.yaw_rate_r)
-        rate_sp = model.body_rates(state.euler, rate_sp_euler)
-        omega = model.body_rates(state.euler, state.euler_rate)
-        err = [rate_sp[i] - omega[i] for i in range(3)]
+        ph, th, ps = state.euler
+        r = cmd.euler_r
+        e0, e1 = r[0] - ph, r[1] - th
+        e2 = (r[2] - ps + math.pi) % (2.0 * math.pi) - math.pi
+        # P attitude gives Euler-rate set-points (yaw rate feed-forward), mapped to body rates
+        # Omega = W Theta' (eq. 3.1: model.body_rates, one set of trigonometry for the three)
+        cph, sph, cth, sth = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
+        kp = g.att_p
+        a, b, c = kp[0] * e0, kp[1] * e1, kp[2] * e2 + cmd.yaw_rate_r
+        rate_sp = (a - sth * c, cph * b + sph * cth * c, -sph * b + cph * cth * c)
+        a, b, c = state.euler_rate
+        omega = (a - sth * c, cph * b + sph * cth * c, -sph * b + cph * cth * c)
+        err = [rate_sp[0] - omega[0], rate_sp[1] - omega[1], rate_sp[2] - omega[2]]
         prev = self._rate_err_prev if self._rate_err_prev is not None else err
         alpha = [0.0, 0.0, 0.0]
-        for i in range(3):
-            self._rate_i[i] = max(-5.0, min(5.0, self._rate_i[i] + g.rate_i[i] * err[i] * dt))
+        ri = self._rate_i
+        rate_p, rate_i, rate_d = g.rate_p, g.rate_i, g.rate_d
+        for i in (0, 1, 2):
+            ri[i] = max(-5.0, min(5.0, ri[i] + rate_i[i] * err[i] * dt))
             de = (err[i] - prev[i]) / dt if dt > 0.0 else 0.0
-            alpha[i] = g.rate_p[i] * err[i] + self._rate_i[i] + g.rate_d[i] * de
+            alpha[i] = rate_p[i] * err[i] + ri[i] + rate_d[i] * de
         self._rate_err_prev = err
         # Angular-acceleration feed-forward of the Euler-rate disturbance, in body axes.
-        dff = model.body_rates(state.euler, d_hat_euler)
+        a, b, c = d_hat_euler
+        dff = (a - sth * c, cph * b + sph * cth * c, -sph * b + cph * cth * c)
         ix, iy, iz = self.params.inertia_kg_m2
         return (
             ix * (alpha[0] - dff[0]),
