@@ -147,11 +147,11 @@ class _Workers:
         self.rt_priority = rt_priority
         self.expired = 0  # calls dropped unrun: their caller had given up
         self._q: queue.Queue[Any] = queue.Queue()
-        self._threads = [
+        self.threads = [
             threading.Thread(target=self._run, name=f"mavsdk-call-{i}", daemon=True)
             for i in range(n)
         ]
-        for t in self._threads:
+        for t in self.threads:
             t.start()
 
     def _run(self) -> None:
@@ -178,7 +178,7 @@ class _Workers:
         return await asyncio.wait_for(fut, timeout_s)
 
     def stop(self) -> None:
-        for _ in self._threads:
+        for _ in self.threads:
             self._q.put(None)
 
 
@@ -221,8 +221,8 @@ class _Feeder:
         self.fed = 0
         self.dropped = 0
         self.errors = 0
-        self._thread = threading.Thread(target=self._run, name="mavsdk-feed", daemon=True)
-        self._thread.start()
+        self.thread = threading.Thread(target=self._run, name="mavsdk-feed", daemon=True)
+        self.thread.start()
 
     def put(self, data: bytes) -> None:  # loop thread: never blocks
         if len(self._q) == self._q.maxlen:
@@ -287,6 +287,7 @@ class MavsdkClient:
         self._telemetry: Any = None
         self._workers: _Workers | None = None
         self._feeder: _Feeder | None = None
+        self._closer: threading.Thread | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._parser = mav.MAVLink(None)
         self._parser.robust_parsing = True
@@ -374,17 +375,39 @@ class MavsdkClient:
         return True
 
     def close(self) -> None:
-        """Detach from the link and stop MAVSDK; returns at once (teardown on a daemon thread)."""
+        """Detach from the link and stop MAVSDK; returns at once. The teardown runs on a daemon
+        thread: it lets the feeder and the workers finish their call, then destroys the plugins
+        and MAVSDK, in that order (a plugin outliving its MAVSDK crashes the process when it is
+        collected). :meth:`wait_closed` waits for it (before the process exits)."""
+        threads: list[threading.Thread] = []
         if self._feeder is not None:
             self.link.remove_frame_tap(self._feeder.put)
             self._feeder.stop()
+            threads.append(self._feeder.thread)
         sdk, self._sdk = self._sdk, None
-        self._system = None
+        plugins = [p for p in (self._action, self._param, self._telemetry) if p is not None]
+        self._system = self._action = self._param = self._telemetry = None
         if self._workers is not None:
             self._workers.stop()
+            threads += self._workers.threads
             self._workers = None
-        if sdk is not None:
-            threading.Thread(target=_destroy, args=(sdk,), name="mavsdk-close", daemon=True).start()
+        if sdk is not None and self._closer is None:
+            self._closer = threading.Thread(
+                target=_teardown, args=(sdk, plugins, threads), name="mavsdk-close", daemon=True
+            )
+            self._closer.start()
+
+    def wait_closed(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` for the teardown; False if it is still running (blocks:
+        call it off the event loop, or once the loop's work is done)."""
+        if self._closer is None:
+            return True
+        self._closer.join(timeout_s)
+        return not self._closer.is_alive()
+
+    @property
+    def closed(self) -> bool:
+        return self._closer is None or not self._closer.is_alive()
 
     # --- MAVSDK -> PX4 --------------------------------------------------------------------------
 
@@ -521,8 +544,15 @@ def _read_status(tel: Any) -> Px4Status:  # worker thread
     )
 
 
-def _destroy(sdk: Any) -> None:
+def _teardown(sdk: Any, plugins: list[Any], threads: list[threading.Thread]) -> None:
+    for t in threads:
+        t.join(2.0)
+    if any(t.is_alive() for t in threads):  # stuck inside MAVSDK: destroying it would crash
+        log.warning("MAVSDK: a call never returned; not destroyed")
+        return
     try:
+        for p in plugins:
+            p.destroy()
         sdk.destroy()
     except Exception as exc:
         log.debug("MAVSDK destroy: %s", exc)

@@ -12,6 +12,7 @@ MAVSDK is dropped for the rest of the flight (event). Nothing here blocks the ev
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import math
 from collections.abc import Awaitable, Callable
@@ -87,6 +88,8 @@ class VehicleActions:
         self.rt_priority = rt_priority  # MAVSDK's Python threads (below the loop's priority)
         self.sdk: MavsdkClient | None = None
         self.failures = 0
+        self.settled = mode == "off"  # the backend is decided (status waits for it)
+        self._closing: list[MavsdkClient] = []
         self.used: dict[str, str] = {}  # action or parameter -> backend that served it last
 
     @property
@@ -105,6 +108,7 @@ class VehicleActions:
             return
         why = mavsdk_import_error()
         if why is not None:
+            self.settled = True
             self._unavailable(f"mavsdk not importable ({why})")
             return
         sdk = MavsdkClient(
@@ -117,6 +121,7 @@ class VehicleActions:
         try:
             await sdk.start()
         except MavsdkUnavailable as exc:
+            self.settled = True
             self._unavailable(str(exc))
             return
         self.sdk = sdk
@@ -131,8 +136,11 @@ class VehicleActions:
         """Wait for MAVSDK to discover the vehicle; without it, pymavlink (``auto``) or
         MavsdkRequired (``on``)."""
         if self.sdk is None:
+            self.settled = True
             return
-        if await self.sdk.wait_autopilot(timeout_s):
+        ok = await self.sdk.wait_autopilot(timeout_s)
+        self.settled = True
+        if ok:
             self.event(
                 "mavsdk",
                 f"MAVSDK sees system {self.target_system}: actions and parameters through MAVSDK",
@@ -153,14 +161,25 @@ class VehicleActions:
 
     def _drop(self, why: str) -> None:
         if self.sdk is not None:
-            self.sdk.close()
-            self.sdk = None
+            self.close()
             self.event("mavsdk", f"{why}: pymavlink from now on", "warning")
 
     def close(self) -> None:
+        """Stop MAVSDK (returns at once; see :meth:`aclose`)."""
         if self.sdk is not None:
             self.sdk.close()
+            self._closing.append(self.sdk)
             self.sdk = None
+
+    async def aclose(self, timeout_s: float = 3.0) -> None:
+        """Stop MAVSDK and wait (without blocking the loop) for its teardown, so the process
+        never exits with MAVSDK half destroyed."""
+        self.close()
+        loop = asyncio.get_running_loop()
+        t_end = loop.time() + timeout_s
+        while any(not c.closed for c in self._closing) and loop.time() < t_end:  # noqa: ASYNC110
+            await asyncio.sleep(0.02)
+        self._closing = [c for c in self._closing if not c.closed]
 
     def _failed(self, what: str, exc: Exception) -> None:
         self.failures += 1
@@ -244,7 +263,11 @@ class VehicleActions:
 
     async def status(self) -> VehicleStatus | None:
         """Mode, armed, landed state, battery, health: MAVSDK's telemetry plugin, or what the
-        pymavlink link knows (no health); None before PX4's first heartbeat."""
+        pymavlink link knows (no health); None while the backend is being decided, before PX4's
+        first heartbeat, or when MAVSDK does not know the flight mode yet. A failed MAVSDK poll
+        falls back to the link's view."""
+        if not self.settled:
+            return None
         sdk = self.sdk
         if sdk is not None and sdk.ready:
             try:
@@ -252,6 +275,8 @@ class VehicleActions:
             except MavsdkFailed as exc:
                 log.debug("MAVSDK status: %s", exc)
             else:
+                if st.flight_mode == "UNKNOWN":
+                    return None
                 return VehicleStatus(
                     "mavsdk",
                     st.flight_mode,

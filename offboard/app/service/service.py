@@ -838,7 +838,7 @@ class FlightService:
                     loop.remove_signal_handler(sig)
             if self.source is not None:
                 self.source.stop()
-            self.actions.close()
+            await self.actions.aclose()  # MAVSDK torn down before the process may exit
             self.link.close()
             if self.writer is not None:
                 self.writer.close()
