@@ -7,6 +7,7 @@ ch3-circle-gust, so every branch sees realistic values.
 
 from __future__ import annotations
 
+import os
 import time
 from typing import Any
 
@@ -27,12 +28,15 @@ def _inputs() -> list[tuple[State, TrajectoryPoint, AppliedInput]]:
     res = simulate(sc, duration_s=N_STEPS / 1000.0 + 0.1)
     s = res.series
     out = []
+    # Python floats, as the loop and the flight estimator give them (numpy float64 scalars would
+    # make every operation a numpy scalar operation, several times slower)
+    p, v, e, r = (s[k].tolist() for k in ("p", "v", "euler", "euler_rate"))
+    p_ref, v_ref = s["p_ref"].tolist(), s["v_ref"].tolist()
+    thrust = s["forces"].sum(axis=1).tolist()
     for k in range(N_STEPS):
-        st = State(tuple(s["p"][k]), tuple(s["v"][k]), tuple(s["euler"][k]),
-                   tuple(s["euler_rate"][k]))
-        ref = TrajectoryPoint(tuple(s["p_ref"][k]), tuple(s["v_ref"][k]))
-        f = s["forces"][k]
-        out.append((st, ref, AppliedInput(float(f.sum()), (0.001, -0.002, 0.0005), 100.0)))
+        st = State(tuple(p[k]), tuple(v[k]), tuple(e[k]), tuple(r[k]))
+        ref = TrajectoryPoint(tuple(p_ref[k]), tuple(v_ref[k]))
+        out.append((st, ref, AppliedInput(thrust[k], (0.001, -0.002, 0.0005), 100.0)))
     return out
 
 
@@ -71,11 +75,13 @@ def step_costs() -> list[dict[str, Any]]:
 
 def sim_speed() -> list[dict[str, Any]]:
     sc = load_scenario("ch3-circle-gust")
-    walls = []
+    walls, loops = [], []
+    load = os.getloadavg()[0]
     for _ in range(3):
         t0 = time.perf_counter()
-        simulate(sc, controller="bsmc", observer="ndo", rate_hz=1000, inner_rate_hz=1000)
+        res = simulate(sc, controller="bsmc", observer="ndo", rate_hz=1000, inner_rate_hz=1000)
         walls.append(time.perf_counter() - t0)
+        loops.append(float(res.metrics["wall_s"]))
     best = min(walls)
     return [
         {"name": "ch3-circle-gust 80 s at 1 kHz, wall (best of 3)", "value": best, "unit": "s",
@@ -83,6 +89,11 @@ def sim_speed() -> list[dict[str, Any]]:
          "command": "offboard sim ch3-circle-gust --controller bsmc --observer ndo --json"},
         {"name": "ch3-circle-gust realtime factor", "value": 80.0 / best, "unit": "x",
          "budget": ">= 25x"},
+        {"name": "ch3-circle-gust loop only (json wall_s, best of 3)", "value": min(loops),
+         "unit": "s",
+         "command": "offboard sim ch3-circle-gust --controller bsmc --observer ndo --json"},
+        {"name": "load average (1 min) at the start of the speed runs", "value": load,
+         "unit": "", "command": "uptime"},
     ]
 
 
