@@ -111,7 +111,9 @@ def test_the_service_arms_lands_and_reads_parameters_through_mavsdk(tmp_path: Pa
     assert detail(res, "armed")[0].endswith("(armed through mavsdk)")
     assert detail(res, "px4-land") == ["NAV_LAND accepted: PX4 lands (through mavsdk)"]
     assert all(d.endswith("(mavsdk)") for d in detail(res, "px4-status"))
-    assert "HOLD, disarmed, ON_GROUND (mavsdk)" in detail(res, "px4-status")
+    # states that last seconds (the 2 Hz poll cannot miss them): in the air, then PX4 landing
+    assert "OFFBOARD, armed, IN_AIR (mavsdk)" in detail(res, "px4-status")
+    assert "LAND, armed, LANDING (mavsdk)" in detail(res, "px4-status")
     st = px4_status(tmp_path)
     assert st and all(r["via"] == "mavsdk" for r in st)
     assert 14.0 < st[-1]["battery_v"] < 17.0  # 4S (None = NaN until the first report)
