@@ -10,6 +10,7 @@ integrated by the plant): what they integrate; the flight service gives its comm
 
 from __future__ import annotations
 
+import array
 import functools
 import gc
 import importlib
@@ -235,8 +236,10 @@ def run(
     dt_o, dt_i = 1.0 / outer_hz, 1.0 / inner_hz
 
     sense.reset(seed_v, 0.0, plant.x)
-    xs: list[tuple[float, ...]] = [plant.x]
-    fs: list[tuple[float, float, float, float]] = [plant.forces]
+    # the state and rotor forces after every plant step, as flat float64 buffers: compact, and
+    # each step's tuples are freed at once instead of piling up ~600 bytes per step
+    xs = array.array("d", plant.x)
+    fs = array.array("d", plant.forces)
     t_outer: list[float] = []
     cmds: list[AttitudeCommand] = []
     t_obs_p: list[float] = []
@@ -331,13 +334,13 @@ def run(
             and -math.inf < x[8] < math.inf
         ):
             diverged = True
-            xs.append(x)
-            fs.append(plant.forces)
+            xs.extend(x)
+            fs.extend(plant.forces)
             break
         if not ideal:
             sense.step(t + h, x, plant.accel(dp_l[j + 2]))
-        xs.append(x)
-        fs.append(plant.forces)
+        xs.extend(x)
+        fs.extend(plant.forces)
         if progress is not None and t >= next_progress:
             progress(t / duration)
             next_progress = t + duration / 100.0
@@ -395,8 +398,8 @@ def _result(
     duration: float,
     wall: float,
     h: float,
-    xs: list[tuple[float, ...]],
-    fs: list[tuple[float, float, float, float]],
+    xs: array.array[float],
+    fs: array.array[float],
     t_outer: list[float],
     cmds: list[AttitudeCommand],
     t_obs_p: list[float],
@@ -410,8 +413,8 @@ def _result(
     d_fine: np.ndarray,
     keep_series: bool,
 ) -> SimResult:
-    X = _stack(xs, 12)
-    F = _stack(fs, 4)
+    X = np.frombuffer(xs, dtype=np.float64).reshape(-1, 12)
+    F = np.frombuffer(fs, dtype=np.float64).reshape(-1, 4)
     m = len(X)
     t = np.arange(m, dtype=np.float64) * h
     samples = scenario.trajectory.sample(t)
