@@ -11,7 +11,9 @@ Per simulation (all figures over t >= ``metrics_from_s``, 5 s by default)::
 
 and J never exceeds divergence_cost (a flight that wanders off but stays finite is as bad).
 
-A trial's cost is the mean of J over every (scenario, noise seed, disturbance variant). The
+A trial's cost is the mean of J over every (scenario, noise seed, disturbance variant), plus
+w_sat x the mean saturated fraction of its start-up flights if it has any
+(:func:`offboard.tune.problem.summarise_trial`). The
 weights are in metres per unit: with the defaults, 1 % of saturated inner ticks costs as much as
 5 cm of RMS error, so a tuned gain set that saturates more than the thesis' rarely wins.
 """
