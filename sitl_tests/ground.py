@@ -4,12 +4,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import time
 from pathlib import Path
 
-from sitl_tests.harness import REAL_PX4, ROOT, SPEED, run_config, vehicle
+from sitl_tests.harness import run_config, start_run, vehicle
 
 
 def write_credentials(tmp: Path) -> tuple[Path, Path]:
@@ -42,25 +40,7 @@ def command_flight(tmp: Path, instance: int) -> tuple[bool, bool]:
     cfg_path.write_text(text)
     vid = f"sitl-{instance}"
     with vehicle(instance, tmp) as h:
-        proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "offboard.app.cli",
-                "run",
-                "--config",
-                str(cfg_path),
-                "--json",
-                "--log",
-                str(tmp / "cmd.jsonl"),
-                "--time-scale",
-                str(1.0 if REAL_PX4 else SPEED),
-            ],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            cwd=ROOT,
-        )
+        proc = start_run(cfg_path, tmp / "cmd.jsonl")
         try:
             _wait_hover(tmp / "cmd.jsonl", 60.0)
             # 1. no credentials: the session cannot connect, the put never arrives

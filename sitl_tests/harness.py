@@ -196,6 +196,19 @@ def fly(
     return asyncio.run(go())
 
 
+def start_run(
+    cfg_path: Path, log: Path, *extra: str, speed: float | None = None
+) -> subprocess.Popen[str]:
+    """``offboard run --config CFG --json --log LOG --time-scale S`` (+ ``extra``) as a process
+    with piped text output; ``speed`` defaults to real time against a real PX4, else SPEED."""
+    scale = speed if speed is not None else (1.0 if REAL_PX4 else SPEED)
+    cmd = [sys.executable, "-m", "offboard.app.cli", "run", "--config", str(cfg_path), "--json"]
+    cmd += ["--log", str(log), "--time-scale", str(scale), *extra]
+    return subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
+    )
+
+
 def names(res: FlightResult) -> list[str]:
     return [n for _t, n, _d in res.events]
 

@@ -18,7 +18,16 @@ import pytest
 from offboard.app.cmd_replay import replay
 from offboard.app.service.service import FlightService, Mode
 from offboard.io.flightlog import read_flight_log
-from sitl_tests.harness import REAL_PX4, ROOT, SPEED, fly, make_service, names, run_config, vehicle
+from sitl_tests.harness import (
+    REAL_PX4,
+    ROOT,
+    fly,
+    make_service,
+    names,
+    run_config,
+    start_run,
+    vehicle,
+)
 
 pytestmark = pytest.mark.sitl
 FAILSAFE: dict[str, float] = {}  # filled by the control-task test, read by the figure test
@@ -213,26 +222,7 @@ def test_a_malformed_config_is_named_and_nothing_starts(tmp_path: Path) -> None:
 def test_sigterm_mid_flight_lands_then_exits(tmp_path: Path) -> None:
     cfg = run_config(tmp_path, "hover", 48)
     with vehicle(48, tmp_path) as h:
-        proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "offboard.app.cli",
-                "run",
-                "--config",
-                str(cfg.path),
-                "--no-telemetry",
-                "--json",
-                "--log",
-                str(tmp_path / "sigterm.jsonl"),
-                "--time-scale",
-                str(1.0 if REAL_PX4 else SPEED),
-            ],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            cwd=ROOT,
-        )
+        proc = start_run(cfg.path, tmp_path / "sigterm.jsonl", "--no-telemetry")
         try:
             log = tmp_path / "sigterm.jsonl"
             t_end = time.monotonic() + 60.0

@@ -27,7 +27,16 @@ from offboard.app.service.service import FlightResult, FlightService
 from offboard.config.service import ServiceConfig, load_service_config
 from offboard.io.flightlog import read_flight_log
 from offboard.io.mavsdk_client import MAVSDK_COMPONENT_ID, mavsdk_import_error
-from sitl_tests.harness import REAL_PX4, ROOT, SPEED, fly, make_service, run_config, vehicle
+from sitl_tests.harness import (
+    REAL_PX4,
+    ROOT,
+    SPEED,
+    fly,
+    make_service,
+    run_config,
+    start_run,
+    vehicle,
+)
 
 pytestmark = [
     pytest.mark.sitl,
@@ -179,25 +188,7 @@ def test_a_ground_station_kill_stops_the_motors_only_with_credentials(tmp_path: 
         endpoint,
     ]
     with vehicle(instance, tmp_path) as h:
-        proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "offboard.app.cli",
-                "run",
-                "--config",
-                str(cfg_path),
-                "--json",
-                "--log",
-                str(log),
-                "--time-scale",
-                str(SPEED),
-            ],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            cwd=ROOT,
-        )
+        proc = start_run(cfg_path, log, speed=SPEED)
         try:
             _wait_hover(log, 60.0)
             anon = subprocess.run(
