@@ -707,11 +707,7 @@ class FlightService:
                     return
                 self.mode = Mode.PX4_LANDING  # still armed, no stream: watch PX4's failsafe
                 px4_land_tried = True
-                try:
-                    via = await self.actions.land()
-                    self.event("px4-land", f"NAV_LAND accepted after a failed kill ({via})")
-                except CommandError as exc:
-                    self.event("px4-land", f"{exc}; PX4's failsafe flies on", "warning")
+                await self._px4_land_without_stream("a failed kill")
             if self.supervisor.action >= Action.LAND and self.mode == Mode.FLYING:
                 self.mode = Mode.LANDING
                 why = self.supervisor.last_reason
@@ -774,11 +770,15 @@ class FlightService:
                 self.mode = Mode.PX4_LANDING
                 if not px4_land_tried:  # PX4's failsafe may only hold: make sure it lands
                     px4_land_tried = True
-                    try:
-                        via = await self.actions.land()
-                        self.event("px4-land", f"NAV_LAND accepted after PX4's failsafe ({via})")
-                    except CommandError as exc:
-                        self.event("px4-land", f"{exc}; PX4's failsafe flies on", "warning")
+                    await self._px4_land_without_stream("PX4's failsafe")
+
+    async def _px4_land_without_stream(self, after: str) -> None:
+        """Ask PX4 to land when the stream is already off; a refusal leaves PX4's failsafe."""
+        try:
+            via = await self.actions.land()
+            self.event("px4-land", f"NAV_LAND accepted after {after} ({via})")
+        except CommandError as exc:
+            self.event("px4-land", f"{exc}; PX4's failsafe flies on", "warning")
 
     # --- run ------------------------------------------------------------------------------------
 
