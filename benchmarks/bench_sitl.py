@@ -93,9 +93,16 @@ def _setpoint_latency_ms(n: int = 100) -> tuple[float, float]:
     try:
         pilot.wait_heartbeat(5.0)
         pilot.command(MavCmd.SET_MESSAGE_INTERVAL, 83, 4000)  # ATTITUDE_TARGET at 250 Hz
+        q = (1.0, 0.0, 0.0, 0.0)
+        # PX4 refuses OFFBOARD (and arming in it) until set-points have streamed for about a
+        # second; the vehicle only shows a set-point it applies, so stream first, then arm.
+        t_end = time.perf_counter() + 1.5
+        while time.perf_counter() < t_end:
+            pilot.attitude_setpoint(q, 0.3)
+            pilot.pump()
+            time.sleep(0.02)
         pilot.set_mode(Px4Mode.OFFBOARD)
         pilot.command(MavCmd.COMPONENT_ARM_DISARM, 1.0, 21196.0)  # forced: bench only
-        q = (1.0, 0.0, 0.0, 0.0)
         for i in range(n):
             thrust = 0.30 + 0.001 * (i % 50)
             pilot.attitude_setpoint(q, thrust)
