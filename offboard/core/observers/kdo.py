@@ -28,7 +28,7 @@ from offboard.core import model
 from offboard.core.gains import KDOGains, ObserverGains
 from offboard.core.observers.base import Subsystem
 from offboard.core.observers.common import clamp3
-from offboard.core.observers.kdo_core import FloatArray, solve_window
+from offboard.core.observers.kdo_core import FloatArray, WindowSolver
 from offboard.core.observers.kdo_kernels import KernelBank, build_bank
 from offboard.core.observers.kdo_window import SampleRing, lagrange_resample
 from offboard.core.types import AppliedInput, Measurement, Vec3, VehicleParams
@@ -100,9 +100,15 @@ class KDO:
         self._tau: FloatArray = np.zeros(1)
         self._bt_e: FloatArray = np.zeros((1, 1))
         self._r_anchor: FloatArray = np.zeros((2, 1))
+        self._solver: WindowSolver | None = None
+        self._anchor: FloatArray = np.zeros((3, 1))
+        self._w_t: FloatArray = np.zeros((3, 1))
+        self._anchor_rows: FloatArray = np.zeros((1, 3, 2))
+        self._t_win_cfg = 0.0
+        self._tau_e = 0.0
         # diagnostics: y, y', y'' of each channel at the last evaluation point (SI)
         self._last: tuple[Any, ...] | None = None
-        self.alpha: FloatArray = np.zeros((3, self.gains.order))
+        self._alpha: list[list[float]] = [[0.0] * self.gains.order for _ in range(3)]
         self._yk: list[list[float]] = [[0.0] * self.gains.order for _ in range(3)]
         self._t_win = 1.0
         self.n_windows = 0
@@ -126,6 +132,11 @@ class KDO:
             vel = [yk[c][1] * inv_t for c in c3]
             pos = [yk[c][0] + o[c] for c in c3]
         return ((pos[0], pos[1], pos[2]), (vel[0], vel[1], vel[2]), (acc[0], acc[1], acc[2]))
+
+    @property
+    def alpha(self) -> FloatArray:
+        """The surrogate parameters of the last window (3, n; normalised time; zeros before)."""
+        return np.array(self._alpha, dtype=np.float64)
 
     @property
     def window_length_s(self) -> float:
@@ -166,6 +177,18 @@ class KDO:
             self._lam = np.asarray((self.sigma / prior) ** 2, dtype=np.float64)
         else:
             self._lam = np.zeros(n)
+        # the hot path's buffers: mu = Y^T Bt_e is written straight into the solver
+        self._solver = WindowSolver(
+            self.bank, 3, self._lam, g.rho, g.cond_max, g.root_max, g.fit_gain_min, extra=1
+        )
+        self._anchor = np.zeros((3, self._bt_e.shape[1]))
+        # views of the ring's store (valid for the ring's life): the w columns as (3, rows),
+        # and each row's anchor (Q(a), Q'(a)) as a (3, 2) matrix
+        buf = self._ring.buffer
+        self._w_t = buf[:, 1:4].T
+        self._anchor_rows = buf[:, 4:10].reshape(buf.shape[0], 2, 3).transpose(0, 2, 1)
+        self._t_win_cfg = t_win
+        self._tau_e = float(self._tau[self.bank.eval_index])
 
     # --- update ----------------------------------------------------------------------------------
 
@@ -253,7 +276,8 @@ class KDO:
         dtn = self.dt_nominal
         if abs(step - dtn) <= _REGULAR_TOL * dtn:
             self._n_regular += 1
-            self._off.clear()
+            if self._off:
+                self._off.clear()
         else:
             self._n_regular = 0
             self._off.append(step)
@@ -268,7 +292,8 @@ class KDO:
         self._ring.push(row)
         if abs(q[0]) + abs(q[1]) + abs(q[2]) > _REBASE:
             self._rebase()
-        return self._estimate(t)
+            return self._estimate(t)
+        return self._estimate(t, row)
 
     def _rebase(self) -> None:
         """Subtract Q(t_r) + Q'(t_r)(t - t_r) from every stored Q (keeps z'' and the numbers
@@ -302,65 +327,78 @@ class KDO:
         off = np.abs(steps - self.dt_nominal) > _REGULAR_TOL * self.dt_nominal
         self._n_regular = int(np.argmax(off)) if off.any() else int(steps.size)
 
-    def _estimate(self, t: float) -> Vec3:
-        bank, ring, dtn = self.bank, self._ring, self.dt_nominal
-        assert bank is not None and ring is not None and dtn is not None
+    def _estimate(self, t: float, newest: list[float] | None = None) -> Vec3:
+        """The estimate of the window that ends at t. ``newest``: the row just pushed (the
+        ring's newest row, as floats), when it is."""
+        bank, ring, dtn, solver = self.bank, self._ring, self.dt_nominal, self._solver
+        assert bank is not None and ring is not None and dtn is not None and solver is not None
         n_s = bank.n_samples
-        t_win = (n_s - 1) * dtn
+        k_e = bank.eval_index
+        g = self.gains
+        comp = g.input_compensation
+        mu_e = solver.mu
+        # One product gives every integral of the window (KDO.md 3, step 5). The ring holds
+        # w = y - Q; the fitted signal is z = w + Q(a) + Q'(a)(tau - a): the output minus the
+        # model's own response since the window start. With ``remove_mean`` z also loses its
+        # window mean (folded into Bt_e, whose last column then gives the mean; the constant
+        # part of the anchor drops out); the anchor is one small product with its responses.
         if self._n_regular >= n_s - 1 and ring.count >= n_s:
-            win = ring.last(n_s)
-            tau = self._tau
+            # fast path: the newest n_s rows of the ring are the window (views, no copy)
+            t_win = self._t_win_cfg
+            end = ring.end
+            i0 = end - n_s
+            np.matmul(self._w_t[:, i0:end], self._bt_e, out=mu_e)
+            buf = ring.buffer
+            f = buf[i0].tolist()
+            if comp:
+                np.matmul(self._anchor_rows[i0], self._r_anchor, out=self._anchor)
+                np.add(mu_e, self._anchor, out=mu_e)
+            e = newest if newest is not None and k_e == n_s - 1 else buf[i0 + k_e].tolist()
+            tau_e = self._tau_e
         else:
+            t_win = (n_s - 1) * dtn
             got = self._resampled_window(t, t_win, n_s)
             if got is None:
                 self.n_held += 1
                 return self.d_hat
             win, tau = got
             self.n_resampled += 1
-        k_e = bank.eval_index
-        first, ev = win[0], win[k_e]
-        # One product gives every integral of the window (KDO.md 3, step 5). The ring holds
-        # w = y - Q; the fitted signal is z = w + Q(a) + Q'(a)(tau - a): the output minus the
-        # model's own response since the window start. With ``remove_mean`` z also loses its
-        # window mean (folded into Bt_e, whose last column then gives the mean; the constant
-        # part of the anchor drops out); the anchor is one small product with its responses.
-        mu_e = win[:, 1:4].T @ self._bt_e
-        f = first.tolist()
-        if self.gains.input_compensation:
-            mu_e += first[4:10].reshape(2, 3).T @ self._r_anchor
-            # the window mean of z (it includes Q(a) through the anchor product)
-            offset = mu_e[:, -1].tolist() if self.gains.remove_mean else [0.0, 0.0, 0.0]
-        else:
+            first = win[0]
+            np.matmul(win[:, 1:4].T, self._bt_e, out=mu_e)
+            f = first.tolist()
+            if comp:
+                np.matmul(first[4:10].reshape(2, 3).T, self._r_anchor, out=self._anchor)
+                np.add(mu_e, self._anchor, out=mu_e)
+            e = win[k_e].tolist()
+            tau_e = float(tau[k_e])
+        if comp and not g.remove_mean:
+            offset = [0.0, 0.0, 0.0]
+        else:  # the window mean of z (it includes Q(a) through the anchor product)
             offset = mu_e[:, -1].tolist()
-        mu = mu_e[:, :-1]
-        g = self.gains
-        alpha, yk = solve_window(
-            bank, mu, self._lam, g.rho, g.cond_max, root_max=g.root_max, gain_min=g.fit_gain_min
-        )
+        yk, fitted = solver.solve()
         self.n_windows += 1
-        if not alpha.any():
+        if not fitted:
             self.n_fallback += 1
         inv_t = 1.0 / t_win
         inv_t2 = inv_t * inv_t
-        e = ev.tolist()
-        comp = g.input_compensation
-        self.alpha, self._yk, self._t_win = alpha, yk, t_win
-        self._last = (yk, e, f, offset, float(tau[k_e]), inv_t, comp)
+        self._alpha, self._yk, self._t_win = solver.alpha, yk, t_win
+        self._last = (yk, e, f, offset, tau_e, inv_t, comp)
         # eq. 5.18: d_hat = (estimated second derivative) - (model terms at the same instant);
         # with the compensation y''_hat = T^-2 Z'' + a_m, so d_hat = T^-2 Z'' (KDO.md 1)
+        y0, y1, y2 = yk
         if comp:
-            d = (yk[0][2] * inv_t2, yk[1][2] * inv_t2, yk[2][2] * inv_t2)
+            d = (y0[2] * inv_t2, y1[2] * inv_t2, y2[2] * inv_t2)
         else:
-            d = (yk[0][2] * inv_t2 - e[10], yk[1][2] * inv_t2 - e[11], yk[2][2] * inv_t2 - e[12])
+            d = (y0[2] * inv_t2 - e[10], y1[2] * inv_t2 - e[11], y2[2] * inv_t2 - e[12])
         if self.subsystem == "attitude":
             if comp:
                 self._rate = (
-                    yk[0][1] * inv_t + e[7] - f[7],
-                    yk[1][1] * inv_t + e[8] - f[8],
-                    yk[2][1] * inv_t + e[9] - f[9],
+                    y0[1] * inv_t + e[7] - f[7],
+                    y1[1] * inv_t + e[8] - f[8],
+                    y2[1] * inv_t + e[9] - f[9],
                 )
             else:
-                self._rate = (yk[0][1] * inv_t, yk[1][1] * inv_t, yk[2][1] * inv_t)
+                self._rate = (y0[1] * inv_t, y1[1] * inv_t, y2[1] * inv_t)
             self._rate_acc = (d[0] + e[10], d[1] + e[11], d[2] + e[12])
             self._rate_t = e[0]
         if math.isfinite(d[0] + d[1] + d[2]):

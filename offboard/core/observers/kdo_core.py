@@ -186,3 +186,185 @@ def naive_window(
     return solve_window(
         bank, y_window.T @ bank.Bt, lam_abs, rho, cond_max, root_max=root_max, gain_min=gain_min
     )
+
+
+class WindowSolver:
+    """:func:`solve_window` for one bank and C channels with every buffer preallocated: the
+    observer's hot path (KDO.md 3, steps 6-7).
+
+    The caller writes the window's integrals into ``mu`` (C, bank rows + ``extra`` columns:
+    one product ``np.matmul(Y^T, Bt_e, out=solver.mu)``), then calls :meth:`solve`. The
+    arithmetic is the one of :func:`fit_alpha` and :func:`reconstruct`, operation for operation
+    (the same products on the same shapes, the same ridge, the same checks in the same order),
+    so the result is bit-identical to ``solve_window(bank, mu[:, :rows], ...)``; only the
+    temporaries, the wrapping and the per-call table look-ups are gone."""
+
+    def __init__(
+        self,
+        bank: KernelBank,
+        channels: int,
+        lam_abs: FloatArray,
+        rho: float,
+        cond_max: float,
+        root_max: float = math.inf,
+        gain_min: float = 0.0,
+        extra: int = 0,
+    ) -> None:
+        n, nk, c = bank.n, bank.n_knots, channels
+        rows = bank.Bt.shape[1]
+        self.bank = bank
+        self.n = n
+        self.channels = c
+        self.gain_min = float(gain_min)
+        self.mu: FloatArray = np.zeros((c, rows + extra))
+        nr = (n + 1) * nk
+        # views into the buffers, made once (they stay valid: the buffers are never replaced)
+        self._x = self.mu[:, :nr].reshape(c, n + 1, nk)  # rows g_0..g_{n-1}, q
+        self._xt = self._x.transpose(0, 2, 1)
+        self._v = self.mu[:, nr : nr + n * (n + 1)].reshape(c, n, n + 1)
+        if not (np.shares_memory(self._x, self.mu) and np.shares_memory(self._v, self.mu)):
+            raise AssertionError("kdo: window solver views must alias mu")  # pragma: no cover
+        self._gram = np.zeros((c, n + 1, n + 1))
+        # the diagonal of the n x n block: flat positions i (n + 2), i < n
+        self._diag = self._gram.reshape(c, (n + 1) * (n + 1))[:, 0 : n * (n + 2) : n + 2]
+        self._a = self._gram[:, :n, :n]
+        self._r = self._gram[:, :n, n]
+        self._af = np.ones((c, n + 1))  # alpha with alpha_n = 1
+        self._alpha = self._af[:, :n]
+        self._afc = self._af[:, :, None]
+        self._s = np.zeros((c, n, 1))
+        self._s_flat = self._s.reshape(c, n)
+        self._gram_flat = self._gram.reshape(c, (n + 1) * (n + 1))
+        self._b = np.zeros((c, n * n))
+        self._beta = bank.beta_flat
+        self._inv_d = 1.0 / bank.d_eval
+        # the ridge of fit_alpha/_reg_tables: diagonal factor 1 + (rho + 1/cond_max) (the
+        # off-diagonal factor 1 and offset 0 leave those entries unchanged), offset lam + 1e-300
+        fac = rho + 1.0 / cond_max
+        factor, offset, limit, lam_list = _reg_tables(n, rho, cond_max, root_max, lam_abs.tobytes())
+        self._fdiag = np.ascontiguousarray(np.diagonal(factor))
+        self._odiag = np.ascontiguousarray(np.diagonal(offset))
+        self._fac = fac
+        self._limit = limit
+        self._lam = lam_list
+        self.alpha: list[list[float]] = [[0.0] * n for _ in range(c)]
+
+    def solve(self) -> tuple[list[list[float]], bool]:
+        """Y^(0..n-1)(s*) per channel (C lists of n, normalised) from ``mu``, and whether any
+        channel kept a fitted (non-zero) alpha; ``self.alpha`` holds alpha (C lists of n)."""
+        gram = self._gram
+        np.matmul(self._x, self._xt, out=gram)  # (C, n+1, n+1): [P^T P, P^T q; ., q^T q]
+        gl = self._gram_flat.tolist()
+        diag = self._diag
+        np.multiply(diag, self._fdiag, out=diag)  # (1 + rho + 1/cond_max) A_ii + lam_i
+        np.add(diag, self._odiag, out=diag)
+        if _SOLVE1 is not None:
+            _SOLVE1(self._a, self._r, out=self._alpha)
+        else:  # pragma: no cover
+            self._alpha[...] = _solve_numpy(np.ascontiguousarray(self._a), self._r)
+        alpha = self._alpha.tolist()
+        keep = self._checks4(alpha, gl) if self.n == 4 else self._checks(alpha, gl)
+        if not all(keep):
+            for ch, k in enumerate(keep):
+                if not k:
+                    alpha[ch] = [0.0] * self.n
+            self._alpha[...] = alpha
+        y, total = self._reconstruct()
+        if not math.isfinite(total):
+            bad = [ch for ch, row in enumerate(y) if not math.isfinite(math.fsum(row))]
+            if bad:  # solve_window's last guard: never hand out NaN
+                for ch in bad:
+                    alpha[ch] = [0.0] * self.n
+                    keep[ch] = False
+                self._alpha[...] = alpha
+                y0, _ = self._reconstruct()
+                for ch in bad:
+                    y[ch] = y0[ch]
+        self.alpha = alpha
+        fitted = False
+        for ch, k in enumerate(keep):
+            if k and any(alpha[ch]):
+                fitted = True
+                break
+        return y, fitted
+
+    def _checks(self, alpha: list[list[float]], gl: list[list[float]]) -> list[bool]:
+        """fit_alpha's checks per channel (same order and operations): the root bound
+        |alpha_i| <= root_max^(n-i) (false for NaN) and the explained share of the residual.
+        ``gl``: the flat (n+1)^2 Gram matrix of each channel, before the ridge."""
+        n = self.n
+        w = n + 1
+        limit_l, lam, fac, gain_min = self._limit, self._lam, self._fac, self.gain_min
+        keep: list[bool] = []
+        for al, gm in zip(alpha, gl):
+            ok = True
+            ar = 0.0
+            da = 0.0
+            for i in range(n):
+                v = al[i]
+                if not abs(v) <= limit_l[i]:
+                    ok = False
+                    break
+                ar += v * gm[i * w + n]
+                da += (fac * gm[i * w + i] + lam[i]) * v * v
+            if ok and gain_min > 0.0:
+                q2 = gm[n * w + n]
+                ok = q2 - ar - da <= (1.0 - gain_min) * q2
+            keep.append(ok)
+        return keep
+
+    def _checks4(self, alpha: list[list[float]], gl: list[list[float]]) -> list[bool]:
+        """:meth:`_checks` unrolled for n = 4 (the same sums in the same order)."""
+        l0, l1, l2, l3 = self._limit
+        m0, m1, m2, m3 = self._lam
+        fac, gain_min = self._fac, self.gain_min
+        share = 1.0 - gain_min
+        keep: list[bool] = []
+        for (a0, a1, a2, a3), gm in zip(alpha, gl):
+            if not (abs(a0) <= l0 and abs(a1) <= l1 and abs(a2) <= l2 and abs(a3) <= l3):
+                keep.append(False)
+                continue
+            if gain_min > 0.0:
+                ar = 0.0 + a0 * gm[4] + a1 * gm[9] + a2 * gm[14] + a3 * gm[19]
+                da = (
+                    0.0
+                    + (fac * gm[0] + m0) * a0 * a0
+                    + (fac * gm[6] + m1) * a1 * a1
+                    + (fac * gm[12] + m2) * a2 * a2
+                    + (fac * gm[18] + m3) * a3 * a3
+                )
+                q2 = gm[24]
+                keep.append(q2 - ar - da <= share * q2)
+            else:
+                keep.append(True)
+        return keep
+
+    def _reconstruct(self) -> tuple[list[list[float]], float]:
+        """:func:`reconstruct` on the buffers, and the sum of every value (a finiteness probe:
+        the same sum as solve_window's)."""
+        n = self.n
+        np.matmul(self._v, self._afc, out=self._s)
+        s_all = self._s_flat.tolist()
+        b_all = np.matmul(self._af, self._beta, out=self._b).tolist()
+        inv_d = self._inv_d
+        out: list[list[float]] = []
+        total: float = 0  # an int start, as sum() (the same float sum)
+        if n == 4:
+            for (s0, s1, s2, s3), b in zip(s_all, b_all):
+                y0 = -s0 * inv_d
+                y1 = (-s1 - b[4] * y0) * inv_d
+                y2 = (-s2 - b[8] * y0 - b[9] * y1) * inv_d
+                y3 = (-s3 - b[12] * y0 - b[13] * y1 - b[14] * y2) * inv_d
+                out.append([y0, y1, y2, y3])
+                total += 0 + y0 + y1 + y2 + y3
+            return out, total
+        for s_k, b in zip(s_all, b_all):
+            y: list[float] = []
+            for k in range(n):
+                acc = -s_k[k]
+                for l in range(k):
+                    acc -= b[k * n + l] * y[l]
+                y.append(acc * inv_d)
+            out.append(y)
+            total += sum(y)
+        return out, total

@@ -1,8 +1,10 @@
-"""Sample history of the kernel observer: a mirrored ring buffer and the resampling of an
+"""Sample history of the kernel observer: a linear ring buffer and the resampling of an
 irregular window (dropped camera frames, jitter) onto the bank's uniform grid.
 
-Rows are (t, values...). The buffer is written twice (at i and i + cap), so the newest ``k``
-rows are always one contiguous slice: no copy on the fast path.
+Rows are (t, values...). The buffer is written forward, one row per sample, and the newest
+``capacity - 1`` rows are moved back to its start when it is full (once every ``slack``
+samples), so the newest ``k`` rows are always one contiguous slice: no copy on the fast path
+and one row write per sample.
 """
 
 from __future__ import annotations
@@ -14,36 +16,46 @@ FloatArray = NDArray[np.float64]
 
 
 class SampleRing:
-    """Fixed-capacity history of rows (t, v_1..v_w), newest last."""
+    """Fixed-capacity history of rows (t, v_1..v_w), newest last.
 
-    def __init__(self, capacity: int, width: int) -> None:
+    ``buffer`` is the whole store (fixed for the ring's life, so views of it stay valid); the
+    valid rows are ``buffer[end - count : end]``."""
+
+    def __init__(self, capacity: int, width: int, slack: int | None = None) -> None:
         if capacity < 4:
             raise ValueError(f"kdo: ring capacity must be >= 4, got {capacity}")
         self.capacity = capacity
         self.width = width
-        self._data = np.zeros((2 * capacity, width + 1))
-        self._i = -1
+        self.size = capacity + max(slack if slack is not None else 4 * capacity, capacity)
+        self.buffer: FloatArray = np.zeros((self.size, width + 1))
+        self.end = 0
         self.count = 0
 
     @property
     def data(self) -> FloatArray:
-        """The whole mirrored store (for in-place column updates of every row)."""
-        return self._data
+        """The valid rows, oldest first (a view, for in-place column updates)."""
+        out: FloatArray = self.buffer[self.end - self.count : self.end]
+        return out
 
     def clear(self) -> None:
-        self._i = -1
+        self.end = 0
         self.count = 0
 
     def push(self, row: list[float]) -> None:
-        self._i = (self._i + 1) % self.capacity
-        self._data[self._i] = row
-        self._data[self._i + self.capacity] = row
-        self.count = min(self.count + 1, self.capacity)
+        end = self.end
+        if end == self.size:  # full: keep the newest capacity - 1 rows, at the start
+            keep = min(self.count, self.capacity - 1)
+            self.buffer[:keep] = self.buffer[end - keep : end]  # no overlap: size >= 2 cap
+            end = keep
+        self.buffer[end] = row
+        self.end = end + 1
+        if self.count < self.capacity:
+            self.count += 1
 
     def last(self, k: int) -> FloatArray:
         """The newest k rows (k <= count), oldest first; a view."""
-        end = self._i + self.capacity + 1
-        out: FloatArray = self._data[end - k : end]
+        end = self.end
+        out: FloatArray = self.buffer[end - k : end]
         return out
 
 
