@@ -319,14 +319,17 @@ def test_trial_summary_adds_startup_saturation_and_the_constraint_compares_total
 def test_startup_saturation_is_deterministic_for_a_seed_and_moves_with_it() -> None:
     g0 = load_gains("thesis")
 
-    def ticks(seed: int) -> int:
+    def ticks(seed: int, warmup_s: float = 0.0) -> int:
+        # started cold (no estimator warm-up) the thesis gains saturate in the first 0.5 s
         t = SimTask("ch3-circle-gust", "bsmc", "ndo", g0, seed, rate_hz=100.0, duration_s=2.0,
-                    sensing={"kind": "kinect"})
+                    sensing={"kind": "kinect", "warmup_s": warmup_s})
         return int(run_task(t)["saturation_ticks"])
 
     a, b, c = ticks(500), ticks(500), ticks(501)
     assert a == b and a > 0
     assert a != c
+    # with the estimator warmed up on the hovering vehicle (the default) that artefact is gone
+    assert ticks(500, 2.0) == 0
 
 
 def test_enqueued_points_follow_trial_0(tmp_path: Path) -> None:
@@ -363,7 +366,9 @@ def test_tune_cli_with_startup_flights_and_a_warm_start(
         a = t.user_attrs
         assert a["startup_n"] == 2
         assert a["saturation_ticks_all"] == a["saturation_ticks"] + a["startup_saturation_ticks"]
-    assert done[0].user_attrs["constraint"] == pytest.approx(0.0)
+    # trial 0 is the baseline: ticks / max(ticks, 1) - 1 is 0, or -1 when it never saturates
+    t0 = done[0].user_attrs["saturation_ticks_all"]
+    assert done[0].user_attrs["constraint"] == pytest.approx(0.0 if t0 > 0 else -1.0)
     assert summary["best_figures"]["startup_n"] == 2
     assert "start-up flights 2 x 1.5 s" in out.read_text()
 

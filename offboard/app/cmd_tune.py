@@ -59,7 +59,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=int,
         default=0,
         help="short start-up flights per trial (own noise seeds, from "
-        f"{STARTUP_SEED0}): where nearly all rotor saturation happens (default 0)",
+        f"{STARTUP_SEED0}): the gust switching on at hover (default 0)",
     )
     p.add_argument(
         "--startup-duration",

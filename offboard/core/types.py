@@ -177,6 +177,9 @@ class SensingSpec:
     gyro_sigma_rad_s: float = 0.005
     dropout_prob: float = 0.0
     estimator: Literal["imu", "cv"] = "imu"
+    # the estimator fuses this long on the hovering vehicle before the controller takes over, as
+    # in a flight (it fuses through PX4's take-off); 0: both start cold at t = 0
+    warmup_s: float = 2.0
 
 
 @dataclass(frozen=True, slots=True)

@@ -78,12 +78,29 @@ class NoisySensing:
     def reset(self, seed: int, t0: float, x0: State12) -> None:
         self.rng = np.random.default_rng(seed)
         self._x = tuple(x0)
-        self.estimator.reset(t0, (x0[0], x0[1], x0[2]), (x0[3], x0[4], x0[5]))
+        t_start = t0 - self.spec.warmup_s
+        self.estimator.reset(t_start, (x0[0], x0[1], x0[2]), (x0[3], x0[4], x0[5]))
         self._pending.clear()
-        self._next_imu = t0
-        self._next_cam = t0
-        self._reset_counters()
+        self._next_imu = t_start
+        self._next_cam = t_start
         self._reset_camera(seed)
+        self._warm_up(t_start, t0, x0)
+        self._reset_counters()
+
+    def _warm_up(self, t_start: float, t0: float, x0: State12) -> None:
+        """Fuse IMU samples and camera fixes from ``t_start`` to ``t0`` of the vehicle arriving
+        at ``x0`` with its velocity and attitude held (hovering, for the scenarios). Started
+        cold, the filter's first corrections (large P, bias unknown) step the velocity estimate,
+        the virtual attitude and its filtered derivatives, and the rotors saturate in the first
+        0.5 s: an artefact of the simulation, not of a flight."""
+        dt = 1.0 / self.spec.imu_rate_hz
+        n = int(round((t0 - t_start) / dt))
+        vx, vy, vz = x0[3], x0[4], x0[5]
+        for k in range(n):
+            t = t_start + k * dt
+            back = t - t0
+            x = (x0[0] + vx * back, x0[1] + vy * back, x0[2] + vz * back, *x0[3:])
+            self.step(t, x, (0.0, 0.0, 0.0))
 
     def step(self, t: float, x: State12, accel_L: Vec3) -> None:
         self._x = x
@@ -185,8 +202,6 @@ class KinectSensing(NoisySensing):
         self.tracker = MarkerTracker(
             self.rig, self.T_LC, DetectorSpec(marker_radius_m=self.scene.marker_radius_m)
         )
-        self._vision_s = 0.0
-        self._reasons: dict[str, int] = {}
 
     def _fix_sigma(self) -> float:
         return self.spec.pos_sigma_m
@@ -195,8 +210,11 @@ class KinectSensing(NoisySensing):
         self.camera.rng = np.random.default_rng(seed + 1)
         self.camera.seq = 0
         self.tracker.reset()
+
+    def _reset_counters(self) -> None:
+        super()._reset_counters()
         self._vision_s = 0.0
-        self._reasons = {}
+        self._reasons: dict[str, int] = {}
 
     def _camera_fix(self, t: float, x: State12) -> Vec3 | None:
         R = rotation_from_euler((x[6], x[7], x[8]))

@@ -9,7 +9,8 @@ per axis and K1 = K2 + 2. With ``structure="free"`` K1 and K2 move independently
 Parameters (``name -> gain``):
 - backstepping/bsmc/smc: ``pos.k2.{x,y,z}`` (and ``pos.k1.{x,y,z}`` when free), attitude
   ``att.k2`` (and ``att.k1``) shared by roll, pitch and yaw, ``att.a`` (A of the sliding term),
-  ``att.filter_rad_s`` (the command filter of DESIGN 4);
+  ``att.varsigma`` (its boundary layer, eq. 3.75: wider chatters less), ``att.filter_rad_s``
+  (the command filter of DESIGN 4);
 - pid: ``pid.pos_p.{xy,z}``, ``pid.vel_p.{xy,z}``, ``pid.vel_i.{xy,z}``, ``pid.vel_d.xy``;
 - ndo: ``ndo.l_p``, ``ndo.l_theta``; sto: ``sto.lambda_p``, ``sto.lambda_theta``, ``sto.alpha_p``,
   ``sto.alpha_theta``; kdo: ``kdo.window_s``; none: nothing.
@@ -62,6 +63,7 @@ class SearchSpace:
             if self.structure == "free":
                 out.append(Param("att.k1", 1.0, 80.0))
             out.append(Param("att.a", 0.02, 5.0))
+            out.append(Param("att.varsigma", 0.01, 1.0))
             out.append(Param("att.filter_rad_s", 15.0, 100.0))
         else:
             raise ValueError(f"controller: unknown {c!r} (backstepping, bsmc, smc, pid)")
@@ -105,7 +107,8 @@ class SearchSpace:
             ak1 = ak2 + 2.0 if self.structure == "critical" else v["att.k1"]
             pos = replace(ctl.position, k1=(k1[0], k1[1], k1[2]), k2=(k2[0], k2[1], k2[2]))
             att = replace(ctl.attitude, k1=(ak1, ak1, ak1), k2=(ak2, ak2, ak2),
-                          a=(v["att.a"],) * 3, filter_rad_s=v["att.filter_rad_s"])
+                          a=(v["att.a"],) * 3, varsigma=v["att.varsigma"],
+                          filter_rad_s=v["att.filter_rad_s"])
             ctl = replace(ctl, position=pos, attitude=att)
         if self.observer == "ndo":
             obs = replace(obs, ndo=replace(obs.ndo, l_p=v["ndo.l_p"], l_theta=v["ndo.l_theta"]))
@@ -142,6 +145,7 @@ class SearchSpace:
             raw["att.k2"] = c.attitude.k2[0]
             raw["att.k1"] = c.attitude.k1[0]
             raw["att.a"] = c.attitude.a[0]
+            raw["att.varsigma"] = c.attitude.varsigma
             raw["att.filter_rad_s"] = c.attitude.filter_rad_s
         raw.update({"ndo.l_p": o.ndo.l_p, "ndo.l_theta": o.ndo.l_theta,
                     "sto.lambda_p": o.sto.lambda_p, "sto.lambda_theta": o.sto.lambda_theta,
