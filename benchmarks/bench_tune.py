@@ -35,36 +35,48 @@ def _load() -> float:
     return os.getloadavg()[0]
 
 
-def sweep_rows() -> list[dict[str, Any]]:
+def sweep_rows(rounds: int = 3) -> list[dict[str, Any]]:
+    """``rounds`` pairs of (1 worker, 2 workers) over the same samples, alternating, so a change
+    of the machine's load hits both sides of a pair alike; the rows give the median pair."""
     gains = _gains()
     s = SweepSettings("ch3-circle-gust", "bsmc", "ndo", load_gains(gains), rate_hz=100.0,
                       duration_s=DURATION_S)
     ts = tasks(s, SAMPLES)
     run_task(ts[0])  # warm imports and caches in this process
     load0 = _load()
-    t0 = time.perf_counter()
-    one = SerialExecutor().map(run_task, ts)
-    w1 = time.perf_counter() - t0
     pool = ProcessExecutor(2)
+    pairs: list[tuple[float, float]] = []
+    same = True
     try:
         pool.map(run_task, ts[:2])  # start and warm both workers
-        t0 = time.perf_counter()
-        two = pool.map(run_task, ts)
-        w2 = time.perf_counter() - t0
+        for _ in range(rounds):
+            t0 = time.perf_counter()
+            one = SerialExecutor().map(run_task, ts)
+            w1 = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            two = pool.map(run_task, ts)
+            w2 = time.perf_counter() - t0
+            pairs.append((w1, w2))
+            same = same and ([r["pos_rms_norm"] for r in one]
+                             == [r["pos_rms_norm"] for r in two])
     finally:
         pool.close()
     load1 = _load()
-    same = [r["pos_rms_norm"] for r in one] == [r["pos_rms_norm"] for r in two]
-    note = (f"{SAMPLES} samples x {DURATION_S:g} s, gains {Path(gains).stem}; load average "
-            f"{load0:.1f} -> {load1:.1f} on {os.cpu_count()} cores; results identical: {same}")
+    ratios = sorted(w1 / w2 for w1, w2 in pairs)
+    w1, w2 = sorted(pairs, key=lambda p: p[0] / p[1])[len(pairs) // 2]
+    note = (f"{SAMPLES} samples x {DURATION_S:g} s, gains {Path(gains).stem}, {rounds} "
+            f"alternating rounds, speed-ups {', '.join(f'{r:.2f}' for r in ratios)}; load "
+            f"average {load0:.1f} -> {load1:.1f} on {os.cpu_count()} cores; results identical: "
+            f"{same}")
     return [
         {"name": "sweep throughput, 1 worker", "value": SAMPLES / w1, "unit": "samples/s",
          "command": CMD, "note": note},
         {"name": "sweep throughput, 2 workers", "value": SAMPLES / w2, "unit": "samples/s",
          "command": CMD, "note": note},
-        {"name": f"sweep speed-up, 2 workers vs 1 (load avg {load0:.1f})", "value": w1 / w2,
-         "unit": "x",
-         "budget": ">= 1.7", "command": CMD, "note": note},
+        {"name": f"sweep speed-up, 2 workers vs 1, median of {rounds} (load avg {load0:.1f})",
+         "value": w1 / w2, "unit": "x", "budget": ">= 1.7", "command": CMD, "note": note},
+        {"name": "sweep speed-up, 2 workers vs 1, lowest round", "value": ratios[0],
+         "unit": "x", "command": CMD, "note": note},
     ]
 
 
