@@ -75,6 +75,9 @@ class KDO:
         self.subsystem: Subsystem = subsystem
         self.saturation = gains.saturation_m_s2
         self.sigma = g.noise_pos_m if subsystem == "position" else g.noise_att_rad
+        self._position = subsystem == "position"
+        self._comp = g.input_compensation
+        self._consts = model.constants(params)
         self.reset(gains.d0)
 
     # --- state -----------------------------------------------------------------------------------
@@ -102,10 +105,7 @@ class KDO:
         self._r_anchor: FloatArray = np.zeros((2, 1))
         self._solver: WindowSolver | None = None
         self._anchor: FloatArray = np.zeros((3, 1))
-        self._w_t: FloatArray = np.zeros((3, 1))
-        self._anchor_rows: FloatArray = np.zeros((1, 3, 2))
-        self._t_win_cfg = 0.0
-        self._tau_e = 0.0
+        self._hot: tuple[Any, ...] = ()
         # diagnostics: y, y', y'' of each channel at the last evaluation point (SI)
         self._last: tuple[Any, ...] | None = None
         self._alpha: list[list[float]] = [[0.0] * self.gains.order for _ in range(3)]
@@ -182,13 +182,26 @@ class KDO:
             self.bank, 3, self._lam, g.rho, g.cond_max, g.root_max, g.fit_gain_min, extra=1
         )
         self._anchor = np.zeros((3, self._bt_e.shape[1]))
-        # views of the ring's store (valid for the ring's life): the w columns as (3, rows),
-        # and each row's anchor (Q(a), Q'(a)) as a (3, 2) matrix
-        buf = self._ring.buffer
-        self._w_t = buf[:, 1:4].T
-        self._anchor_rows = buf[:, 4:10].reshape(buf.shape[0], 2, 3).transpose(0, 2, 1)
-        self._t_win_cfg = t_win
-        self._tau_e = float(self._tau[self.bank.eval_index])
+        buf = self._ring.buffer  # its views stay valid for the ring's life
+        # everything the hot path reads, in one tuple (one unpack instead of many look-ups)
+        self._hot = (
+            n_s,
+            self.bank.eval_index,
+            g.input_compensation,
+            [0.0, 0.0, 0.0] if g.input_compensation and not g.remove_mean else None,
+            self._ring,
+            buf[:, 1:4].T,  # the w columns as (3, rows)
+            self._bt_e,
+            buf,
+            # each row's anchor (Q(a), Q'(a)) as a (3, 2) matrix
+            buf[:, 4:10].reshape(buf.shape[0], 2, 3).transpose(0, 2, 1),
+            self._r_anchor,
+            self._anchor,
+            self._solver.mu,
+            self._solver,
+            t_win,
+            float(self._tau[self.bank.eval_index]),
+        )
 
     # --- update ----------------------------------------------------------------------------------
 
@@ -200,7 +213,7 @@ class KDO:
         if prev is not None:
             ep = prev[1]
             e = (0.5 * (e[0] + ep[0]), 0.5 * (e[1] + ep[1]), 0.5 * (e[2] + ep[2]))
-        if self.subsystem == "position":
+        if self._position:
             ez = model.thrust_direction(e)
             a = applied.thrust_n / self.params.mass_kg
             return (ez[0] * a, ez[1] * a, ez[2] * a - self.params.gravity_m_s2)
@@ -221,30 +234,33 @@ class KDO:
                 if h > 0.0:
                     en, ep = meas.state.euler, prev[1]
                     rate = ((en[0] - ep[0]) / h, (en[1] - ep[1]) / h, (en[2] - ep[2]) / h)
-        phi = model.phi_term(self.params, e, rate, applied.rotor_speed_sum)
-        u = model.psi_apply(self.params, e, applied.torque_b)
-        return (phi[0] + u[0], phi[1] + u[1], phi[2] + u[2])
+        # Phi + Psi T_prop with one set of trigonometry (phi_term + psi_apply, same arithmetic)
+        return model.euler_accel_c(
+            self._consts, e, rate, applied.torque_b, applied.rotor_speed_sum
+        )
 
     def update(self, dt: float, meas: Measurement, applied: AppliedInput) -> Vec3:
         t = meas.t
-        y = meas.state.p_L if self.subsystem == "position" else meas.state.euler
-        if self._t_last is not None and t <= self._t_last:
-            if t < self._t_last - 1e-9:  # time went backwards: the history is meaningless
+        state = meas.state
+        y = state.p_L if self._position else state.euler
+        t_last = self._t_last
+        if t_last is not None and t <= t_last:
+            if t < t_last - 1e-9:  # time went backwards: the history is meaningless
                 self._drop_history()
             return self.d_hat
         a_m = self._model_accel(meas, applied)
         if not math.isfinite(t + y[0] + y[1] + y[2] + a_m[0] + a_m[1] + a_m[2]):
             self.n_held += 1
             return self.d_hat  # bad sample: skip it, keep the last estimate
-        self._prev_sample = (t, meas.state.euler)
+        self._prev_sample = (t, state.euler)
         # Cumulative double integral Q of the model acceleration: z = y - Q then has z'' = d,
         # the part the surrogate has to fit. ``applied`` is the input held over the interval
         # that ends at t (its mean), so the step uses it throughout (exact for a held input).
         q, qd, ap = self._q, self._qd, self._a_prev
-        if self._t_last is None or ap is None:
+        if t_last is None or ap is None:
             step = None
         else:
-            step = t - self._t_last
+            step = t - t_last
             # int (t_k - s) a(s) ds over the step from the interval means: exact when a is
             # linear in time across the last two intervals (h^2 (a_k/2 - (a_k - a_k-1)/12))
             h = step
@@ -257,7 +273,7 @@ class KDO:
             qd = (qd[0] + h * a_m[0], qd[1] + h * a_m[1], qd[2] + h * a_m[2])
         self._q, self._qd, self._a_prev = q, qd, a_m
         self._t_last = t
-        if self.gains.input_compensation:
+        if self._comp:
             row = [t, y[0] - q[0], y[1] - q[1], y[2] - q[2], *q, *qd, *a_m]
         else:
             row = [t, *y, *q, *qd, *a_m]
@@ -330,33 +346,26 @@ class KDO:
     def _estimate(self, t: float, newest: list[float] | None = None) -> Vec3:
         """The estimate of the window that ends at t. ``newest``: the row just pushed (the
         ring's newest row, as floats), when it is."""
-        bank, ring, dtn, solver = self.bank, self._ring, self.dt_nominal, self._solver
-        assert bank is not None and ring is not None and dtn is not None and solver is not None
-        n_s = bank.n_samples
-        k_e = bank.eval_index
-        g = self.gains
-        comp = g.input_compensation
-        mu_e = solver.mu
+        (n_s, k_e, comp, offset0, ring, w_t, bt_e, buf, anchor_rows, r_anchor, anchor, mu_e,
+         solver, t_win, tau_e) = self._hot  # fmt: skip
         # One product gives every integral of the window (KDO.md 3, step 5). The ring holds
         # w = y - Q; the fitted signal is z = w + Q(a) + Q'(a)(tau - a): the output minus the
         # model's own response since the window start. With ``remove_mean`` z also loses its
         # window mean (folded into Bt_e, whose last column then gives the mean; the constant
         # part of the anchor drops out); the anchor is one small product with its responses.
         if self._n_regular >= n_s - 1 and ring.count >= n_s:
-            # fast path: the newest n_s rows of the ring are the window (views, no copy)
-            t_win = self._t_win_cfg
+            # the newest n_s rows of the ring are the window (views of its store, no copy)
             end = ring.end
             i0 = end - n_s
-            np.matmul(self._w_t[:, i0:end], self._bt_e, out=mu_e)
-            buf = ring.buffer
+            np.matmul(w_t[:, i0:end], bt_e, out=mu_e)
             f = buf[i0].tolist()
             if comp:
-                np.matmul(self._anchor_rows[i0], self._r_anchor, out=self._anchor)
-                np.add(mu_e, self._anchor, out=mu_e)
+                np.dot(anchor_rows[i0], r_anchor, out=anchor)
+                np.add(mu_e, anchor, out=mu_e)
             e = newest if newest is not None and k_e == n_s - 1 else buf[i0 + k_e].tolist()
-            tau_e = self._tau_e
         else:
-            t_win = (n_s - 1) * dtn
+            assert self.dt_nominal is not None
+            t_win = (n_s - 1) * self.dt_nominal
             got = self._resampled_window(t, t_win, n_s)
             if got is None:
                 self.n_held += 1
@@ -364,17 +373,15 @@ class KDO:
             win, tau = got
             self.n_resampled += 1
             first = win[0]
-            np.matmul(win[:, 1:4].T, self._bt_e, out=mu_e)
+            np.matmul(win[:, 1:4].T, bt_e, out=mu_e)
             f = first.tolist()
             if comp:
-                np.matmul(first[4:10].reshape(2, 3).T, self._r_anchor, out=self._anchor)
-                np.add(mu_e, self._anchor, out=mu_e)
+                np.dot(first[4:10].reshape(2, 3).T, r_anchor, out=anchor)
+                np.add(mu_e, anchor, out=mu_e)
             e = win[k_e].tolist()
             tau_e = float(tau[k_e])
-        if comp and not g.remove_mean:
-            offset = [0.0, 0.0, 0.0]
-        else:  # the window mean of z (it includes Q(a) through the anchor product)
-            offset = mu_e[:, -1].tolist()
+        # the window mean of z (it includes Q(a) through the anchor product), or zeros
+        offset = offset0 if offset0 is not None else mu_e[:, -1].tolist()
         yk, fitted = solver.solve()
         self.n_windows += 1
         if not fitted:
@@ -390,7 +397,7 @@ class KDO:
             d = (y0[2] * inv_t2, y1[2] * inv_t2, y2[2] * inv_t2)
         else:
             d = (y0[2] * inv_t2 - e[10], y1[2] * inv_t2 - e[11], y2[2] * inv_t2 - e[12])
-        if self.subsystem == "attitude":
+        if not self._position:
             if comp:
                 self._rate = (
                     y0[1] * inv_t + e[7] - f[7],

@@ -197,7 +197,8 @@ class WindowSolver:
     arithmetic is the one of :func:`fit_alpha` and :func:`reconstruct`, operation for operation
     (the same products on the same shapes, the same ridge, the same checks in the same order),
     so the result is bit-identical to ``solve_window(bank, mu[:, :rows], ...)``; only the
-    temporaries, the wrapping and the per-call table look-ups are gone."""
+    temporaries, the wrapping, the per-call table look-ups and (for n = 4) the Python loops are
+    gone."""
 
     def __init__(
         self,
@@ -225,17 +226,19 @@ class WindowSolver:
         if not (np.shares_memory(self._x, self.mu) and np.shares_memory(self._v, self.mu)):
             raise AssertionError("kdo: window solver views must alias mu")  # pragma: no cover
         self._gram = np.zeros((c, n + 1, n + 1))
+        self._gram_flat = self._gram.reshape(c, (n + 1) * (n + 1))
         # the diagonal of the n x n block: flat positions i (n + 2), i < n
-        self._diag = self._gram.reshape(c, (n + 1) * (n + 1))[:, 0 : n * (n + 2) : n + 2]
+        self._diag = self._gram_flat[:, 0 : n * (n + 2) : n + 2]
         self._a = self._gram[:, :n, :n]
         self._r = self._gram[:, :n, n]
         self._af = np.ones((c, n + 1))  # alpha with alpha_n = 1
         self._alpha = self._af[:, :n]
         self._afc = self._af[:, :, None]
-        self._s = np.zeros((c, n, 1))
-        self._s_flat = self._s.reshape(c, n)
-        self._gram_flat = self._gram.reshape(c, (n + 1) * (n + 1))
-        self._b = np.zeros((c, n * n))
+        # reconstruct's two products land side by side in one buffer (one tolist): per channel
+        # S_k (k < n), then beta_flat's n*n boundary coefficients
+        self._sb = np.zeros((c, n + n * n))
+        self._s = self._sb[:, :n, None]
+        self._b = self._sb[:, n:]
         self._beta = bank.beta_flat
         self._inv_d = 1.0 / bank.d_eval
         # the ridge of fit_alpha/_reg_tables: diagonal factor 1 + (rho + 1/cond_max) (the
@@ -244,6 +247,10 @@ class WindowSolver:
         factor, offset, limit, lam_list = _reg_tables(n, rho, cond_max, root_max, lam_abs.tobytes())
         self._fdiag = np.ascontiguousarray(np.diagonal(factor))
         self._odiag = np.ascontiguousarray(np.diagonal(offset))
+        # With lam = 0 the offset is 1e-300, which leaves any (1 + fac) A_ii >= 1e-280 unchanged
+        # (it is below half an ulp): the add is then skipped, with the same result.
+        self._offset_tiny = bool(np.all(self._odiag == 1e-300))
+        self._diag_pos = [i * (n + 2) for i in range(n)]
         self._fac = fac
         self._limit = limit
         self._lam = lam_list
@@ -252,27 +259,40 @@ class WindowSolver:
     def solve(self) -> tuple[list[list[float]], bool]:
         """Y^(0..n-1)(s*) per channel (C lists of n, normalised) from ``mu``, and whether any
         channel kept a fitted (non-zero) alpha; ``self.alpha`` holds alpha (C lists of n)."""
-        gram = self._gram
-        np.matmul(self._x, self._xt, out=gram)  # (C, n+1, n+1): [P^T P, P^T q; ., q^T q]
+        if self.n == 4:
+            return self._solve4()
+        n = self.n
+        np.matmul(self._x, self._xt, out=self._gram)  # [P^T P, P^T q; ., q^T q]
         gl = self._gram_flat.tolist()
         diag = self._diag
         np.multiply(diag, self._fdiag, out=diag)  # (1 + rho + 1/cond_max) A_ii + lam_i
-        np.add(diag, self._odiag, out=diag)
+        if not self._offset_tiny or self._has_tiny_diag(gl):
+            np.add(diag, self._odiag, out=diag)
+        self._solve_alpha()
+        alpha = self._alpha.tolist()
+        keep = self._checks(alpha, gl)
+        if False in keep:
+            for ch, k in enumerate(keep):
+                if not k:
+                    alpha[ch] = [0.0] * n
+            self._alpha[...] = alpha
+        y, total = self._reconstruct()
+        return self._finish(alpha, keep, y, total)
+
+    def _solve_alpha(self) -> None:
         if _SOLVE1 is not None:
             _SOLVE1(self._a, self._r, out=self._alpha)
         else:  # pragma: no cover
             self._alpha[...] = _solve_numpy(np.ascontiguousarray(self._a), self._r)
-        alpha = self._alpha.tolist()
-        keep = self._checks4(alpha, gl) if self.n == 4 else self._checks(alpha, gl)
-        if not all(keep):
-            for ch, k in enumerate(keep):
-                if not k:
-                    alpha[ch] = [0.0] * self.n
-            self._alpha[...] = alpha
-        y, total = self._reconstruct()
+
+    def _finish(
+        self, alpha: list[list[float]], keep: list[bool], y: list[list[float]], total: float
+    ) -> tuple[list[list[float]], bool]:
+        """solve_window's last guard (never hand out NaN: alpha = 0 is a fixed linear filter),
+        and whether a fitted alpha is left."""
         if not math.isfinite(total):
             bad = [ch for ch, row in enumerate(y) if not math.isfinite(math.fsum(row))]
-            if bad:  # solve_window's last guard: never hand out NaN
+            if bad:
                 for ch in bad:
                     alpha[ch] = [0.0] * self.n
                     keep[ch] = False
@@ -281,12 +301,91 @@ class WindowSolver:
                 for ch in bad:
                     y[ch] = y0[ch]
         self.alpha = alpha
-        fitted = False
-        for ch, k in enumerate(keep):
-            if k and any(alpha[ch]):
-                fitted = True
-                break
-        return y, fitted
+        for al, k in zip(alpha, keep):
+            if k and any(al):
+                return y, True
+        return y, False
+
+    def _solve4(self) -> tuple[list[list[float]], bool]:
+        """:meth:`solve` for n = 4 with :meth:`_has_tiny_diag`, :meth:`_checks` and
+        :meth:`_reconstruct` written out (the same operations in the same order)."""
+        np.matmul(self._x, self._xt, out=self._gram)  # [P^T P, P^T q; ., q^T q]
+        gl = self._gram_flat.tolist()
+        diag = self._diag
+        np.multiply(diag, self._fdiag, out=diag)  # (1 + rho + 1/cond_max) A_ii + lam_i
+        tiny = not self._offset_tiny
+        if not tiny:
+            for gm in gl:
+                if gm[0] < 1e-280 or gm[6] < 1e-280 or gm[12] < 1e-280 or gm[18] < 1e-280:
+                    tiny = True
+        if tiny:
+            np.add(diag, self._odiag, out=diag)
+        if _SOLVE1 is not None:
+            _SOLVE1(self._a, self._r, out=self._alpha)
+        else:  # pragma: no cover
+            self._solve_alpha()
+        alpha = self._alpha.tolist()
+        # fit_alpha's checks: the root bound (false for NaN), the explained residual share
+        l0, l1, l2, l3 = self._limit
+        m0, m1, m2, m3 = self._lam
+        fac, gain_min = self._fac, self.gain_min
+        share = 1.0 - gain_min
+        keep: list[bool] = []
+        zeroed = False
+        for (a0, a1, a2, a3), gm in zip(alpha, gl):
+            if not (abs(a0) <= l0 and abs(a1) <= l1 and abs(a2) <= l2 and abs(a3) <= l3):
+                ok = False
+            elif gain_min > 0.0:
+                ar = 0.0 + a0 * gm[4] + a1 * gm[9] + a2 * gm[14] + a3 * gm[19]
+                da = (
+                    0.0
+                    + (fac * gm[0] + m0) * a0 * a0
+                    + (fac * gm[6] + m1) * a1 * a1
+                    + (fac * gm[12] + m2) * a2 * a2
+                    + (fac * gm[18] + m3) * a3 * a3
+                )
+                q2 = gm[24]
+                ok = q2 - ar - da <= share * q2
+            else:
+                ok = True
+            keep.append(ok)
+            zeroed = zeroed or not ok
+        if zeroed:
+            for ch, k in enumerate(keep):
+                if not k:
+                    alpha[ch] = [0.0, 0.0, 0.0, 0.0]
+            self._alpha[...] = alpha
+        # reconstruct: D Y^(k) = -S_k - sum_{l<k} b[k n + l] Y^(l); b[k n + l] at sb[n + k n + l]
+        np.matmul(self._v, self._afc, out=self._s)
+        np.matmul(self._af, self._beta, out=self._b)
+        inv_d = self._inv_d
+        y: list[list[float]] = []
+        total: float = 0  # an int start, as sum() (the same float sum)
+        for s0, s1, s2, s3, _, _, _, _, b4, _, _, _, b8, b9, _, _, b12, b13, b14, _ in (
+            self._sb.tolist()
+        ):
+            y0 = -s0 * inv_d
+            y1 = (-s1 - b4 * y0) * inv_d
+            y2 = (-s2 - b8 * y0 - b9 * y1) * inv_d
+            y3 = (-s3 - b12 * y0 - b13 * y1 - b14 * y2) * inv_d
+            y.append([y0, y1, y2, y3])
+            total += 0 + y0 + y1 + y2 + y3
+        if zeroed or not math.isfinite(total):
+            return self._finish(alpha, keep, y, total)
+        self.alpha = alpha
+        for a0, a1, a2, a3 in alpha:
+            if a0 or a1 or a2 or a3:
+                return y, True
+        return y, False
+
+    def _has_tiny_diag(self, gl: list[list[float]]) -> bool:
+        """Some A_ii < 1e-280 (an all-but-zero window; NaN is not tiny: NaN + 1e-300 = NaN)."""
+        if self.n == 4:
+            for gm in gl:
+                if gm[0] < 1e-280 or gm[6] < 1e-280 or gm[12] < 1e-280 or gm[18] < 1e-280:
+                    return True
+            return False
+        return any(gm[i] < 1e-280 for gm in gl for i in self._diag_pos)
 
     def _checks(self, alpha: list[list[float]], gl: list[list[float]]) -> list[bool]:
         """fit_alpha's checks per channel (same order and operations): the root bound
@@ -313,57 +412,31 @@ class WindowSolver:
             keep.append(ok)
         return keep
 
-    def _checks4(self, alpha: list[list[float]], gl: list[list[float]]) -> list[bool]:
-        """:meth:`_checks` unrolled for n = 4 (the same sums in the same order)."""
-        l0, l1, l2, l3 = self._limit
-        m0, m1, m2, m3 = self._lam
-        fac, gain_min = self._fac, self.gain_min
-        share = 1.0 - gain_min
-        keep: list[bool] = []
-        for (a0, a1, a2, a3), gm in zip(alpha, gl):
-            if not (abs(a0) <= l0 and abs(a1) <= l1 and abs(a2) <= l2 and abs(a3) <= l3):
-                keep.append(False)
-                continue
-            if gain_min > 0.0:
-                ar = 0.0 + a0 * gm[4] + a1 * gm[9] + a2 * gm[14] + a3 * gm[19]
-                da = (
-                    0.0
-                    + (fac * gm[0] + m0) * a0 * a0
-                    + (fac * gm[6] + m1) * a1 * a1
-                    + (fac * gm[12] + m2) * a2 * a2
-                    + (fac * gm[18] + m3) * a3 * a3
-                )
-                q2 = gm[24]
-                keep.append(q2 - ar - da <= share * q2)
-            else:
-                keep.append(True)
-        return keep
-
     def _reconstruct(self) -> tuple[list[list[float]], float]:
         """:func:`reconstruct` on the buffers, and the sum of every value (a finiteness probe:
         the same sum as solve_window's)."""
         n = self.n
         np.matmul(self._v, self._afc, out=self._s)
-        s_all = self._s_flat.tolist()
-        b_all = np.matmul(self._af, self._beta, out=self._b).tolist()
+        np.matmul(self._af, self._beta, out=self._b)
+        sb_all = self._sb.tolist()
         inv_d = self._inv_d
         out: list[list[float]] = []
         total: float = 0  # an int start, as sum() (the same float sum)
-        if n == 4:
-            for (s0, s1, s2, s3), b in zip(s_all, b_all):
+        if n == 4:  # b[k n + l] sits at sb[n + k n + l]
+            for s0, s1, s2, s3, _, _, _, _, b4, _, _, _, b8, b9, _, _, b12, b13, b14, _ in sb_all:
                 y0 = -s0 * inv_d
-                y1 = (-s1 - b[4] * y0) * inv_d
-                y2 = (-s2 - b[8] * y0 - b[9] * y1) * inv_d
-                y3 = (-s3 - b[12] * y0 - b[13] * y1 - b[14] * y2) * inv_d
+                y1 = (-s1 - b4 * y0) * inv_d
+                y2 = (-s2 - b8 * y0 - b9 * y1) * inv_d
+                y3 = (-s3 - b12 * y0 - b13 * y1 - b14 * y2) * inv_d
                 out.append([y0, y1, y2, y3])
                 total += 0 + y0 + y1 + y2 + y3
             return out, total
-        for s_k, b in zip(s_all, b_all):
+        for sb in sb_all:
             y: list[float] = []
             for k in range(n):
-                acc = -s_k[k]
+                acc = -sb[k]
                 for l in range(k):
-                    acc -= b[k * n + l] * y[l]
+                    acc -= sb[n + k * n + l] * y[l]
                 y.append(acc * inv_d)
             out.append(y)
             total += sum(y)
