@@ -64,12 +64,16 @@ def test_critical_structure_keeps_k1_minus_k2_equal_two_and_a_double_pole() -> N
     start = space.from_gains(thesis)
     assert start["pos.k2.x"] == pytest.approx(0.0313)
     assert start["ndo.l_p"] == 15.0
-    point = {**start, "pos.k2.x": 3.0, "pos.k2.z": 0.5, "att.k2": 20.0, "ndo.l_p": 30.0}
+    assert start["att.k2.yaw"] == pytest.approx(10.861) and start["att.a.yaw"] == 0.7
+    point = {**start, "pos.k2.x": 3.0, "pos.k2.z": 0.5, "att.k2": 20.0, "ndo.l_p": 30.0,
+             "att.k2.yaw": 4.0, "att.a.yaw": 0.2}
     g = space.to_gains(point, thesis)
     pos = g.controller.position
     assert pos.k1[0] == pytest.approx(5.0) and pos.k2[0] == 3.0
     assert pos.k1[2] - pos.k2[2] == pytest.approx(2.0)
-    assert g.controller.attitude.k1 == (22.0, 22.0, 22.0)
+    # roll and pitch share their gains, yaw has its own
+    assert g.controller.attitude.k1 == (22.0, 22.0, 6.0)
+    assert g.controller.attitude.a == (start["att.a"], start["att.a"], 0.2)
     assert g.observer.ndo.l_p == 30.0
     assert g.observer.sto == thesis.observer.sto  # untouched families stay
     p1, p2 = poles_ch3(pos.k1[0], pos.k2[0])
@@ -77,7 +81,7 @@ def test_critical_structure_keeps_k1_minus_k2_equal_two_and_a_double_pole() -> N
     assert space.families() == ("controller.position", "controller.attitude", "observer.ndo")
     assert SearchSpace("pid", "none").families() == ("controller.pid",)
     free = SearchSpace("bsmc", "ndo", "free")
-    assert "pos.k1.x" in free.names() and len(free.params) == len(space.params) + 4
+    assert "pos.k1.x" in free.names() and len(free.params) == len(space.params) + 5
     with pytest.raises(ValueError, match="missing"):
         space.to_gains({"pos.k2.x": 1.0}, thesis)
     with pytest.raises(ValueError, match="controller"):

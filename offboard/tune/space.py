@@ -8,9 +8,12 @@ per axis and K1 = K2 + 2. With ``structure="free"`` K1 and K2 move independently
 
 Parameters (``name -> gain``):
 - backstepping/bsmc/smc: ``pos.k2.{x,y,z}`` (and ``pos.k1.{x,y,z}`` when free), attitude
-  ``att.k2`` (and ``att.k1``) shared by roll, pitch and yaw, ``att.a`` (A of the sliding term),
-  ``att.varsigma`` (its boundary layer, eq. 3.75: wider chatters less), ``att.filter_rad_s``
-  (the command filter of DESIGN 4);
+  ``att.k2`` (and ``att.k1``) and ``att.a`` (A of the sliding term) shared by roll and pitch,
+  ``att.k2.yaw`` (``att.k1.yaw``) and ``att.a.yaw`` for yaw on their own (a yaw torque costs
+  h / c = 16 times the rotor-force difference of the same roll torque, eq. 2.38, so yaw is where
+  a stiff attitude loop saturates the rotors first), ``att.varsigma`` (the sliding term's
+  boundary layer, eq. 3.75: wider chatters less), ``att.filter_rad_s`` (the command filter of
+  DESIGN 4);
 - pid: ``pid.pos_p.{xy,z}``, ``pid.vel_p.{xy,z}``, ``pid.vel_i.{xy,z}``, ``pid.vel_d.xy``;
 - ndo: ``ndo.l_p``, ``ndo.l_theta``; sto: ``sto.lambda_p``, ``sto.lambda_theta``, ``sto.alpha_p``,
   ``sto.alpha_theta``; kdo: ``kdo.window_s``; none: nothing.
@@ -63,6 +66,10 @@ class SearchSpace:
             if self.structure == "free":
                 out.append(Param("att.k1", 1.0, 80.0))
             out.append(Param("att.a", 0.02, 5.0))
+            out.append(Param("att.k2.yaw", 0.3, 80.0))
+            if self.structure == "free":
+                out.append(Param("att.k1.yaw", 0.3, 80.0))
+            out.append(Param("att.a.yaw", 0.01, 5.0))
             out.append(Param("att.varsigma", 0.01, 1.0))
             out.append(Param("att.filter_rad_s", 15.0, 100.0))
         else:
@@ -103,11 +110,14 @@ class SearchSpace:
                 k1 = tuple(x + 2.0 for x in k2)
             else:
                 k1 = tuple(v[f"pos.k1.{a}"] for a in AXES)
-            ak2 = v["att.k2"]
-            ak1 = ak2 + 2.0 if self.structure == "critical" else v["att.k1"]
+            ak2, yk2 = v["att.k2"], v["att.k2.yaw"]
+            if self.structure == "critical":
+                ak1, yk1 = ak2 + 2.0, yk2 + 2.0
+            else:
+                ak1, yk1 = v["att.k1"], v["att.k1.yaw"]
             pos = replace(ctl.position, k1=(k1[0], k1[1], k1[2]), k2=(k2[0], k2[1], k2[2]))
-            att = replace(ctl.attitude, k1=(ak1, ak1, ak1), k2=(ak2, ak2, ak2),
-                          a=(v["att.a"],) * 3, varsigma=v["att.varsigma"],
+            att = replace(ctl.attitude, k1=(ak1, ak1, yk1), k2=(ak2, ak2, yk2),
+                          a=(v["att.a"], v["att.a"], v["att.a.yaw"]), varsigma=v["att.varsigma"],
                           filter_rad_s=v["att.filter_rad_s"])
             ctl = replace(ctl, position=pos, attitude=att)
         if self.observer == "ndo":
@@ -145,6 +155,9 @@ class SearchSpace:
             raw["att.k2"] = c.attitude.k2[0]
             raw["att.k1"] = c.attitude.k1[0]
             raw["att.a"] = c.attitude.a[0]
+            raw["att.k2.yaw"] = c.attitude.k2[2]
+            raw["att.k1.yaw"] = c.attitude.k1[2]
+            raw["att.a.yaw"] = c.attitude.a[2]
             raw["att.varsigma"] = c.attitude.varsigma
             raw["att.filter_rad_s"] = c.attitude.filter_rad_s
         raw.update({"ndo.l_p": o.ndo.l_p, "ndo.l_theta": o.ndo.l_theta,
