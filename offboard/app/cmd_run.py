@@ -141,17 +141,12 @@ async def fly(cfg: ServiceConfig, args: argparse.Namespace) -> FlightResult:
     server = None
     try:
         if session is not None and cfg.commands.enabled:
-            from offboard.io.commands import CommandServer, Verdict
+            from offboard.app.service.ground_commands import command_handler
+            from offboard.io.commands import CommandServer
 
-            async def on_command(cmd: Any) -> Any:
-                if cmd.name == "land" or cmd.name == "abort-mission":
-                    svc.request_land(f"ground station: {cmd.name}")
-                    return Verdict(True, "landing")
-                if cmd.name == "kill":  # acknowledged once the motors are off (or not)
-                    ok, how = await svc.kill(f"ground station: kill from {cmd.sender}")
-                    return Verdict(ok, how)
-                return Verdict(False, f"{cmd.name} not supported in flight")
-
+            # land, abort-mission (= land), hold, start-mission NAME (NAME.yaml next to the
+            # config's mission file), kill: see offboard/app/service/ground_commands.py
+            on_command = command_handler(svc, cfg.mission_path.parent)
             server = CommandServer(
                 session,
                 cfg.vehicle_id,

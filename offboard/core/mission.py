@@ -104,6 +104,9 @@ class Mission:
     settle_timeout_s: float = 5.0
 
 
+AIRBORNE_MIN_Z_M = 0.2  # a mission started in the air must not begin lower than this
+
+
 @dataclass(frozen=True)
 class Phase:
     name: str
@@ -130,15 +133,31 @@ def _transfer(name: str, p0: Vec3, p1: Vec3, mission: Mission, yaw0: float, yaw1
     )
 
 
-def plan(mission: Mission, p_start_L: Vec3, yaw_start: float | None = None) -> tuple[Phase, ...]:
+def plan(
+    mission: Mission, p_start_L: Vec3, yaw_start: float | None = None, airborne: bool = False
+) -> tuple[Phase, ...]:
     """The phases of ``mission`` flown from ``p_start_L`` (the vehicle on the floor). The
     take-off holds ``yaw_start`` (default ``mission.yaw``); transfers turn to each segment's
-    heading on the same minimum-jerk profile."""
+    heading on the same minimum-jerk profile.
+
+    ``airborne``: the vehicle is already in the air at ``p_start_L`` (a ``start-mission``
+    in flight): no take-off; the first phase is a minimum-jerk transfer from ``p_start_L``
+    (at rest) to the first segment's start, which must not be on the floor."""
     yaw = mission.yaw if yaw_start is None else yaw_start
     x0, y0, z0 = p_start_L
     alt = mission.takeoff_altitude_m
     phases: list[Phase] = []
     here: Vec3 = p_start_L
+    if airborne:
+        first = mission.segments[0].trajectory.at(0.0).p
+        if first[2] < AIRBORNE_MIN_Z_M:
+            raise ValueError(
+                f"mission {mission.name!r} starts on the floor (z = {first[2]:.2f} m): "
+                "it cannot be started in the air"
+            )
+        if not z0 > 0.05:
+            raise ValueError(f"start height {z0:g} m: not in the air")
+        alt = None
     if alt is not None:
         if not alt > z0 + 0.1:
             raise ValueError(f"take-off altitude {alt:g} m must be above the start height {z0:g} m")

@@ -54,11 +54,12 @@ from offboard.app.service.sdnotify import Notifier, watchdog_period_s
 from offboard.app.service.timing import Ticker
 from offboard.config.service import ServiceConfig
 from offboard.core import frames, model
-from offboard.core.mission import MissionRunner, plan
+from offboard.core.mission import Mission, MissionRunner, Phase, plan
 from offboard.core.safety import (
     Action,
     SafetyInputs,
     SafetySupervisor,
+    hold_reference,
     landing_reference,
 )
 from offboard.core.types import ZERO3, State, TrajectoryPoint, Vec3
@@ -67,6 +68,9 @@ from offboard.io.mavlink_link import CommandError, MavlinkLink
 from offboard.io.px4 import LandedState, Px4Mode
 
 log = logging.getLogger("offboard.service")
+
+# ground commands hold / start-mission: accepted this high above the take-off point or higher
+OPERATOR_MIN_HEIGHT_M = 0.3
 
 MSG_ATTITUDE_QUATERNION = 31
 MSG_HIGHRES_IMU = 105
@@ -179,6 +183,11 @@ class FlightService:
         self.loop_stopped_t = math.nan
         self.fix_latency: list[float] = []  # capture -> setpoint of the first tick using it (s)
         self._fix_pending_t = math.nan
+        # the ground's hold / start-mission (set on the loop between two ticks, read by _tick)
+        self.operator_hold: TrajectoryPoint | None = None  # frozen reference while holding
+        self.mission_name = cfg.mission.name  # the mission the runner flies
+        self.p_takeoff: Vec3 | None = None
+        self._operator_gen = 0  # bumped by every accepted hold / start-mission
 
     # --- events and logging ---------------------------------------------------------------------
 
@@ -251,6 +260,98 @@ class FlightService:
             return False, "PX4 still armed (stream stopped: PX4's failsafe takes over)"
         self.event("killed", f"motors stopped (forced disarm through {via})", level="error")
         return True, f"motors stopped (through {via})"
+
+    # --- ground commands: operator hold and start-mission (on the loop, never in _tick) --------
+
+    def operator_refusal(self) -> str | None:
+        """Why ``hold`` / ``start-mission`` cannot be accepted now; None when they can: flying
+        a mission (or holding) in the air, not landing, not killed."""
+        if self.kill_requested:
+            return "killed"
+        if self.land_requested is not None:
+            return f"landing ({self.land_requested})"
+        if self.supervisor.action >= Action.LAND:
+            return f"landing (safety: {self.supervisor.last_reason})"
+        if self.mode != Mode.FLYING:
+            return {
+                Mode.WAITING: "on the ground (pre-flight, not armed)",
+                Mode.IDLE: "on the ground (arming, not flying yet)",
+                Mode.LANDING: "landing",
+                Mode.PX4_LANDING: "landing (PX4 lands)",
+                Mode.TOUCHDOWN: "landed",
+                Mode.DONE: "the flight is over",
+            }[self.mode]
+        r = self.runner
+        if r is None or r.finished or r.aborted:
+            return "landing (the mission is over)"
+        if self.operator_hold is not None:
+            return None
+        if r.phase.kind == "landing":
+            return "landing (the mission's landing phase)"
+        z0 = self.p_takeoff[2] if self.p_takeoff is not None else 0.0
+        height = self.state_at(self.clock()).p_L[2] - z0
+        if not height >= OPERATOR_MIN_HEIGHT_M:
+            return (
+                f"not airborne yet ({height:.2f} m above the take-off point, "
+                f"{OPERATOR_MIN_HEIGHT_M:g} m needed)"
+            )
+        return None
+
+    def hold_here(self, who: str) -> tuple[bool, str]:
+        """The ground's ``hold``: freeze the reference at the present position (at rest, inside
+        the geofence) until ``start-mission`` or ``land``. Safety keeps precedence: a LAND
+        from the supervisor still lands, a stale estimate still holds then lands."""
+        why = self.operator_refusal()
+        if why is not None:
+            return False, why
+        if self.operator_hold is not None:
+            return True, f"already holding at {fmt_p(self.operator_hold.p)}"
+        assert self.runner is not None
+        ph, t_ph = self.runner.phase, self.runner.t_phase
+        ref = hold_reference(self.state_at(self.clock()).p_L, self.yaw_hold, self.cfg.safety)
+        self.operator_hold = ref
+        self._operator_gen += 1
+        where = f"holding at {fmt_p(ref.p)}"
+        self.event(
+            "operator-hold",
+            f"{where}, yaw {math.degrees(ref.yaw):.0f} deg; {self.mission_name} paused in "
+            f"{ph.name} at {t_ph:.1f}/{ph.duration_s:.1f} s ({who})",
+        )
+        return True, where
+
+    def mission_start_point(self) -> tuple[Vec3, float, int] | str:
+        """Where a ``start-mission`` would start (position, yaw, generation), or why not: the
+        hold point while holding, the present position otherwise."""
+        why = self.operator_refusal()
+        if why is not None:
+            return why
+        if self.operator_hold is not None:
+            return self.operator_hold.p, self.operator_hold.yaw, self._operator_gen
+        return self.state_at(self.clock()).p_L, self.yaw_hold, self._operator_gen
+
+    def start_mission(
+        self, mission: Mission, phases: tuple[Phase, ...], start: Vec3, gen: int, who: str
+    ) -> tuple[bool, str]:
+        """Hand the runner of ``phases`` (planned from ``start`` by
+        :meth:`mission_start_point`'s generation ``gen``) to the loop: one assignment between
+        two ticks, the hold released in the same step."""
+        why = self.operator_refusal()
+        if why is not None:
+            return False, why
+        if gen != self._operator_gen:
+            return False, "another hold / start-mission came first; send it again"
+        if self.operator_hold is None:  # flying on: the start point must still be here
+            d = math.dist(self.state_at(self.clock()).p_L, start)
+            if d > 0.1:
+                return False, f"the vehicle moved {d:.2f} m while the mission loaded; send again"
+        self.runner = MissionRunner(phases)
+        self.operator_hold = None
+        self.mission_name = mission.name
+        self._operator_gen += 1
+        total = sum(ph.duration_s for ph in phases)
+        how = f"flying {mission.name} from {fmt_p(start)} ({len(phases)} phases, {total:.1f} s)"
+        self.event("mission-start", f"{how}: {', '.join(ph.name for ph in phases)} ({who})")
+        return True, how
 
     # --- estimator feed (callbacks on the loop) -------------------------------------------------
 
@@ -395,6 +496,8 @@ class FlightService:
                 self.land_p0 = state.p_L
             ref = landing_reference(self.land_p0, self.yaw_hold, self.land_t0, t, self.cfg.safety)
             phase = "landing"
+        elif self.operator_hold is not None:  # the ground's hold: the mission clock stops
+            ref, phase = self.operator_hold, "operator-hold"
         else:
             assert self.runner is not None
             step = self.runner.step(dt, state.p_L, hold=action == Action.HOLD)
@@ -660,6 +763,7 @@ class FlightService:
     async def _flight_task(self) -> None:
         try:
             p0 = await self._preflight()
+            self.p_takeoff = p0
             yaw0 = self.attitude_L()[0][2]  # take off holding the present heading
             self.runner = MissionRunner(plan(self.cfg.mission, p0, yaw0))
             self.yaw_hold = yaw0
@@ -887,6 +991,10 @@ class FlightService:
             self.event("exit", f"{name} on the ground")
             self.mode = Mode.DONE
             self.done.set()
+
+
+def fmt_p(p: Vec3) -> str:
+    return "(" + ", ".join(f"{c:.2f}" for c in p) + ") m"
 
 
 def scaled_clock(scale: float) -> Callable[[], float]:
