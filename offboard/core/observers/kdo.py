@@ -125,8 +125,8 @@ class KDO:
         c3 = range(3)
         if comp:
             acc = [yk[c][2] * inv_t * inv_t + e[10 + c] for c in c3]
-            vel = [yk[c][1] * inv_t + e[7 + c] - f[7 + c] for c in c3]
-            pos = [yk[c][0] + o[c] + e[4 + c] - f[4 + c] - f[7 + c] * te for c in c3]
+            vel = [yk[c][1] * inv_t + e[7 + c] - f[3 + c] for c in c3]
+            pos = [yk[c][0] + o[c] + e[4 + c] - f[c] - f[3 + c] * te for c in c3]
         else:
             acc = [yk[c][2] * inv_t * inv_t for c in c3]
             vel = [yk[c][1] * inv_t for c in c3]
@@ -163,15 +163,6 @@ class KDO:
         t_win = (n_s - 1) * dt
         n = g.order
         self._tau = np.arange(n_s, dtype=np.float64) * dt
-        bt = self.bank.Bt
-        if g.remove_mean:
-            self._bt_e = np.ascontiguousarray(
-                np.hstack([bt - bt.mean(axis=0, keepdims=True), np.full((n_s, 1), 1.0 / n_s)])
-            )
-        else:
-            self._bt_e = np.ascontiguousarray(np.hstack([bt, np.zeros((n_s, 1))]))
-        # responses of Bt_e to the anchor's constant and linear parts (rows: Q(a), Q'(a))
-        self._r_anchor = np.vstack([np.ones(n_s) @ self._bt_e, self._tau @ self._bt_e])
         if self.sigma > 0.0:
             prior = (g.prior_rad_s * t_win) ** (n - np.arange(n))  # alpha_i ~ (w T)^(n-i)
             self._lam = np.asarray((self.sigma / prior) ** 2, dtype=np.float64)
@@ -181,6 +172,15 @@ class KDO:
         self._solver = WindowSolver(
             self.bank, 3, self._lam, g.rho, g.cond_max, g.root_max, g.fit_gain_min, extra=1
         )
+        bt = self.bank.Bt
+        if g.remove_mean:
+            self._bt_e = self._solver.columns(
+                bt - bt.mean(axis=0, keepdims=True), np.full((n_s, 1), 1.0 / n_s)
+            )
+        else:
+            self._bt_e = self._solver.columns(bt)
+        # responses of Bt_e to the anchor's constant and linear parts (rows: Q(a), Q'(a))
+        self._r_anchor = np.vstack([np.ones(n_s) @ self._bt_e, self._tau @ self._bt_e])
         self._anchor = np.zeros((3, self._bt_e.shape[1]))
         buf = self._ring.buffer  # its views stay valid for the ring's life
         # everything the hot path reads, in one tuple (one unpack instead of many look-ups)
@@ -205,10 +205,10 @@ class KDO:
 
     # --- update ----------------------------------------------------------------------------------
 
-    def _model_accel(self, meas: Measurement, applied: AppliedInput) -> Vec3:
+    def _model_accel(self, t: float, euler: Vec3, applied: AppliedInput) -> Vec3:
         """The known part of the acceleration over the interval that ends at this sample
         (eq. 5.5-5.8 with DESIGN 3.3): the held input, the angles at the interval's middle."""
-        e = meas.state.euler
+        e = euler
         prev = self._prev_sample
         if prev is not None:
             ep = prev[1]
@@ -221,7 +221,7 @@ class KDO:
         if rate is not None:
             # the last estimate, carried to the middle of this interval by its acceleration
             t_r, acc = self._rate_t, self._rate_acc
-            dt_mid = 0.5 * (meas.t + (prev[0] if prev is not None else meas.t)) - t_r
+            dt_mid = 0.5 * (t + (prev[0] if prev is not None else t)) - t_r
             rate = (
                 rate[0] + acc[0] * dt_mid,
                 rate[1] + acc[1] * dt_mid,
@@ -230,9 +230,9 @@ class KDO:
         else:
             rate = (0.0, 0.0, 0.0)
             if prev is not None:
-                h = meas.t - prev[0]
+                h = t - prev[0]
                 if h > 0.0:
-                    en, ep = meas.state.euler, prev[1]
+                    en, ep = euler, prev[1]
                     rate = ((en[0] - ep[0]) / h, (en[1] - ep[1]) / h, (en[2] - ep[2]) / h)
         # Phi + Psi T_prop with one set of trigonometry (phi_term + psi_apply, same arithmetic)
         return model.euler_accel_c(
@@ -241,18 +241,26 @@ class KDO:
 
     def update(self, dt: float, meas: Measurement, applied: AppliedInput) -> Vec3:
         t = meas.t
-        state = meas.state
-        y = state.p_L if self._position else state.euler
         t_last = self._t_last
         if t_last is not None and t <= t_last:
             if t < t_last - 1e-9:  # time went backwards: the history is meaningless
                 self._drop_history()
             return self.d_hat
-        a_m = self._model_accel(meas, applied)
+        # plain floats from here on (the same values: numpy scalars would make every sum below
+        # a much slower numpy scalar operation)
+        state = meas.state
+        eu = state.euler
+        euler = (float(eu[0]), float(eu[1]), float(eu[2]))
+        if self._position:
+            p = state.p_L
+            y = (float(p[0]), float(p[1]), float(p[2]))
+        else:
+            y = euler
+        a_m = self._model_accel(t, euler, applied)
         if not math.isfinite(t + y[0] + y[1] + y[2] + a_m[0] + a_m[1] + a_m[2]):
             self.n_held += 1
             return self.d_hat  # bad sample: skip it, keep the last estimate
-        self._prev_sample = (t, state.euler)
+        self._prev_sample = (t, euler)
         # Cumulative double integral Q of the model acceleration: z = y - Q then has z'' = d,
         # the part the surrogate has to fit. ``applied`` is the input held over the interval
         # that ends at t (its mean), so the step uses it throughout (exact for a held input).
@@ -358,7 +366,7 @@ class KDO:
             end = ring.end
             i0 = end - n_s
             np.matmul(w_t[:, i0:end], bt_e, out=mu_e)
-            f = buf[i0].tolist()
+            f = buf[i0, 4:10].tolist()  # the window start's Q(a), Q'(a)
             if comp:
                 np.dot(anchor_rows[i0], r_anchor, out=anchor)
                 np.add(mu_e, anchor, out=mu_e)
@@ -374,14 +382,14 @@ class KDO:
             self.n_resampled += 1
             first = win[0]
             np.matmul(win[:, 1:4].T, bt_e, out=mu_e)
-            f = first.tolist()
+            f = first[4:10].tolist()
             if comp:
                 np.dot(first[4:10].reshape(2, 3).T, r_anchor, out=anchor)
                 np.add(mu_e, anchor, out=mu_e)
             e = win[k_e].tolist()
             tau_e = float(tau[k_e])
         # the window mean of z (it includes Q(a) through the anchor product), or zeros
-        offset = offset0 if offset0 is not None else mu_e[:, -1].tolist()
+        offset = offset0 if offset0 is not None else mu_e[:, solver.n_regression].tolist()
         yk, fitted = solver.solve()
         self.n_windows += 1
         if not fitted:
@@ -400,9 +408,9 @@ class KDO:
         if not self._position:
             if comp:
                 self._rate = (
-                    y0[1] * inv_t + e[7] - f[7],
-                    y1[1] * inv_t + e[8] - f[8],
-                    y2[1] * inv_t + e[9] - f[9],
+                    y0[1] * inv_t + e[7] - f[3],
+                    y1[1] * inv_t + e[8] - f[4],
+                    y2[1] * inv_t + e[9] - f[5],
                 )
             else:
                 self._rate = (y0[1] * inv_t, y1[1] * inv_t, y2[1] * inv_t)

@@ -212,18 +212,30 @@ class WindowSolver:
         extra: int = 0,
     ) -> None:
         n, nk, c = bank.n, bank.n_knots, channels
-        rows = bank.Bt.shape[1]
         self.bank = bank
         self.n = n
         self.channels = c
         self.gain_min = float(gain_min)
-        self.mu: FloatArray = np.zeros((c, rows + extra))
         nr = (n + 1) * nk
+        ne = n * (n + 1)
+        self.n_regression = nr
+        self.extra = extra
+        # One store per channel: [regression rows | extra | evaluation rows V[k, i] | beta^T].
+        # ``mu`` (the first three parts) is written by the caller's product; the constant
+        # beta^T part sits right after V, so one product gives S_k = V[k] . af and the boundary
+        # coefficients b[k n + l] = beta[:, k n + l] . af that the recursion uses (l < k, in
+        # the order (1, 0), (2, 0), (2, 1), (3, 0), ...: reconstruct, eq. 5.17).
+        self._pairs = [k * n + l for k in range(n) for l in range(k)]
+        nb = len(self._pairs)
+        self._big = np.zeros((c, nr + extra + ne + nb * (n + 1)))
+        self._big[:, nr + extra + ne :] = bank.beta_flat.T[self._pairs].ravel()
+        self.mu: FloatArray = self._big[:, : nr + extra + ne]
         # views into the buffers, made once (they stay valid: the buffers are never replaced)
-        self._x = self.mu[:, :nr].reshape(c, n + 1, nk)  # rows g_0..g_{n-1}, q
+        self._x = self._big[:, :nr].reshape(c, n + 1, nk)  # rows g_0..g_{n-1}, q
         self._xt = self._x.transpose(0, 2, 1)
-        self._v = self.mu[:, nr : nr + n * (n + 1)].reshape(c, n, n + 1)
-        if not (np.shares_memory(self._x, self.mu) and np.shares_memory(self._v, self.mu)):
+        self._v = self.mu[:, nr + extra :].reshape(c, n, n + 1)
+        self._u = self._big[:, nr + extra :].reshape(c, n + nb, n + 1)
+        if not all(np.shares_memory(a, self._big) for a in (self._x, self._v, self._u)):
             raise AssertionError("kdo: window solver views must alias mu")  # pragma: no cover
         self._gram = np.zeros((c, n + 1, n + 1))
         self._gram_flat = self._gram.reshape(c, (n + 1) * (n + 1))
@@ -234,11 +246,9 @@ class WindowSolver:
         self._af = np.ones((c, n + 1))  # alpha with alpha_n = 1
         self._alpha = self._af[:, :n]
         self._afc = self._af[:, :, None]
-        # reconstruct's two products land side by side in one buffer (one tolist): per channel
-        # S_k (k < n), then beta_flat's n*n boundary coefficients
-        self._sb = np.zeros((c, n + n * n))
-        self._s = self._sb[:, :n, None]
-        self._b = self._sb[:, n:]
+        # reconstruct's product: per channel S_k (k < n), then the boundary coefficients
+        self._sb = np.zeros((c, n + nb, 1))
+        self._sb_flat = self._sb.reshape(c, n + nb)
         self._beta = bank.beta_flat
         self._inv_d = 1.0 / bank.d_eval
         # the ridge of fit_alpha/_reg_tables: diagonal factor 1 + (rho + 1/cond_max) (the
@@ -255,6 +265,15 @@ class WindowSolver:
         self._limit = limit
         self._lam = lam_list
         self.alpha: list[list[float]] = [[0.0] * n for _ in range(c)]
+
+    def columns(self, bt: FloatArray, extra_cols: FloatArray | None = None) -> FloatArray:
+        """``bt`` (N_s, bank rows, the bank's Bt order) with the ``extra`` columns inserted
+        where ``mu`` holds them (after the regression rows): the right-hand matrix of the
+        caller's product ``Y^T @ columns(...)``."""
+        nr = self.n_regression
+        ext = np.zeros((bt.shape[0], self.extra)) if extra_cols is None else extra_cols
+        out: FloatArray = np.ascontiguousarray(np.hstack([bt[:, :nr], ext, bt[:, nr:]]))
+        return out
 
     def solve(self) -> tuple[list[list[float]], bool]:
         """Y^(0..n-1)(s*) per channel (C lists of n, normalised) from ``mu``, and whether any
@@ -355,15 +374,12 @@ class WindowSolver:
                 if not k:
                     alpha[ch] = [0.0, 0.0, 0.0, 0.0]
             self._alpha[...] = alpha
-        # reconstruct: D Y^(k) = -S_k - sum_{l<k} b[k n + l] Y^(l); b[k n + l] at sb[n + k n + l]
-        np.matmul(self._v, self._afc, out=self._s)
-        np.matmul(self._af, self._beta, out=self._b)
+        # reconstruct: D Y^(k) = -S_k - sum_{l<k} b[k n + l] Y^(l)
+        np.matmul(self._u, self._afc, out=self._sb)
         inv_d = self._inv_d
         y: list[list[float]] = []
         total: float = 0  # an int start, as sum() (the same float sum)
-        for s0, s1, s2, s3, _, _, _, _, b4, _, _, _, b8, b9, _, _, b12, b13, b14, _ in (
-            self._sb.tolist()
-        ):
+        for s0, s1, s2, s3, b4, b8, b9, b12, b13, b14 in self._sb_flat.tolist():
             y0 = -s0 * inv_d
             y1 = (-s1 - b4 * y0) * inv_d
             y2 = (-s2 - b8 * y0 - b9 * y1) * inv_d
@@ -416,14 +432,13 @@ class WindowSolver:
         """:func:`reconstruct` on the buffers, and the sum of every value (a finiteness probe:
         the same sum as solve_window's)."""
         n = self.n
-        np.matmul(self._v, self._afc, out=self._s)
-        np.matmul(self._af, self._beta, out=self._b)
-        sb_all = self._sb.tolist()
+        np.matmul(self._u, self._afc, out=self._sb)
+        sb_all = self._sb_flat.tolist()
         inv_d = self._inv_d
         out: list[list[float]] = []
         total: float = 0  # an int start, as sum() (the same float sum)
-        if n == 4:  # b[k n + l] sits at sb[n + k n + l]
-            for s0, s1, s2, s3, _, _, _, _, b4, _, _, _, b8, b9, _, _, b12, b13, b14, _ in sb_all:
+        if n == 4:  # b[k n + l] in the order of self._pairs
+            for s0, s1, s2, s3, b4, b8, b9, b12, b13, b14 in sb_all:
                 y0 = -s0 * inv_d
                 y1 = (-s1 - b4 * y0) * inv_d
                 y2 = (-s2 - b8 * y0 - b9 * y1) * inv_d
@@ -436,7 +451,7 @@ class WindowSolver:
             for k in range(n):
                 acc = -sb[k]
                 for l in range(k):
-                    acc -= sb[n + k * n + l] * y[l]
+                    acc -= sb[n + k * (k - 1) // 2 + l] * y[l]
                 y.append(acc * inv_d)
             out.append(y)
             total += sum(y)
