@@ -91,10 +91,9 @@ def test_generic_order_path_matches_solve_window() -> None:
 
 
 def test_sample_ring_keeps_the_newest_rows_contiguous_across_compactions() -> None:
-    ring = SampleRing(6, 2, slack=7, scratch=2)
+    ring = SampleRing(6, 2, slack=7)
     for k in range(40):
         ring.push([float(k), 10.0 * k, -float(k)])
-        ring.buffer[ring.end : ring.end + 2] = -1.0  # scratch writes never touch the data
         n = min(k + 1, 6)
         assert ring.count == n
         np.testing.assert_array_equal(ring.last(n)[:, 0], np.arange(k + 1 - n, k + 1))
@@ -104,17 +103,14 @@ def test_sample_ring_keeps_the_newest_rows_contiguous_across_compactions() -> No
     assert ring.count == 0
 
 
-def test_the_folded_anchor_product_equals_the_two_products() -> None:
-    """[w | Q(a) | Q'(a)] @ [Bt_e; R] is W @ Bt_e + A @ R up to rounding (the observer's one
-    window product)."""
-    rng = np.random.default_rng(4)
-    bt_e, r_anchor, bt_aug = window_matrices(4, 101, 20, 1.0, False, 1e-3)
-    assert np.shares_memory(bt_e, bt_aug) and np.shares_memory(r_anchor, bt_aug)
-    w = rng.normal(size=(3, 101))
-    a = rng.normal(size=(3, 2)) * 50.0
-    two = w @ bt_e + a @ r_anchor
-    one = np.hstack([w, a]) @ bt_aug
-    np.testing.assert_allclose(one, two, rtol=0, atol=1e-12 * np.abs(two).max())
+def test_both_observers_share_the_window_matrices() -> None:
+    g = ObserverGains(kdo=KDOGains(window_s=0.05))
+    kp, ka = KDO(PARAMS, g, "position"), KDO(PARAMS, g, "attitude")
+    _run(kp, 80)
+    _run(ka, 80)
+    assert kp._bt_e is ka._bt_e and kp._r_anchor is ka._r_anchor
+    bt_e, r_anchor = window_matrices(4, kp._bt_e.shape[0], 20, 1.0, False, 1e-3)
+    assert bt_e is kp._bt_e and r_anchor is kp._r_anchor and not bt_e.flags.writeable
 
 
 def _run(kdo: KDO, n: int) -> np.ndarray:

@@ -49,12 +49,11 @@ def cached_bank(order: int, n_samples: int, n_knots: int, eval_point: float) -> 
 @lru_cache(maxsize=32)
 def window_matrices(
     order: int, n_samples: int, n_knots: int, eval_point: float, remove_mean: bool, dt: float
-) -> tuple[FloatArray, FloatArray, FloatArray]:
+) -> tuple[FloatArray, FloatArray]:
     """Bt_e (N_s, rows + 1: the bank's Bt in the window solver's column order, with the
-    window-mean column), the anchor responses R (2, rows + 1) = [1; tau] @ Bt_e, and [Bt_e; R]
-    (Bt_e a view of its first rows). Shared, like the banks, by every observer with the same
-    geometry (the position and the attitude observer then stream the same matrix, which stays
-    in cache)."""
+    window-mean column) and the anchor responses R (2, rows + 1) = [1; tau] @ Bt_e. Shared, like
+    the banks, by every observer with the same geometry (the position and the attitude observer
+    then stream the same matrix)."""
     bank = cached_bank(order, n_samples, n_knots, eval_point)
     bt = bank.Bt
     nr = bank.n_regression_rows
@@ -66,9 +65,9 @@ def window_matrices(
     bt_e: FloatArray = np.ascontiguousarray(np.hstack([bt[:, :nr], mean_col, bt[:, nr:]]))
     tau = np.arange(n_samples, dtype=np.float64) * dt
     r_anchor: FloatArray = np.vstack([np.ones(n_samples) @ bt_e, tau @ bt_e])
-    bt_aug: FloatArray = np.ascontiguousarray(np.vstack([bt_e, r_anchor]))
-    bt_aug.setflags(write=False)
-    return bt_aug[:n_samples], bt_aug[n_samples:], bt_aug
+    bt_e.setflags(write=False)
+    r_anchor.setflags(write=False)
+    return bt_e, r_anchor
 
 
 def window_samples(gains: KDOGains, dt: float) -> int:
@@ -178,7 +177,7 @@ class KDO:
         self.dt_nominal = dt
         self.bank = cached_bank(g.order, n_s, g.n_knots, g.eval_point)
         old = self._ring.last(self._ring.count).copy() if self._ring is not None else None
-        self._ring = SampleRing(2 * n_s + 32, _WIDTH, scratch=2)
+        self._ring = SampleRing(2 * n_s + 32, _WIDTH)
         rows = list(old) if old is not None else []
         rows += [np.asarray(r) for r in self._pre]
         self._pre = []
@@ -200,7 +199,7 @@ class KDO:
         # Bt_e and the responses of Bt_e to the anchor's constant and linear parts (rows: Q(a),
         # Q'(a)), in the solver's column order (regression rows, window mean, evaluation rows)
         assert self._solver.n_regression == self.bank.n_regression_rows
-        self._bt_e, self._r_anchor, self._bt_aug = window_matrices(
+        self._bt_e, self._r_anchor = window_matrices(
             g.order, n_s, g.n_knots, g.eval_point, g.remove_mean, dt
         )
         self._anchor = np.zeros((3, self._bt_e.shape[1]))
@@ -214,10 +213,9 @@ class KDO:
             self._ring,
             buf[:, 1:4].T,  # the w columns as (3, rows)
             self._bt_e,
-            self._bt_aug,
             buf,
-            # each row's anchor (Q(a), Q'(a)) as two rows of 3
-            buf[:, 4:10].reshape(buf.shape[0], 2, 3),
+            # each row's anchor (Q(a), Q'(a)) as a (3, 2) matrix
+            buf[:, 4:10].reshape(buf.shape[0], 2, 3).transpose(0, 2, 1),
             self._r_anchor,
             self._anchor,
             self._solver.mu,
@@ -375,8 +373,8 @@ class KDO:
     def _estimate(self, t: float, newest: list[float] | None = None) -> Vec3:
         """The estimate of the window that ends at t. ``newest``: the row just pushed (the
         ring's newest row, as floats), when it is."""
-        (n_s, k_e, comp, offset0, ring, w_t, bt_e, bt_aug, buf, anchor_rows, r_anchor, anchor,
-         mu_e, solver, t_win, tau_e) = self._hot  # fmt: skip
+        (n_s, k_e, comp, offset0, ring, w_t, bt_e, buf, anchor_rows, r_anchor, anchor, mu_e,
+         solver, t_win, tau_e) = self._hot  # fmt: skip
         # One product gives every integral of the window (KDO.md 3, step 5). The ring holds
         # w = y - Q; the fitted signal is z = w + Q(a) + Q'(a)(tau - a): the output minus the
         # model's own response since the window start. With ``remove_mean`` z also loses its
@@ -386,12 +384,11 @@ class KDO:
             # the newest n_s rows of the ring are the window (views of its store, no copy)
             end = ring.end
             i0 = end - n_s
+            np.matmul(w_t[:, i0:end], bt_e, out=mu_e)
             f = buf[i0, 4:10].tolist()  # the window start's Q(a), Q'(a)
-            if comp:  # [w | Q(a) | Q'(a)] @ [Bt_e; R]: the anchor rides in two scratch rows
-                buf[end : end + 2, 1:4] = anchor_rows[i0]
-                np.matmul(w_t[:, i0 : end + 2], bt_aug, out=mu_e)
-            else:
-                np.matmul(w_t[:, i0:end], bt_e, out=mu_e)
+            if comp:
+                np.dot(anchor_rows[i0], r_anchor, out=anchor)
+                np.add(mu_e, anchor, out=mu_e)
             e = newest if newest is not None and k_e == n_s - 1 else buf[i0 + k_e].tolist()
         else:
             assert self.dt_nominal is not None

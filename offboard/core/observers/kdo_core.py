@@ -260,8 +260,6 @@ class WindowSolver:
         # With lam = 0 the offset is 1e-300, which leaves any (1 + fac) A_ii >= 1e-280 unchanged
         # (it is below half an ulp): the add is then skipped, with the same result.
         self._offset_tiny = bool(np.all(self._odiag == 1e-300))
-        self._fdiag_l = self._fdiag.tolist()
-        self._odiag_l = self._odiag.tolist()
         self._diag_pos = [i * (n + 2) for i in range(n)]
         self._fac = fac
         self._limit = limit
@@ -332,13 +330,15 @@ class WindowSolver:
         :meth:`_reconstruct` written out (the same operations in the same order)."""
         np.matmul(self._x, self._xt, out=self._gram)  # [P^T P, P^T q; ., q^T q]
         gl = self._gram_flat.tolist()
-        # the ridge on the diagonal, (1 + rho + 1/cond_max) A_ii + (lam_i + 1e-300): the same
-        # two roundings as fit_alpha's gram * factor + offset, written back in one assignment
-        f0, f1, f2, f3 = self._fdiag_l
-        o0, o1, o2, o3 = self._odiag_l
-        self._diag[...] = [
-            [gm[0] * f0 + o0, gm[6] * f1 + o1, gm[12] * f2 + o2, gm[18] * f3 + o3] for gm in gl
-        ]
+        diag = self._diag
+        np.multiply(diag, self._fdiag, out=diag)  # (1 + rho + 1/cond_max) A_ii + lam_i
+        tiny = not self._offset_tiny
+        if not tiny:
+            for gm in gl:
+                if gm[0] < 1e-280 or gm[6] < 1e-280 or gm[12] < 1e-280 or gm[18] < 1e-280:
+                    tiny = True
+        if tiny:
+            np.add(diag, self._odiag, out=diag)
         if _SOLVE1 is not None:
             _SOLVE1(self._a, self._r, out=self._alpha)
         else:  # pragma: no cover

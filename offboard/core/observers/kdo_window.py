@@ -19,18 +19,15 @@ class SampleRing:
     """Fixed-capacity history of rows (t, v_1..v_w), newest last.
 
     ``buffer`` is the whole store (fixed for the ring's life, so views of it stay valid); the
-    valid rows are ``buffer[end - count : end]``. ``scratch`` rows after the newest one are
-    free for the caller (``buffer[end : end + scratch]``; the next push overwrites the first)."""
+    valid rows are ``buffer[end - count : end]``."""
 
-    def __init__(
-        self, capacity: int, width: int, slack: int | None = None, scratch: int = 0
-    ) -> None:
+    def __init__(self, capacity: int, width: int, slack: int | None = None) -> None:
         if capacity < 4:
             raise ValueError(f"kdo: ring capacity must be >= 4, got {capacity}")
         self.capacity = capacity
         self.width = width
         self.size = capacity + max(slack if slack is not None else 4 * capacity, capacity)
-        self.buffer: FloatArray = np.zeros((self.size + scratch, width + 1))
+        self.buffer: FloatArray = np.zeros((self.size, width + 1))
         self.end = 0
         self.count = 0
 
