@@ -113,16 +113,17 @@ def test_both_observers_share_the_window_matrices() -> None:
     assert bt_e is kp._bt_e and r_anchor is kp._r_anchor and not bt_e.flags.writeable
 
 
+def _run_step(kdo: KDO, k: int) -> Vec3:
+    """Sample k of a manoeuvring vehicle: numpy-scalar inputs, held thrust, tilting attitude."""
+    t = k * 1e-3
+    p = np.array([np.sin(2 * t), 0.3 * t**2, np.cos(t)])
+    e = np.array([0.1 * np.sin(3 * t), 0.05 * np.cos(2 * t), 0.2 * t])
+    meas = Measurement(t, State(p_L=tuple(p), euler=tuple(e)))
+    return kdo.update(1e-3, meas, AppliedInput(13.0, (0.01, -0.02, 0.003), 1500.0))
+
+
 def _run(kdo: KDO, n: int) -> np.ndarray:
-    """A manoeuvring vehicle: numpy-scalar inputs, a held thrust, tilting attitude."""
-    out = []
-    for k in range(n):
-        t = k * 1e-3
-        p = np.array([np.sin(2 * t), 0.3 * t**2, np.cos(t)])
-        e = np.array([0.1 * np.sin(3 * t), 0.05 * np.cos(2 * t), 0.2 * t])
-        meas = Measurement(t, State(p_L=tuple(p), euler=tuple(e)))
-        out.append(kdo.update(1e-3, meas, AppliedInput(13.0, (0.01, -0.02, 0.003), 1500.0)))
-    return np.asarray(out)
+    return np.asarray([_run_step(kdo, k) for k in range(n)])
 
 
 @pytest.mark.parametrize("subsystem", ["position", "attitude"])
@@ -146,3 +147,16 @@ def test_plain_float_and_numpy_scalar_inputs_give_the_same_estimates(subsystem: 
     np.testing.assert_array_equal(a, b)
     assert all(type(v) is float for v in a[-1].tolist())
     assert np.isfinite(a).all() and np.abs(a[-1]).max() > 0.0
+
+
+def test_a_rebase_keeps_the_estimate_on_track() -> None:
+    g = ObserverGains(kdo=KDOGains(window_s=0.05))
+    ref, kdo = KDO(PARAMS, g, "attitude"), KDO(PARAMS, g, "attitude")
+    a = _run(ref, 200)
+    b = []
+    for k in range(200):
+        if k == 150:
+            kdo._rebase()
+        b.append(_run_step(kdo, k))
+    np.testing.assert_array_equal(np.asarray(b)[:150], a[:150])
+    np.testing.assert_allclose(np.asarray(b)[150:], a[150:], rtol=0, atol=1e-9)
