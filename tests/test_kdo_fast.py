@@ -160,3 +160,17 @@ def test_a_rebase_keeps_the_estimate_on_track() -> None:
         b.append(_run_step(kdo, k))
     np.testing.assert_array_equal(np.asarray(b)[:150], a[:150])
     np.testing.assert_allclose(np.asarray(b)[150:], a[150:], rtol=0, atol=1e-9)
+
+
+def test_the_anchor_add_leaves_the_constant_part_of_the_store_unchanged() -> None:
+    g = ObserverGains(kdo=KDOGains(window_s=0.05))
+    kdo = KDO(PARAMS, g, "attitude")
+    _run(kdo, 60)
+    assert kdo._solver is not None
+    solver = kdo._solver
+    const = solver.store[:, solver.mu.shape[1] :].copy()
+    for k in range(60, 360):
+        _run_step(kdo, k)
+    assert kdo.n_windows > 250
+    np.testing.assert_array_equal(solver.store[:, solver.mu.shape[1] :], const)
+    assert not np.signbit(const[const == 0.0]).any()

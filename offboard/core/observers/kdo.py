@@ -127,6 +127,7 @@ class KDO:
         self._tau: FloatArray = np.zeros(1)
         self._bt_e: FloatArray = np.zeros((1, 1))
         self._r_anchor: FloatArray = np.zeros((2, 1))
+        self._r_store: FloatArray = np.zeros((2, 1))
         self._solver: WindowSolver | None = None
         self._anchor: FloatArray = np.zeros((3, 1))
         self._hot: tuple[Any, ...] = ()
@@ -202,7 +203,13 @@ class KDO:
         self._bt_e, self._r_anchor = window_matrices(
             g.order, n_s, g.n_knots, g.eval_point, g.remove_mean, dt
         )
-        self._anchor = np.zeros((3, self._bt_e.shape[1]))
+        # the anchor product over the solver's whole store (zero responses past mu): one
+        # contiguous product and one contiguous add (adding exact zeros to the rest)
+        store = self._solver.store
+        r_store = np.zeros((2, store.shape[1]))
+        r_store[:, : self._r_anchor.shape[1]] = self._r_anchor
+        self._r_store = r_store
+        self._anchor = np.zeros(store.shape)
         buf = self._ring.buffer  # its views stay valid for the ring's life
         # everything the hot path reads, in one tuple (one unpack instead of many look-ups)
         self._hot = (
@@ -216,8 +223,9 @@ class KDO:
             buf,
             # each row's anchor (Q(a), Q'(a)) as a (3, 2) matrix
             buf[:, 4:10].reshape(buf.shape[0], 2, 3).transpose(0, 2, 1),
-            self._r_anchor,
+            self._r_store,
             self._anchor,
+            store,
             self._solver.mu,
             self._solver,
             t_win,
@@ -373,8 +381,8 @@ class KDO:
     def _estimate(self, t: float, newest: list[float] | None = None) -> Vec3:
         """The estimate of the window that ends at t. ``newest``: the row just pushed (the
         ring's newest row, as floats), when it is."""
-        (n_s, k_e, comp, offset0, ring, w_t, bt_e, buf, anchor_rows, r_anchor, anchor, mu_e,
-         solver, t_win, tau_e) = self._hot  # fmt: skip
+        (n_s, k_e, comp, offset0, ring, w_t, bt_e, buf, anchor_rows, r_store, anchor, store,
+         mu_e, solver, t_win, tau_e) = self._hot  # fmt: skip
         # One product gives every integral of the window (KDO.md 3, step 5). The ring holds
         # w = y - Q; the fitted signal is z = w + Q(a) + Q'(a)(tau - a): the output minus the
         # model's own response since the window start. With ``remove_mean`` z also loses its
@@ -387,8 +395,8 @@ class KDO:
             np.matmul(w_t[:, i0:end], bt_e, out=mu_e)
             f = buf[i0, 4:10].tolist()  # the window start's Q(a), Q'(a)
             if comp:
-                np.dot(anchor_rows[i0], r_anchor, out=anchor)
-                np.add(mu_e, anchor, out=mu_e)
+                np.dot(anchor_rows[i0], r_store, out=anchor)
+                np.add(store, anchor, out=store)
             e = newest if newest is not None and k_e == n_s - 1 else buf[i0 + k_e].tolist()
         else:
             assert self.dt_nominal is not None
@@ -403,8 +411,8 @@ class KDO:
             np.matmul(win[:, 1:4].T, bt_e, out=mu_e)
             f = first[4:10].tolist()
             if comp:
-                np.dot(first[4:10].reshape(2, 3).T, r_anchor, out=anchor)
-                np.add(mu_e, anchor, out=mu_e)
+                np.dot(first[4:10].reshape(2, 3).T, r_store, out=anchor)
+                np.add(store, anchor, out=store)
             e = win[k_e].tolist()
             tau_e = float(tau[k_e])
         # the window mean of z (it includes Q(a) through the anchor product), or zeros

@@ -228,8 +228,12 @@ class WindowSolver:
         self._pairs = [k * n + l for k in range(n) for l in range(k)]
         nb = len(self._pairs)
         self._big = np.zeros((c, nr + extra + ne + nb * (n + 1)))
-        self._big[:, nr + extra + ne :] = bank.beta_flat.T[self._pairs].ravel()
+        # (+ 0.0: no negative zeros, so adding zeros to this part leaves it bit-identical)
+        self._big[:, nr + extra + ne :] = bank.beta_flat.T[self._pairs].ravel() + 0.0
         self.mu: FloatArray = self._big[:, : nr + extra + ne]
+        # the whole contiguous store: a caller's update of mu may run over it, adding exact
+        # zeros to the beta^T part (a contiguous add is cheaper than one on the mu view)
+        self.store: FloatArray = self._big
         # views into the buffers, made once (they stay valid: the buffers are never replaced)
         self._x = self._big[:, :nr].reshape(c, n + 1, nk)  # rows g_0..g_{n-1}, q
         self._xt = self._x.transpose(0, 2, 1)
