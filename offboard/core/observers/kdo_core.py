@@ -260,6 +260,8 @@ class WindowSolver:
         fac = rho + 1.0 / cond_max
         factor, offset, limit, lam_list = _reg_tables(n, rho, cond_max, root_max, lam_abs.tobytes())
         self._fdiag = np.ascontiguousarray(np.diagonal(factor))
+        self._ffull = np.ones((c, (n + 1) * (n + 1)))
+        self._ffull.reshape(c, n + 1, n + 1)[:, :n, :n] = factor
         self._odiag = np.ascontiguousarray(np.diagonal(offset))
         # With lam = 0 the offset is 1e-300, which leaves any (1 + fac) A_ii >= 1e-280 unchanged
         # (it is below half an ulp): the add is then skipped, with the same result.
@@ -335,7 +337,9 @@ class WindowSolver:
         np.matmul(self._x, self._xt, out=self._gram)  # [P^T P, P^T q; ., q^T q]
         gl = self._gram_flat.tolist()
         diag = self._diag
-        np.multiply(diag, self._fdiag, out=diag)  # (1 + rho + 1/cond_max) A_ii + lam_i
+        # (1 + rho + 1/cond_max) A_ii, over the whole contiguous Gram store (factor 1 elsewhere:
+        # exact) rather than on the strided diagonal view
+        np.multiply(self._gram_flat, self._ffull, out=self._gram_flat)
         tiny = not self._offset_tiny
         if not tiny:
             for gm in gl:
