@@ -243,6 +243,8 @@ class WindowSolver:
             raise AssertionError("kdo: window solver views must alias mu")  # pragma: no cover
         self._gram = np.zeros((c, n + 1, n + 1))
         self._gram_flat = self._gram.reshape(c, (n + 1) * (n + 1))
+        self._gdiag = self._gram_flat[:, :: n + 2]  # A_00 .. A_(n-1)(n-1), q^T q
+        self._gcol = self._gram_flat[:, n : n * (n + 1) : n + 1]  # (P^T q)_0 .. (P^T q)_(n-1)
         # the diagonal of the n x n block: flat positions i (n + 2), i < n
         self._diag = self._gram_flat[:, 0 : n * (n + 2) : n + 2]
         self._a = self._gram[:, :n, :n]
@@ -335,15 +337,17 @@ class WindowSolver:
         """:meth:`solve` for n = 4 with :meth:`_has_tiny_diag`, :meth:`_checks` and
         :meth:`_reconstruct` written out (the same operations in the same order)."""
         np.matmul(self._x, self._xt, out=self._gram)  # [P^T P, P^T q; ., q^T q]
-        gl = self._gram_flat.tolist()
+        # only what the checks read: A_ii and q^T q (the diagonal), P^T q (the last column)
+        dl = self._gdiag.tolist()
+        rl = self._gcol.tolist()
         diag = self._diag
         # (1 + rho + 1/cond_max) A_ii, over the whole contiguous Gram store (factor 1 elsewhere:
         # exact) rather than on the strided diagonal view
         np.multiply(self._gram_flat, self._ffull, out=self._gram_flat)
         tiny = not self._offset_tiny
         if not tiny:
-            for gm in gl:
-                if gm[0] < 1e-280 or gm[6] < 1e-280 or gm[12] < 1e-280 or gm[18] < 1e-280:
+            for g0, g1, g2, g3, _ in dl:
+                if g0 < 1e-280 or g1 < 1e-280 or g2 < 1e-280 or g3 < 1e-280:
                     tiny = True
         if tiny:
             np.add(diag, self._odiag, out=diag)
@@ -359,19 +363,18 @@ class WindowSolver:
         share = 1.0 - gain_min
         keep: list[bool] = []
         zeroed = False
-        for (a0, a1, a2, a3), gm in zip(alpha, gl):
+        for (a0, a1, a2, a3), (g0, g1, g2, g3, q2), (r0, r1, r2, r3) in zip(alpha, dl, rl):
             if not (abs(a0) <= l0 and abs(a1) <= l1 and abs(a2) <= l2 and abs(a3) <= l3):
                 ok = False
             elif gain_min > 0.0:
-                ar = 0.0 + a0 * gm[4] + a1 * gm[9] + a2 * gm[14] + a3 * gm[19]
+                ar = 0.0 + a0 * r0 + a1 * r1 + a2 * r2 + a3 * r3
                 da = (
                     0.0
-                    + (fac * gm[0] + m0) * a0 * a0
-                    + (fac * gm[6] + m1) * a1 * a1
-                    + (fac * gm[12] + m2) * a2 * a2
-                    + (fac * gm[18] + m3) * a3 * a3
+                    + (fac * g0 + m0) * a0 * a0
+                    + (fac * g1 + m1) * a1 * a1
+                    + (fac * g2 + m2) * a2 * a2
+                    + (fac * g3 + m3) * a3 * a3
                 )
-                q2 = gm[24]
                 ok = q2 - ar - da <= share * q2
             else:
                 ok = True
