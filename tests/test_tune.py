@@ -385,3 +385,33 @@ def optuna_study_name(path: Path) -> str:
     storage = JournalStorage(JournalFileBackend(str(path)))
     (summary,) = optuna.get_all_study_summaries(storage)
     return summary.study_name
+
+
+def test_near_saturation_constraint_compares_the_margin_and_takes_the_worse_of_both() -> None:
+    def attrs(ticks: int, near: int) -> dict[str, Any]:
+        return {"saturation_ticks": ticks, "saturation_ticks_all": ticks,
+                "near_saturation_ticks": near}
+
+    base = attrs(1, 200)
+    near_only = saturation_constraint(None, 1.0)
+    assert near_only(attrs(5, 150), base) == pytest.approx(150 / 200 - 1.0)  # ticks ignored
+    assert near_only(attrs(0, 260), base) == pytest.approx(0.3)
+    both = saturation_constraint(1.0, 1.0)
+    assert both(attrs(3, 100), base) == pytest.approx(2.0)  # 3 ticks against 1: infeasible
+    assert both(attrs(1, 300), base) == pytest.approx(0.5)  # the margin is worse
+    assert both(attrs(0, 100), base) == pytest.approx(-0.5)
+    # a baseline never near saturation counts as one tick
+    assert near_only(attrs(0, 1), attrs(0, 0)) == pytest.approx(0.0)
+
+
+def test_the_simulator_counts_near_saturation_around_every_saturated_tick() -> None:
+    g0 = load_gains("thesis")
+    fast = SearchSpace("bsmc", "ndo").to_gains(
+        {**SearchSpace("bsmc", "ndo").from_gains(g0), "ndo.l_p": 60.0}, g0)
+    rows = [run_task(SimTask("ch3-circle-gust", "bsmc", "ndo", g, 10, rate_hz=100.0,
+                             duration_s=8.0, sensing={"kind": "noisy"}))
+            for g in (g0, fast)]
+    for r in rows:
+        assert r["near_saturation_ticks"] >= r["saturation_ticks"]
+    # a faster observer amplifies the noise: it comes nearer the limits
+    assert rows[1]["near_saturation_ticks"] > rows[0]["near_saturation_ticks"] > 0

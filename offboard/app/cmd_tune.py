@@ -133,6 +133,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="constraint: mean saturated fraction <= REL x the baseline's "
         "(e.g. 1: no more rotor saturation than the thesis gains)",
     )
+    p.add_argument(
+        "--near-sat-limit",
+        type=float,
+        metavar="REL",
+        help="constraint: ticks with a rotor command within 0.5 N of a limit <= REL x the "
+        "baseline's (the saturation margin: ~100x the events of saturation itself)",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
@@ -168,6 +175,8 @@ def _study_name(args: argparse.Namespace, scenarios: list[str], c: str, o: str) 
     ]
     if args.sat_limit is not None:
         parts.append(f"satlimit{args.sat_limit:g}")
+    if args.near_sat_limit is not None:
+        parts.append(f"nearsat{args.near_sat_limit:g}")
     if args.startup_seeds:
         parts.append(f"startup{args.startup_seeds}x{args.startup_duration:g}")
     if args.enqueue:
@@ -251,7 +260,11 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
             start=space.from_gains(base),
             progress=lambda d, n: bar.update(d / max(n, 1)),
-            constraint=(None if args.sat_limit is None else saturation_constraint(args.sat_limit)),
+            constraint=(
+                None
+                if args.sat_limit is None and args.near_sat_limit is None
+                else saturation_constraint(args.sat_limit, args.near_sat_limit)
+            ),
             enqueue=warm,
             on_batch=None
             if bar.enabled
@@ -276,6 +289,8 @@ def run(args: argparse.Namespace) -> int:
             f"effort {args.w_effort:g} sat {args.w_sat:g} feas {args.w_feas:g}"
             + (f", saturation <= {args.sat_limit:g} x baseline" if args.sat_limit is not None
                else "")
+            + (f", near saturation <= {args.near_sat_limit:g} x baseline"
+               if args.near_sat_limit is not None else "")
             + (f", start-up flights {args.startup_seeds} x {args.startup_duration:g} s"
                if args.startup_seeds else "")
             + (f", warm start {args.enqueue}" if args.enqueue else "")

@@ -147,6 +147,12 @@ def _rows3(a: np.ndarray) -> list[Vec3]:
     return cast(list[Vec3], list(map(tuple, a.tolist())))
 
 
+# Inner ticks with a commanded rotor force within this of 0 or f_max count as near saturation
+# (``rotor_near_saturation_ticks``): about 15 % of the S500's hover force per rotor. Saturation
+# itself is rare (a few ticks in 10^5 with good gains), so its count says little over one
+# flight; the near count measures the same margin with ~100 times the events.
+NEAR_SATURATION_N = 0.5
+
 P = ParamSpec("P")
 R = TypeVar("R")
 
@@ -248,7 +254,9 @@ def run(
     dh_a: list[Vec3] = []
     infeasible = 0
     saturated = 0
+    near_saturated = 0  # within NEAR_SATURATION_N of a limit: the margin, in counts
     f_max = plant.f_max
+    near_lo, near_hi = NEAR_SATURATION_N, f_max - NEAR_SATURATION_N
     cmd = AttitudeCommand((0.0, 0.0, 0.0), params.hover_thrust_n, params.gravity_m_s2)
     f_cmd = plant.forces
     d_hat_p: Vec3 = ZERO3
@@ -315,8 +323,12 @@ def run(
                         f_cmd[2] * thrust_scale,
                         f_cmd[3] * thrust_scale,
                     )
-                if min(f_cmd) < 0.0 or max(f_cmd) > f_max:
-                    saturated += 1
+                f_lo = min(f_cmd)
+                f_hi = max(f_cmd)
+                if f_lo < near_lo or f_hi > near_hi:
+                    near_saturated += 1
+                    if f_lo < 0.0 or f_hi > f_max:
+                        saturated += 1
                 t_obs_a.append(t)
                 dh_a.append(d_hat_a)
         j = 2 * k
@@ -352,8 +364,8 @@ def run(
 
     return _result(
         scenario, ctl_name, obs_name, outer_hz, inner_hz, duration, wall, h, xs, fs,
-        t_outer, cmds, t_obs_p, dh_p, t_obs_a, dh_a, infeasible, saturated, diverged,
-        sense.metrics(), d_fine, keep_series,
+        t_outer, cmds, t_obs_p, dh_p, t_obs_a, dh_a, infeasible, saturated, near_saturated,
+        diverged, sense.metrics(), d_fine, keep_series,
     )
 
 
@@ -408,6 +420,7 @@ def _result(
     dh_a: list[Vec3],
     infeasible: int,
     saturated: int,
+    near_saturated: int,
     diverged: bool,
     sensing_metrics: dict[str, float],
     d_fine: np.ndarray,
@@ -452,6 +465,7 @@ def _result(
     metrics["thrust_max_n"] = float(np.max(thrust))
     metrics["rotor_force_range_n"] = [float(np.min(F)), float(np.max(F))]
     metrics["rotor_saturation_ticks"] = saturated
+    metrics["rotor_near_saturation_ticks"] = near_saturated
     metrics["feasibility_violations"] = infeasible
     metrics["diverged"] = diverged
 

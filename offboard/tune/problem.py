@@ -86,6 +86,7 @@ def summarise(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "pos_rms_norm_mean": float(np.mean(rms)) if rms else None,
         "pos_max_norm_max": float(np.max(mx)) if mx else None,
         "saturation_ticks": int(sum(r["saturation_ticks"] for r in results)),
+        "near_saturation_ticks": int(sum(r.get("near_saturation_ticks", 0) for r in results)),
         "saturation_fraction_mean": float(np.mean([r["saturation_fraction"] for r in results])),
         "feasibility_violations": int(sum(r["feasibility_violations"] for r in results)),
         "diverged": int(sum(bool(r["diverged"]) for r in results)),
@@ -118,11 +119,16 @@ def summarise_trial(results: Sequence[dict[str, Any]],
     return s
 
 
-def saturation_constraint(rel: float) -> Any:
+def saturation_constraint(rel: float | None, near_rel: float | None = None) -> Any:
     """Feasible (<= 0) when a trial's saturated inner ticks, summed over all its flights, are at
     most ``rel`` times trial 0's (the baseline gains on the same seeds, durations and
     variants: like with like): "no more rotor saturation than the thesis gains". The value is
-    ticks / baseline ticks - rel (a baseline without any saturated tick counts as 1)."""
+    ticks / baseline ticks - rel (a baseline without any saturated tick counts as 1).
+
+    ``near_rel`` adds the same test on the near-saturation ticks of the main flights (a rotor
+    command within NEAR_SATURATION_N of a limit): saturation is too rare to compare over a few
+    flights (the thesis gains: 1 tick in 400 s), its margin is not. The value is the larger of
+    the two."""
 
     def ticks(a: dict[str, Any]) -> float:
         return float(a.get("saturation_ticks_all", a["saturation_ticks"]))
@@ -130,7 +136,13 @@ def saturation_constraint(rel: float) -> Any:
     def constraint(attrs: dict[str, Any], base: dict[str, Any]) -> float:
         if attrs.get("startup_diverged"):
             return 1.0e3
-        return ticks(attrs) / max(ticks(base), 1.0) - rel
+        out = -math.inf
+        if rel is not None:
+            out = ticks(attrs) / max(ticks(base), 1.0) - rel
+        if near_rel is not None:
+            near = float(attrs.get("near_saturation_ticks", 0))
+            out = max(out, near / max(float(base.get("near_saturation_ticks", 0)), 1.0) - near_rel)
+        return out
 
     return constraint
 

@@ -15,8 +15,8 @@ from offboard.core.gains import Gains
 from offboard.tune.evaluate import SimTask, run_task
 from offboard.tune.problem import EvalSettings, make_tasks
 
-REPORT_FIGURES = ("pos_rms_norm", "pos_max_norm", "saturation_ticks", "feasibility_violations",
-                  "diverged", "cost")
+REPORT_FIGURES = ("pos_rms_norm", "pos_max_norm", "saturation_ticks", "near_saturation_ticks",
+                  "feasibility_violations", "diverged", "cost")
 
 
 def compare(scenarios: Sequence[str], controller: str, observer: str,
@@ -51,6 +51,7 @@ def compare(scenarios: Sequence[str], controller: str, observer: str,
                 "pos_rms_norm_max": float(np.max(rms)),
                 "pos_max_norm_max": float(max(r["pos_max_norm"] or math.inf for r in rs)),
                 "saturation_ticks": int(sum(r["saturation_ticks"] for r in rs)),
+                "near_saturation_ticks": int(sum(r.get("near_saturation_ticks", 0) for r in rs)),
                 "feasibility_violations": int(sum(r["feasibility_violations"] for r in rs)),
                 "diverged": int(sum(bool(r["diverged"]) for r in rs)),
                 "cost_mean": float(np.mean([r["cost"] for r in rs])),
@@ -77,7 +78,7 @@ def markdown(cmp: Mapping[str, Any], title: str, seeds: Sequence[int],
         + "; figures over t >= 5 s.",
         "",
         "| scenario | gains | pos RMS norm mean (m) | std | worst RMS | max error (m) | "
-        "saturation ticks | feasibility viol. | diverged | cost |",
+        "saturation ticks (near: within 0.5 N) | feasibility viol. | diverged | cost |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for sc, by_label in cmp["scenarios"].items():
@@ -86,7 +87,8 @@ def markdown(cmp: Mapping[str, Any], title: str, seeds: Sequence[int],
             lines.append(
                 f"| {sc} | {label} | {s['pos_rms_norm_mean']:.4f} | {s['pos_rms_norm_std']:.4f} "
                 f"| {s['pos_rms_norm_max']:.4f} | {s['pos_max_norm_max']:.4f} | "
-                f"{s['saturation_ticks']} | {s['feasibility_violations']} | {s['diverged']}/"
+                f"{s['saturation_ticks']} ({s['near_saturation_ticks']} near) | "
+                f"{s['feasibility_violations']} | {s['diverged']}/"
                 f"{s['n']} | {s['cost_mean']:.4f} |")
         if len(labels) >= 2:
             imp = improvement(cmp, sc, labels[0], labels[1])
