@@ -27,8 +27,9 @@ CMD = "python -m benchmarks tune"
 
 def _gains() -> str:
     here = Path(__file__).resolve().parents[1] / "mission_configs" / "gains"
+    main = here / "ch3-circle-gust-kinect.yaml"  # the shipped tuned gains
     tuned = sorted(p for p in here.glob("*.yaml") if p.stem != "thesis")
-    return str(tuned[0]) if tuned else "thesis"
+    return str(main) if main.exists() else (str(tuned[0]) if tuned else "thesis")
 
 
 def _load() -> float:
