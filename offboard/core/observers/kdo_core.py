@@ -67,6 +67,37 @@ def _reg_tables(
     return factor, offset, limit, [float(v) for v in np.broadcast_to(lam, (n,))]
 
 
+def fit_kept(
+    al: list[float],
+    gm: list[float],
+    n: int,
+    limit: list[float],
+    lam: list[float],
+    fac: float,
+    gain_min: float,
+) -> bool:
+    """Whether one channel's fit ``al`` is kept (plain floats: 3 x 4 numbers). ``gm``: its
+    flat (n+1)^2 Gram matrix before the ridge, row-major; ``fac`` = rho + 1/cond_max.
+
+    The root bound |alpha_i| <= root_max^(n-i) (``limit``; false for NaN too) and the explained
+    share of the residual. With M alpha = r, M = A + diag(dg), the fitted residual is
+    |q|^2 - alpha.r - sum dg_i alpha_i^2; the fit is kept only if it removes at least
+    ``gain_min`` of the alpha = 0 residual |q|^2 (noise alone removes about n / N of it)."""
+    w = n + 1
+    ar = 0.0
+    da = 0.0
+    for i in range(n):
+        v = al[i]
+        if not abs(v) <= limit[i]:
+            return False
+        ar += v * gm[i * w + n]
+        da += (fac * gm[i * w + i] + lam[i]) * v * v
+    if gain_min > 0.0:
+        q2 = gm[n * w + n]
+        return q2 - ar - da <= (1.0 - gain_min) * q2
+    return True
+
+
 def fit_alpha(
     bank: KernelBank,
     mu: FloatArray,
@@ -84,28 +115,9 @@ def fit_alpha(
     factor, offset, limit_l, lam_list = _reg_tables(n, rho, cond_max, root_max, lam_abs.tobytes())
     a = gram[:, :n, :n] * factor + offset  # (1 + rho + 1/cond_max) A_ii + lam_i on the diagonal
     alpha = _solve(a, gram[:, :n, n])
-    # Per channel (plain floats: 3 x 4 numbers): the root bound |alpha_i| <= root_max^(n-i)
-    # (false for NaN too) and the explained share of the residual. With M alpha = r,
-    # M = A + diag(dg), the fitted residual is |q|^2 - alpha.r - sum dg_i alpha_i^2; the fit is
-    # kept only if it removes at least gain_min of the alpha = 0 residual |q|^2 (noise alone
-    # removes about n / N of it).
     fac = rho + 1.0 / cond_max
-    lam = lam_list
-    for ch, (al, gm) in enumerate(zip(alpha.tolist(), gram.tolist())):
-        ok = True
-        ar = 0.0
-        da = 0.0
-        for i in range(n):
-            v = al[i]
-            if not abs(v) <= limit_l[i]:
-                ok = False
-                break
-            ar += v * gm[i][n]
-            da += (fac * gm[i][i] + lam[i]) * v * v
-        if ok and gain_min > 0.0:
-            q2 = gm[n][n]
-            ok = q2 - ar - da <= (1.0 - gain_min) * q2
-        if not ok:
+    for ch, (al, gm) in enumerate(zip(alpha.tolist(), gram.reshape(c, -1).tolist())):
+        if not fit_kept(al, gm, n, limit_l, lam_list, fac, gain_min):
             alpha[ch] = 0.0
     return alpha
 
@@ -356,7 +368,7 @@ class WindowSolver:
         else:  # pragma: no cover
             self._solve_alpha()
         alpha = self._alpha.tolist()
-        # fit_alpha's checks: the root bound (false for NaN), the explained residual share
+        # fit_kept unrolled: the root bound (false for NaN), the explained residual share
         l0, l1, l2, l3 = self._limit
         m0, m1, m2, m3 = self._lam
         fac, gain_min = self._fac, self.gain_min
@@ -415,29 +427,10 @@ class WindowSolver:
         return any(gm[i] < 1e-280 for gm in gl for i in self._diag_pos)
 
     def _checks(self, alpha: list[list[float]], gl: list[list[float]]) -> list[bool]:
-        """fit_alpha's checks per channel (same order and operations): the root bound
-        |alpha_i| <= root_max^(n-i) (false for NaN) and the explained share of the residual.
-        ``gl``: the flat (n+1)^2 Gram matrix of each channel, before the ridge."""
-        n = self.n
-        w = n + 1
-        limit_l, lam, fac, gain_min = self._limit, self._lam, self._fac, self.gain_min
-        keep: list[bool] = []
-        for al, gm in zip(alpha, gl):
-            ok = True
-            ar = 0.0
-            da = 0.0
-            for i in range(n):
-                v = al[i]
-                if not abs(v) <= limit_l[i]:
-                    ok = False
-                    break
-                ar += v * gm[i * w + n]
-                da += (fac * gm[i * w + i] + lam[i]) * v * v
-            if ok and gain_min > 0.0:
-                q2 = gm[n * w + n]
-                ok = q2 - ar - da <= (1.0 - gain_min) * q2
-            keep.append(ok)
-        return keep
+        """:func:`fit_kept` per channel; ``gl``: the flat (n+1)^2 Gram matrix of each channel,
+        before the ridge."""
+        n, limit, lam, fac, gain_min = self.n, self._limit, self._lam, self._fac, self.gain_min
+        return [fit_kept(al, gm, n, limit, lam, fac, gain_min) for al, gm in zip(alpha, gl)]
 
     def _reconstruct(self) -> tuple[list[list[float]], float]:
         """:func:`reconstruct` on the buffers, and the sum of every value (a finiteness probe:
