@@ -18,6 +18,7 @@ from typing import Any
 from offboard.app.progress import ProgressBar
 from offboard.config.gains import load_gains
 from offboard.config.scenario import load_scenario
+from offboard.sim.closed_loop import NEAR_SATURATION_N
 from offboard.tune.cost import CostWeights
 from offboard.tune.evaluate import HELD_OUT_SEED0, STARTUP_SEED0, TUNE_SEED0, VARIANTS
 from offboard.tune.executors import make_executor
@@ -137,8 +138,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--near-sat-limit",
         type=float,
         metavar="REL",
-        help="constraint: ticks with a rotor command within 0.5 N of a limit <= REL x the "
-        "baseline's (the saturation margin: ~100x the events of saturation itself)",
+        help=f"constraint: ticks with a rotor command within {NEAR_SATURATION_N:g} N of a limit "
+        "<= REL x the baseline's (the saturation margin: 15-50x the events of saturation)",
     )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 

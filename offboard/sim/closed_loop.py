@@ -150,7 +150,8 @@ def _rows3(a: np.ndarray) -> list[Vec3]:
 # Inner ticks with a commanded rotor force within this of 0 or f_max count as near saturation
 # (``rotor_near_saturation_ticks``): about 15 % of the S500's hover force per rotor. Saturation
 # itself is rare (a few ticks in 10^5 with good gains), so its count says little over one
-# flight; the near count measures the same margin with ~100 times the events.
+# flight; the near count measures the same margin with 15-50 times the events (ch3 gust circle,
+# Kinect: the thesis gains 48 near ticks to 1, tuned ones 146 to 6 and 418 to 30).
 NEAR_SATURATION_N = 0.5
 
 P = ParamSpec("P")

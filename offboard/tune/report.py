@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from offboard.core.gains import Gains
+from offboard.sim.closed_loop import NEAR_SATURATION_N
 from offboard.tune.evaluate import SimTask, run_task
 from offboard.tune.problem import EvalSettings, make_tasks
 
@@ -78,7 +79,8 @@ def markdown(cmp: Mapping[str, Any], title: str, seeds: Sequence[int],
         + "; figures over t >= 5 s.",
         "",
         "| scenario | gains | pos RMS norm mean (m) | std | worst RMS | max error (m) | "
-        "saturation ticks (near: within 0.5 N) | feasibility viol. | diverged | cost |",
+        f"saturation ticks (near: within {NEAR_SATURATION_N:g} N) | feasibility viol. | "
+        "diverged | cost |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for sc, by_label in cmp["scenarios"].items():
