@@ -23,21 +23,29 @@ def write_credentials(tmp: Path) -> tuple[Path, Path]:
     return vehicle_cred, ground_cred
 
 
+def command_config(tmp: Path, mission: str | Path, instance: int) -> tuple[Path, Path, str]:
+    """A run config of ``mission`` with telemetry and authenticated commands on a loopback Zenoh
+    endpoint of its own: (config path, the ground's credentials, endpoint)."""
+    vcred, gcred = write_credentials(tmp)
+    endpoint = f"tcp/127.0.0.1:{17400 + instance}"
+    base = run_config(tmp, mission, instance)
+    cfg = tmp / f"run-cmd-{instance}.yaml"
+    cfg.write_text(
+        base.path.read_text().replace(
+            "telemetry: {enabled: false}",
+            f'telemetry: {{enabled: true, endpoint: "{endpoint}", rate_hz: 50}}\n'
+            f"commands: {{enabled: true, credentials: {vcred}}}",
+        )
+    )
+    return cfg, gcred, endpoint
+
+
 def command_flight(tmp: Path, instance: int) -> tuple[bool, bool]:
     """Returns (landed_by_the_authenticated_command, unauthenticated_command_refused)."""
     from offboard.io.commands import CommandClient
     from offboard.io.zenoh_link import ZenohAuth, ground_link, open_session
 
-    vcred, gcred = write_credentials(tmp)
-    endpoint = f"tcp/127.0.0.1:{17400 + instance}"
-    base = run_config(tmp, "hover", instance)
-    text = base.path.read_text().replace(
-        "telemetry: {enabled: false}",
-        f'telemetry: {{enabled: true, endpoint: "{endpoint}", rate_hz: 50}}\n'
-        f"commands: {{enabled: true, credentials: {vcred}}}",
-    )
-    cfg_path = tmp / "run-cmd.yaml"
-    cfg_path.write_text(text)
+    cfg_path, gcred, endpoint = command_config(tmp, "hover", instance)
     vid = f"sitl-{instance}"
     with vehicle(instance, tmp) as h:
         proc = start_run(cfg_path, tmp / "cmd.jsonl")

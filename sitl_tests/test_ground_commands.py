@@ -23,6 +23,7 @@ import signal
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -31,8 +32,8 @@ import pytest
 from offboard.config.mission import load_mission
 from offboard.io.commands import Ack, Command, CommandClient, CommandError
 from offboard.io.flightlog import read_flight_log
-from sitl_tests.ground import write_credentials
-from sitl_tests.harness import REAL_PX4, run_config, start_run, vehicle
+from sitl_tests.ground import command_config
+from sitl_tests.harness import REAL_PX4, start_run, vehicle
 
 pytestmark = [
     pytest.mark.sitl,
@@ -72,22 +73,6 @@ def missions(tmp: Path) -> Path:
     for name, text in (("cruise", CRUISE), ("hop", HOP), ("bad", BAD)):
         (d / f"{name}.yaml").write_text(text)
     return d
-
-
-def command_config(tmp: Path, instance: int, mission: Path) -> tuple[Path, Path, str]:
-    """(run config with telemetry + authenticated commands, ground credentials, endpoint)."""
-    vcred, gcred = write_credentials(tmp)
-    endpoint = f"tcp/127.0.0.1:{17400 + instance}"
-    base = run_config(tmp, mission, instance)
-    cfg = tmp / f"run-cmd-{instance}.yaml"
-    cfg.write_text(
-        base.path.read_text().replace(
-            "telemetry: {enabled: false}",
-            f'telemetry: {{enabled: true, endpoint: "{endpoint}", rate_hz: 50}}\n'
-            f"commands: {{enabled: true, credentials: {vcred}}}",
-        )
-    )
-    return cfg, gcred, endpoint
 
 
 class Ground:
@@ -165,6 +150,35 @@ class LogTail:
             time.sleep(0.05)
 
 
+@dataclass
+class CommandedFlight:
+    """``offboard run`` flying the cruise mission against the simulated vehicle, with an
+    authenticated ground station connected."""
+
+    vehicle: Any
+    proc: Any
+    ground: Ground
+    tail: LogTail
+    log: Path
+    missions: Path
+
+
+@contextmanager
+def commanded_flight(tmp: Path, instance: int) -> Iterator[CommandedFlight]:
+    mdir = missions(tmp)
+    cfg, gcred, endpoint = command_config(tmp, mdir / "cruise.yaml", instance)
+    log = tmp / "flight.jsonl"
+    with vehicle(instance, tmp) as h:
+        proc = start_run(cfg, log)
+        try:
+            with ground(endpoint, gcred, f"sitl-{instance}") as g:
+                yield CommandedFlight(h, proc, g, LogTail(log), log, mdir)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+
+
 def ticks(recs: list[dict[str, Any]], phase: str) -> list[dict[str, Any]]:
     return [r for r in recs if r.get("type") == "tick" and r.get("phase") == phase]
 
@@ -179,32 +193,21 @@ def parse_point(text: str) -> tuple[float, float, float]:
 def test_hold_freezes_the_reference_then_start_mission_flies_a_new_mission_and_lands(
     tmp_path: Path,
 ) -> None:
-    instance = 54
-    vid = f"sitl-{instance}"
-    mdir = missions(tmp_path)
-    cfg, gcred, endpoint = command_config(tmp_path, instance, mdir / "cruise.yaml")
-    log = tmp_path / "flight.jsonl"
-    tail = LogTail(log)
-    with vehicle(instance, tmp_path) as h:
-        proc = start_run(cfg, log)
-        try:
-            with ground(endpoint, gcred, vid) as g:
-                # the cruise line runs 1.5 s, moving at about 0.1 m/s: hold
-                tail.wait("1.5 s of the line", lambda r: len(ticks(r, "line")) >= 150, proc)
-                hold = g.send("hold")
-                tail.wait("the hold", lambda r: len(ticks(r, "operator-hold")) >= HOLD_TICKS, proc)
-                again = g.send("hold")
-                nosuch = g.send("start-mission", "nosuch")
-                bad = g.send("start-mission", "bad")
-                held = len(ticks(tail.poll(), "operator-hold"))
-                start = g.send("start-mission", "hop")
-                out, err = proc.communicate(timeout=120)
-                time.sleep(0.3)  # the last events reach the ground station
-                tel_events = list(g.events)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
+    with commanded_flight(tmp_path, 54) as f:
+        g, tail, proc = f.ground, f.tail, f.proc
+        # the cruise line runs 1.5 s, moving at about 0.1 m/s: hold
+        tail.wait("1.5 s of the line", lambda r: len(ticks(r, "line")) >= 150, proc)
+        hold = g.send("hold")
+        tail.wait("the hold", lambda r: len(ticks(r, "operator-hold")) >= HOLD_TICKS, proc)
+        again = g.send("hold")
+        nosuch = g.send("start-mission", "nosuch")
+        bad = g.send("start-mission", "bad")
+        held = len(ticks(tail.poll(), "operator-hold"))
+        start = g.send("start-mission", "hop")
+        out, err = proc.communicate(timeout=120)
+        time.sleep(0.3)  # the last events reach the ground station
+        tel_events = list(g.events)
+    h, log, mdir = f.vehicle, f.log, f.missions
     assert h is not None
     res = json.loads(out.strip().splitlines()[-1])
     # the acknowledgements
@@ -265,32 +268,21 @@ def test_hold_freezes_the_reference_then_start_mission_flies_a_new_mission_and_l
 
 @pytest.mark.skipif(REAL_PX4 is not None, reason="uses the simulated vehicle's truth trace")
 def test_land_while_holding_lands_and_no_command_restarts_the_landing(tmp_path: Path) -> None:
-    instance = 56
-    vid = f"sitl-{instance}"
-    mdir = missions(tmp_path)
-    cfg, gcred, endpoint = command_config(tmp_path, instance, mdir / "cruise.yaml")
-    log = tmp_path / "flight.jsonl"
-    tail = LogTail(log)
-    with vehicle(instance, tmp_path) as h:
-        proc = start_run(cfg, log)
-        try:
-            with ground(endpoint, gcred, vid) as g:
-                tail.wait("1 s of the line", lambda r: len(ticks(r, "line")) >= 100, proc)
-                hold = g.send("hold")
-                tail.wait("the hold", lambda r: len(ticks(r, "operator-hold")) >= 100, proc)
-                land = g.send("land")
-                tail.wait(
-                    "the landing",
-                    lambda r: any(e.get("name") == "landing" for e in r if e["type"] == "event"),
-                    proc,
-                )
-                start = g.send("start-mission", "hop")
-                hold2 = g.send("hold")
-                out, err = proc.communicate(timeout=120)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
+    with commanded_flight(tmp_path, 56) as f:
+        g, tail, proc = f.ground, f.tail, f.proc
+        tail.wait("1 s of the line", lambda r: len(ticks(r, "line")) >= 100, proc)
+        hold = g.send("hold")
+        tail.wait("the hold", lambda r: len(ticks(r, "operator-hold")) >= 100, proc)
+        land = g.send("land")
+        tail.wait(
+            "the landing",
+            lambda r: any(e.get("name") == "landing" for e in r if e["type"] == "event"),
+            proc,
+        )
+        start = g.send("start-mission", "hop")
+        hold2 = g.send("hold")
+        out, err = proc.communicate(timeout=120)
+    h, log = f.vehicle, f.log
     assert h is not None
     res = json.loads(out.strip().splitlines()[-1])
     assert hold.ok and land.ok and land.reason == "landing"
@@ -316,7 +308,7 @@ def test_hold_and_start_mission_are_refused_on_the_ground(tmp_path: Path) -> Non
     instance = 55
     vid = f"sitl-{instance}"
     mdir = missions(tmp_path)
-    cfg, gcred, endpoint = command_config(tmp_path, instance, mdir / "cruise.yaml")
+    cfg, gcred, endpoint = command_config(tmp_path, mdir / "cruise.yaml", instance)
     log = tmp_path / "ground.jsonl"
     proc = start_run(cfg, log, "--preflight-timeout", "120")
     try:

@@ -151,11 +151,9 @@ def test_the_same_flight_with_mavsdk_off_is_all_pymavlink(tmp_path: Path) -> Non
 
 @pytest.mark.skipif(os.environ.get("OFFBOARD_SKIP_ZENOH") == "1", reason="zenoh disabled")
 def test_a_ground_station_kill_stops_the_motors_only_with_credentials(tmp_path: Path) -> None:
-    from sitl_tests.ground import _wait_hover, write_credentials
+    from sitl_tests.ground import _wait_hover, command_config
 
     instance = 53
-    vcred, gcred = write_credentials(tmp_path)
-    endpoint = f"tcp/127.0.0.1:{17400 + instance}"
     mission = tmp_path / "long-hover.yaml"  # the kill ends it: a long hover costs nothing
     mission.write_text(
         "schema: offboard.mission/1\nname: long-hover\ntakeoff: {altitude_m: 1.0, "
@@ -163,15 +161,7 @@ def test_a_ground_station_kill_stops_the_motors_only_with_credentials(tmp_path: 
         "segments:\n  - name: hover\n    trajectory: {type: hover, p: [0.0, 0.0, 1.0], "
         "duration_s: 30.0}\n"
     )
-    base = run_config(tmp_path, mission, instance)
-    cfg_path = tmp_path / "run-kill.yaml"
-    cfg_path.write_text(
-        base.path.read_text().replace(
-            "telemetry: {enabled: false}",
-            f'telemetry: {{enabled: true, endpoint: "{endpoint}", rate_hz: 50}}\n'
-            f"commands: {{enabled: true, credentials: {vcred}}}",
-        )
-    )
+    cfg_path, gcred, endpoint = command_config(tmp_path, mission, instance)
     log = tmp_path / "kill.jsonl"
     vid = f"sitl-{instance}"
     send = [
