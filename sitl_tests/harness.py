@@ -55,10 +55,6 @@ mission: {mission_path}
 telemetry: {{enabled: false}}
 log: {{dir: {tmp}}}
 """
-    # The tests share two cores with whatever else runs: a loaded CI machine makes the loop late
-    # more often than a companion computer would. The flight default (5 % of ticks) stays in
-    # the shipped configs; here the overrun guard fires at 25 %.
-    safety.setdefault("max_overrun_fraction", 0.25)
     text += "safety: {" + ", ".join(f"{k}: {v}" for k, v in safety.items()) + "}\n"
     p = tmp / f"run-{instance}.yaml"
     p.write_text(text)

@@ -131,6 +131,62 @@ def test_a_three_second_vision_dropout_lands(tmp_path: Path) -> None:
     assert "vision stale" in res.reason
 
 
+def slow_ticks(svc: FlightService, start_s: float, sleep_s: float, once: bool) -> None:
+    """From ``start_s`` into the hover phase, the control tick blocks the process for
+    ``sleep_s`` (once, or on every tick): what a scheduler stall or a loop too slow for its
+    rate does to the service. The vehicle, in its own process, flies on."""
+    inner = svc._tick
+    state: dict[str, float] = {}
+
+    def tick(k: int, dt: float) -> None:
+        runner = svc.runner
+        if runner is not None and svc.mode == Mode.FLYING and runner.phase.name == "hover":
+            t0 = state.setdefault("t0", svc.clock())
+            if svc.clock() - t0 >= start_s and not (once and "done" in state):
+                state["done"] = 1.0
+                time.sleep(sleep_s)
+        inner(k, dt)
+
+    svc._tick = tick  # type: ignore[method-assign]
+
+
+@needs_sim
+def test_one_130_ms_stall_is_flown_through(tmp_path: Path) -> None:
+    # the size of the stalls the 2-core machine gives every process now and then
+    cfg = run_config(tmp_path, "hover", 51)
+    with vehicle(51, tmp_path):
+        svc = make_service(cfg, tmp_path)
+        slow_ticks(svc, 2.0, 0.13, once=True)
+        res = fly(svc)
+    assert res.ok and res.mission_completed, res.reason
+    assert res.overruns >= 12 and "safety-land" not in names(res)
+
+
+@needs_sim
+def test_one_400_ms_stall_lands(tmp_path: Path) -> None:
+    cfg = run_config(tmp_path, "hover", 52)
+    with vehicle(52, tmp_path) as h:
+        svc = make_service(cfg, tmp_path)
+        slow_ticks(svc, 2.0, 0.4, once=True)
+        res = fly(svc)
+    assert res.landed and not res.mission_completed and not res.ok
+    assert "the loop stalled" in res.reason and "max_stall_s 0.25 s" in res.reason, res.reason
+    assert h is not None and not h.final()["armed"] and abs(h.final()["p_L"][2]) < 0.05
+
+
+@needs_sim
+def test_a_loop_too_slow_for_its_rate_lands(tmp_path: Path) -> None:
+    # every tick takes 25 ms at 100 Hz: tick after tick starts late
+    cfg = run_config(tmp_path, "hover", 53)
+    with vehicle(53, tmp_path) as h:
+        svc = make_service(cfg, tmp_path)
+        slow_ticks(svc, 2.0, 0.025, once=False)
+        res = fly(svc)
+    assert res.landed and not res.mission_completed and not res.ok
+    assert "late ticks in 100" in res.reason and "stalled" not in res.reason, res.reason
+    assert h is not None and not h.final()["armed"] and abs(h.final()["p_L"][2]) < 0.05
+
+
 @needs_sim
 def test_killing_the_control_task_stops_the_stream_and_px4_fails_over(tmp_path: Path) -> None:
     cfg = run_config(tmp_path, "hover", 45)

@@ -101,10 +101,26 @@ def test_u_zd_recovering_restarts_its_clock() -> None:
     assert sup.assess(inputs(0.8, u_zd=-0.1)).action == Action.OK
 
 
-def test_overruns_land() -> None:
+def test_frequent_late_ticks_land() -> None:
     sup = SafetySupervisor(LIM)
-    assert sup.assess(inputs(0.0, overruns_recent=5)).action == Action.OK
-    assert sup.assess(inputs(0.0, overruns_recent=6)).action == Action.LAND
+    assert sup.assess(inputs(0.0, late_ticks_recent=5, overruns_recent=5)).action == Action.OK
+    v = sup.assess(inputs(0.0, late_ticks_recent=6, overruns_recent=6))
+    assert v.action == Action.LAND
+    assert "6 late ticks in 100 (6 deadlines missed)" in v.reasons
+
+
+def test_one_short_stall_flies_on_and_one_long_stall_lands() -> None:
+    # a 130 ms scheduler stall: one late tick that missed 13 deadlines (the fleet demo saw
+    # these on two cores); the loop is not sick, the flight goes on
+    sup = SafetySupervisor(LIM)
+    v = sup.assess(inputs(0.0, late_ticks_recent=1, overruns_recent=13, longest_stall_s=0.13))
+    assert v.action == Action.OK
+    # PX4 flew a stale setpoint for longer than max_stall_s: land
+    v = sup.assess(inputs(0.02, late_ticks_recent=1, overruns_recent=30, longest_stall_s=0.30))
+    assert v.action == Action.LAND
+    assert any("stalled 300 ms" in r for r in v.reasons)
+    with pytest.raises(ValueError, match="max_stall_s"):
+        SafetyLimits(max_stall_s=0.0)
 
 
 def test_tilt_is_clamped_per_axis_and_combined() -> None:

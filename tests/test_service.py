@@ -64,6 +64,9 @@ def test_ticker_keeps_absolute_deadlines_and_skips_overruns_without_a_burst() ->
     assert ks[11] - ks[10] == 5 and ticker.overruns == 4
     assert all(b - a == 1 for a, b in itertools.pairwise(ks[11:]))
     assert ticker.overruns_recent() == 4
+    # one stall is one late tick (it started 45 ms past deadline 11), however many it missed
+    assert ticker.late_ticks_recent() == 1
+    assert ticker.longest_stall_recent_s() == pytest.approx(0.045, abs=1e-4)
     st = ticker.stats()
     assert st.ticks == 30 and st.overruns == 4
     assert st.jitter_max_s == pytest.approx(0.005, abs=1e-3)  # the late tick 15

@@ -16,7 +16,8 @@ the dotted key and the rule. Paths inside the file are relative to the file.
     loop: {rate_hz: 100, realtime_priority: 50}       # 50..250 Hz; SCHED_FIFO 1..99, 0 off
     mission: ../missions/ch3-circle.yaml
     safety: {geofence_min_m: [-1, -1, -0.2], geofence_max_m: [1, 1, 2.5], max_tilt_deg: 35,
-             thrust_min_n: 0.5, thrust_max_n: 28, hold_after_s: 0.3, land_after_s: 2.0}
+             thrust_min_n: 0.5, thrust_max_n: 28, hold_after_s: 0.3, land_after_s: 2.0,
+             max_overrun_fraction: 0.05, max_stall_s: 0.25}  # late ticks per tick; one stall
     telemetry: {enabled: true, endpoint: "tcp/127.0.0.1:7447", rate_hz: 100}
     commands: {enabled: false, credentials: null}     # authenticated ground commands
     log: {dir: out/flights}
@@ -241,6 +242,7 @@ def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
             "land_after_s",
             "landing_speed_m_s",
             "max_overrun_fraction",
+            "max_stall_s",
         ),
     )
     d = SafetyLimits()
@@ -265,6 +267,9 @@ def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
                 default=d.max_overrun_fraction,
                 gt=0.0,
                 max=1.0,
+            ),
+            max_stall_s=get_float(
+                sf, "max_stall_s", "safety", default=d.max_stall_s, gt=0.0, max=1.0
             ),
         )
     except SpecError:

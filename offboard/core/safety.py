@@ -38,7 +38,11 @@ class SafetyLimits:
     thrust_min_n/thrust_max_n: collective thrust bounds (N).
     hold_after_s: estimate age (no camera fix fused) beyond which the reference is frozen.
     land_after_s: estimate age beyond which the vehicle lands.
-    max_overrun_fraction: overruns per tick (over ``overrun_window``) that mean the loop is sick.
+    max_overrun_fraction: late ticks (ticks that started after missing a deadline) per tick,
+        over ``overrun_window``, that mean the loop is sick: too slow for its rate, again and
+        again. One stall is one late tick, however many deadlines it missed.
+    max_stall_s: the longest single stall tolerated (s past a deadline): PX4 flew the last
+        attitude setpoint that long. Below PX4's own offboard-loss time (COM_OF_LOSS_T, 1 s).
     u_zd_land_after_s: how long U_zd <= 0 (Remark 4.6) is tolerated before landing.
     landing_speed_m_s: descent rate of the companion-side landing.
     """
@@ -52,6 +56,7 @@ class SafetyLimits:
     land_after_s: float = 2.0
     max_overrun_fraction: float = 0.05
     overrun_window: int = 100
+    max_stall_s: float = 0.25
     u_zd_land_after_s: float = 0.5
     landing_speed_m_s: float = 0.3
 
@@ -70,6 +75,8 @@ class SafetyLimits:
             raise ValueError("staleness: need 0 < hold_after_s <= land_after_s")
         if self.landing_speed_m_s <= 0.0:
             raise ValueError("landing_speed_m_s must be > 0")
+        if not 0.0 < self.max_stall_s <= 1.0:
+            raise ValueError("max_stall_s must be in (0, 1] s (PX4's offboard loss is 1 s)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -223,7 +230,9 @@ class SafetyInputs:
     """What the guard sees at time ``t``.
 
     estimate_age_s: time since a camera fix was last fused (inf before the first);
-    overruns_recent: overruns in the last ``overrun_window`` ticks;
+    overruns_recent: deadlines missed in the last ``overrun_window`` ticks; late_ticks_recent:
+    how many of those ticks started late (one per stall); longest_stall_s: the latest of them
+    (s past its deadline);
     u_zd: the last commanded U_zd; land_requested/kill_requested: requests from outside the
     guard (a ground-station command, already authenticated; a mission abort; SIGTERM), with
     ``land_reason`` saying which; in_flight: False on the ground (geofence z below 0 is then
@@ -234,6 +243,8 @@ class SafetyInputs:
     state: State
     estimate_age_s: float
     overruns_recent: int = 0
+    late_ticks_recent: int = 0
+    longest_stall_s: float = 0.0
     u_zd: float = 1.0
     land_requested: bool = False
     kill_requested: bool = False
@@ -287,9 +298,18 @@ class SafetySupervisor:
         transient = stale
         if stale != Action.OK:
             reasons.append(f"vision stale for {inp.estimate_age_s:.2f} s")
-        if inp.overruns_recent > lim.max_overrun_fraction * lim.overrun_window:
+        if inp.late_ticks_recent > lim.max_overrun_fraction * lim.overrun_window:
             latch = max(latch, Action.LAND)
-            reasons.append(f"{inp.overruns_recent} overruns in {lim.overrun_window} ticks")
+            reasons.append(
+                f"{inp.late_ticks_recent} late ticks in {lim.overrun_window} "
+                f"({inp.overruns_recent} deadlines missed)"
+            )
+        if inp.longest_stall_s > lim.max_stall_s:
+            latch = max(latch, Action.LAND)
+            reasons.append(
+                f"the loop stalled {inp.longest_stall_s * 1e3:.0f} ms "
+                f"(max_stall_s {lim.max_stall_s:g} s)"
+            )
         if inp.u_zd <= 0.0 or not math.isfinite(inp.u_zd):
             if self._u_zd_bad_since is None:
                 self._u_zd_bad_since = inp.t

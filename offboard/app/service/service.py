@@ -565,6 +565,8 @@ class FlightService:
                     state=self.state_at(t),
                     estimate_age_s=self.estimate_age(t),
                     overruns_recent=self.ticker.overruns_recent(),
+                    late_ticks_recent=self.ticker.late_ticks_recent(),
+                    longest_stall_s=self.ticker.longest_stall_recent_s(),
                     u_zd=self.last_u_zd,
                     land_requested=self.land_requested is not None,
                     land_reason=self.land_requested or "",
@@ -615,7 +617,8 @@ class FlightService:
             streaming = self.mode not in (Mode.WAITING, Mode.DONE, Mode.PX4_LANDING)
             healthy = (not streaming) or (
                 t - self.ticker.last_tick_t < 5 * self.ticker.period
-                and self.ticker.overruns_recent() <= 5
+                and self.ticker.late_ticks_recent()
+                <= self.cfg.safety.max_overrun_fraction * self.cfg.safety.overrun_window
             )
             if healthy and math.isnan(self.loop_stopped_t):
                 self.notifier.watchdog()

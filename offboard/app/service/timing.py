@@ -4,6 +4,12 @@ Tick k is due at ``t0 + k * period``: no drift however long a tick takes. A tick
 later than one period after its deadline is an *overrun*: the ticker counts the missed ticks and
 jumps to the next deadline in the future (no burst of catch-up ticks). Jitter is the lateness of
 each tick's wake-up against its deadline.
+
+The safety guard reads two things of the last 100 ticks: how many of them were *late* (started
+after an overrun) and the longest *stall* (how late the worst of them was). One scheduler stall
+of 100 ms is one late tick that skipped 10 deadlines; a loop too slow for its rate makes tick
+after tick late. Measured on the 2-core development machine: the whole machine stalls 40-130 ms
+now and then (a plain sleeping probe outside the service sees the same gap at the same instant).
 """
 
 from __future__ import annotations
@@ -59,6 +65,7 @@ class Ticker:
         self.ticks = 0
         self.overruns = 0
         self.recent_overruns: deque[int] = deque(maxlen=100)  # per tick: ticks skipped before it
+        self.recent_stall_s: deque[float] = deque(maxlen=100)  # per tick: lateness if it overran
         self.lateness: deque[float] = deque(maxlen=window)
         self.last_tick_t = -math.inf
 
@@ -83,9 +90,11 @@ class Ticker:
                 self.k += skipped
                 self.overruns += skipped
                 self.recent_overruns.append(skipped)
+                self.recent_stall_s.append(now - due)
                 due = self.deadline(self.k)
             else:
                 self.recent_overruns.append(0)
+                self.recent_stall_s.append(0.0)
         now = self.clock()
         rem_wall = (due - now) / self.time_scale
         if rem_wall > self.spin_s + 2e-3:
@@ -108,7 +117,18 @@ class Ticker:
         return self.k, due
 
     def overruns_recent(self) -> int:
+        """Deadlines missed over the last 100 ticks."""
         return sum(self.recent_overruns)
+
+    def late_ticks_recent(self) -> int:
+        """Ticks of the last 100 that started after an overrun (each counts once, however many
+        deadlines it missed)."""
+        return sum(1 for n in self.recent_overruns if n > 0)
+
+    def longest_stall_recent_s(self) -> float:
+        """How late the latest-starting of the last 100 ticks was (s past its deadline; 0 if
+        none overran)."""
+        return max(self.recent_stall_s, default=0.0)
 
     def stats(self) -> TimingStats:
         lat = np.asarray(self.lateness) if self.lateness else np.zeros(1)
