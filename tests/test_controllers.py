@@ -112,3 +112,32 @@ def test_command_filter_tracks_a_step_critically_damped() -> None:
     (p1, d1, _), _ = vals[100]
     (p2, _, _), _ = vals[101]
     assert math.isclose((p2 - p1) / 0.001, d1, rel_tol=0.05)
+
+
+@pytest.mark.parametrize("ff", [0.0, 0.25])
+def test_ff_acc_weighs_only_the_command_filters_second_derivative(ff: float) -> None:
+    # eq. 3.74 (ff_acc = 1) against a weighed-down Theta_r'': level and at rest, the roll
+    # torques differ by exactly I_xx (1 - ff) phi_r'' (the psi-inverse is I at zero attitude)
+    from dataclasses import replace
+
+    from offboard.core.gains import AttitudeGains
+    from offboard.core.types import AttitudeCommand
+
+    base = ControllerGains()
+    full = make_controller("bsmc", P, base)
+    weighed = make_controller(
+        "bsmc", P, replace(base, attitude=replace(AttitudeGains(), ff_acc=ff))
+    )
+    ref_filter = CommandFilter(base.attitude.filter_rad_s)
+    st = State(p_L=(0.0, 0.0, 1.0))
+    taus = []
+    for phi_r in (0.0, 0.05, 0.12):
+        cmd = AttitudeCommand((phi_r, 0.0, 0.0), 13.0, 9.81)
+        (_, _, ddph), _ = ref_filter.step(0.002, phi_r, 0.0)
+        t_full = full.attitude(0.002, st, cmd, (0.0, 0.0, 0.0))
+        t_w = weighed.attitude(0.002, st, cmd, (0.0, 0.0, 0.0))
+        taus.append((t_full, t_w, ddph))
+    for t_full, t_w, ddph in taus[1:]:
+        assert abs(ddph) > 1.0  # the filter did see a step
+        assert t_full[0] - t_w[0] == pytest.approx(P.inertia_kg_m2[0] * (1.0 - ff) * ddph)
+        assert t_full[1:] == pytest.approx(t_w[1:], abs=1e-12)

@@ -27,13 +27,20 @@ class PositionGains:
 @dataclass(frozen=True, slots=True)
 class AttitudeGains:
     """Attitude SMC gains (Table 3.2: K1 = 12.861, K2 = 10.861, A = 0.7) and the boundary
-    layer varsigma of eq. 3.75; the command filter (DESIGN 4) gives Theta_r' and Theta_r''."""
+    layer varsigma of eq. 3.75; the command filter (DESIGN 4) gives Theta_r' and Theta_r''.
+
+    ff_acc weighs the filter's Theta_r'' (roll, pitch) in the law: 1 is eq. 3.74 as printed. The
+    filter differentiates a virtual attitude made of noisy estimates twice; with Kinect sensing
+    that term, not the feedback, is what drives the rotors into saturation (tuned gains of
+    issue 9, seeds 10000-10004: 6 saturated ticks at 1, none at 0), so the tuner may weigh it
+    down."""
 
     k1: Vec3 = (12.861, 12.861, 12.861)
     k2: Vec3 = (10.861, 10.861, 10.861)
     a: Vec3 = (0.7, 0.7, 0.7)
     varsigma: float = 0.05
     filter_rad_s: float = 40.0
+    ff_acc: float = 1.0
 
 
 @dataclass(frozen=True, slots=True)

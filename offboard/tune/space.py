@@ -1,10 +1,11 @@
 """The search space of ``offboard tune``: which gains move, within which bounds, and how a point
 of the space becomes a :class:`~offboard.core.gains.Gains`.
 
-Every gain stays positive (log-uniform bounds). With ``structure="critical"`` (the default) the
-position and attitude pairs keep the thesis' relation K1 - K2 = 2 (Table 3.2), which is critical
-damping of the chapter-3 position law (DESIGN 4: double pole at -(K1 - 1)): the search moves K2
-per axis and K1 = K2 + 2. With ``structure="free"`` K1 and K2 move independently.
+Every gain stays positive (log-uniform bounds; the one weight, ``att.ff_acc``, is uniform).
+With ``structure="critical"`` (the default) the position and attitude pairs keep the thesis'
+relation K1 - K2 = 2 (Table 3.2), which is critical damping of the chapter-3 position law
+(DESIGN 4: double pole at -(K1 - 1)): the search moves K2 per axis and K1 = K2 + 2. With
+``structure="free"`` K1 and K2 move independently.
 
 Parameters (``name -> gain``):
 - backstepping/bsmc/smc: ``pos.k2.{x,y,z}`` (and ``pos.k1.{x,y,z}`` when free), attitude
@@ -13,7 +14,8 @@ Parameters (``name -> gain``):
   h / c = 16 times the rotor-force difference of the same roll torque, eq. 2.38, so yaw is where
   a stiff attitude loop saturates the rotors first), ``att.varsigma`` (the sliding term's
   boundary layer, eq. 3.75: wider chatters less), ``att.filter_rad_s`` (the command filter of
-  DESIGN 4);
+  DESIGN 4), ``att.ff_acc`` (the weight of that filter's Theta_r'' in the law, 0..1 uniform;
+  1 is eq. 3.74);
 - pid: ``pid.pos_p.{xy,z}``, ``pid.vel_p.{xy,z}``, ``pid.vel_i.{xy,z}``, ``pid.vel_d.xy``;
 - ndo: ``ndo.l_p``, ``ndo.l_theta``; sto: ``sto.lambda_p``, ``sto.lambda_theta``, ``sto.alpha_p``,
   ``sto.alpha_theta``; kdo: ``kdo.window_s``; none: nothing.
@@ -72,6 +74,7 @@ class SearchSpace:
             out.append(Param("att.a.yaw", 0.01, 5.0))
             out.append(Param("att.varsigma", 0.01, 1.0))
             out.append(Param("att.filter_rad_s", 15.0, 100.0))
+            out.append(Param("att.ff_acc", 0.0, 1.0, log=False))
         else:
             raise ValueError(f"controller: unknown {c!r} (backstepping, bsmc, smc, pid)")
         if o == "ndo":
@@ -118,7 +121,7 @@ class SearchSpace:
             pos = replace(ctl.position, k1=(k1[0], k1[1], k1[2]), k2=(k2[0], k2[1], k2[2]))
             att = replace(ctl.attitude, k1=(ak1, ak1, yk1), k2=(ak2, ak2, yk2),
                           a=(v["att.a"], v["att.a"], v["att.a.yaw"]), varsigma=v["att.varsigma"],
-                          filter_rad_s=v["att.filter_rad_s"])
+                          filter_rad_s=v["att.filter_rad_s"], ff_acc=v["att.ff_acc"])
             ctl = replace(ctl, position=pos, attitude=att)
         if self.observer == "ndo":
             obs = replace(obs, ndo=replace(obs.ndo, l_p=v["ndo.l_p"], l_theta=v["ndo.l_theta"]))
@@ -160,6 +163,7 @@ class SearchSpace:
             raw["att.a.yaw"] = c.attitude.a[2]
             raw["att.varsigma"] = c.attitude.varsigma
             raw["att.filter_rad_s"] = c.attitude.filter_rad_s
+            raw["att.ff_acc"] = c.attitude.ff_acc
         raw.update({"ndo.l_p": o.ndo.l_p, "ndo.l_theta": o.ndo.l_theta,
                     "sto.lambda_p": o.sto.lambda_p, "sto.lambda_theta": o.sto.lambda_theta,
                     "sto.alpha_p": o.sto.alpha_p, "sto.alpha_theta": o.sto.alpha_theta,

@@ -43,7 +43,8 @@ class BSMC:
         # filter supplies only its derivatives, which the thesis never says how to get (DESIGN 4).
         # Filtering Theta_r too would add the filter's lag to the attitude loop.
         (_, dph, ddph), (_, dth, ddth) = self.filter.step(dt, cmd.euler_r[0], cmd.euler_r[1])
-        ref = (cmd.euler_r, (dph, dth, cmd.yaw_rate_r), (ddph, ddth, cmd.yaw_acc_r))
+        ff = self.gains.attitude.ff_acc  # 1: eq. 3.74 as printed (AttitudeGains.ff_acc)
+        ref = (cmd.euler_r, (dph, dth, cmd.yaw_rate_r), (ff * ddph, ff * ddth, cmd.yaw_acc_r))
         return attitude_smc_c(
             self._c,
             self.gains.attitude,
