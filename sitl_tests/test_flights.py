@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from offboard.app.cmd_replay import replay
-from offboard.app.service.service import FlightService, Mode
+from offboard.app.service.service import FlightResult, FlightService, Mode
 from offboard.io.flightlog import read_flight_log
 from sitl_tests.harness import (
     REAL_PX4,
@@ -150,41 +150,43 @@ def slow_ticks(svc: FlightService, start_s: float, sleep_s: float, once: bool) -
     svc._tick = tick  # type: ignore[method-assign]
 
 
+def hover_with_slow_ticks(
+    tmp: Path, instance: int, sleep_s: float, once: bool
+) -> tuple[FlightResult, dict[str, Any]]:
+    """The hover mission with :func:`slow_ticks` from 2 s in; the result and the vehicle's
+    last truth sample."""
+    cfg = run_config(tmp, "hover", instance)
+    with vehicle(instance, tmp) as h:
+        svc = make_service(cfg, tmp)
+        slow_ticks(svc, 2.0, sleep_s, once)
+        res = fly(svc)
+    assert h is not None
+    return res, h.final()
+
+
 @needs_sim
 def test_one_130_ms_stall_is_flown_through(tmp_path: Path) -> None:
     # the size of the stalls the 2-core machine gives every process now and then
-    cfg = run_config(tmp_path, "hover", 51)
-    with vehicle(51, tmp_path):
-        svc = make_service(cfg, tmp_path)
-        slow_ticks(svc, 2.0, 0.13, once=True)
-        res = fly(svc)
+    res, _ = hover_with_slow_ticks(tmp_path, 51, 0.13, once=True)
     assert res.ok and res.mission_completed, res.reason
     assert res.overruns >= 12 and "safety-land" not in names(res)
 
 
 @needs_sim
 def test_one_400_ms_stall_lands(tmp_path: Path) -> None:
-    cfg = run_config(tmp_path, "hover", 52)
-    with vehicle(52, tmp_path) as h:
-        svc = make_service(cfg, tmp_path)
-        slow_ticks(svc, 2.0, 0.4, once=True)
-        res = fly(svc)
+    res, final = hover_with_slow_ticks(tmp_path, 52, 0.4, once=True)
     assert res.landed and not res.mission_completed and not res.ok
     assert "the loop stalled" in res.reason and "max_stall_s 0.25 s" in res.reason, res.reason
-    assert h is not None and not h.final()["armed"] and abs(h.final()["p_L"][2]) < 0.05
+    assert not final["armed"] and abs(final["p_L"][2]) < 0.05
 
 
 @needs_sim
 def test_a_loop_too_slow_for_its_rate_lands(tmp_path: Path) -> None:
     # every tick takes 25 ms at 100 Hz: tick after tick starts late
-    cfg = run_config(tmp_path, "hover", 53)
-    with vehicle(53, tmp_path) as h:
-        svc = make_service(cfg, tmp_path)
-        slow_ticks(svc, 2.0, 0.025, once=False)
-        res = fly(svc)
+    res, final = hover_with_slow_ticks(tmp_path, 53, 0.025, once=False)
     assert res.landed and not res.mission_completed and not res.ok
     assert "late ticks in 100" in res.reason and "stalled" not in res.reason, res.reason
-    assert h is not None and not h.final()["armed"] and abs(h.final()["p_L"][2]) < 0.05
+    assert not final["armed"] and abs(final["p_L"][2]) < 0.05
 
 
 @needs_sim
