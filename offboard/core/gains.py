@@ -31,9 +31,9 @@ class AttitudeGains:
 
     ff_acc weighs the filter's Theta_r'' (roll, pitch) in the law: 1 is eq. 3.74 as printed. The
     filter differentiates a virtual attitude made of noisy estimates twice; with Kinect sensing
-    that term, not the feedback, is what drives the rotors into saturation (tuned gains of
-    issue 9, seeds 10000-10004: 6 saturated ticks at 1, none at 0), so the tuner may weigh it
-    down."""
+    that term, not the feedback, is what drives the rotors into saturation (the third tuning
+    pass's gains, Kinect seeds 10000-10004: 6 saturated ticks at 1, none at 0), so the tuner
+    may weigh it down."""
 
     k1: Vec3 = (12.861, 12.861, 12.861)
     k2: Vec3 = (10.861, 10.861, 10.861)
