@@ -78,6 +78,11 @@ class SafetyLimits:
         if not 0.0 < self.max_stall_s <= 1.0:
             raise ValueError("max_stall_s must be in (0, 1] s (PX4's offboard loss is 1 s)")
 
+    @property
+    def max_late_ticks(self) -> float:
+        """More late ticks than this in ``overrun_window`` ticks: the loop is sick."""
+        return self.max_overrun_fraction * self.overrun_window
+
 
 @dataclass(frozen=True, slots=True)
 class Event:
@@ -298,7 +303,7 @@ class SafetySupervisor:
         transient = stale
         if stale != Action.OK:
             reasons.append(f"vision stale for {inp.estimate_age_s:.2f} s")
-        if inp.late_ticks_recent > lim.max_overrun_fraction * lim.overrun_window:
+        if inp.late_ticks_recent > lim.max_late_ticks:
             latch = max(latch, Action.LAND)
             reasons.append(
                 f"{inp.late_ticks_recent} late ticks in {lim.overrun_window} "

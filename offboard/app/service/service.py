@@ -617,8 +617,7 @@ class FlightService:
             streaming = self.mode not in (Mode.WAITING, Mode.DONE, Mode.PX4_LANDING)
             healthy = (not streaming) or (
                 t - self.ticker.last_tick_t < 5 * self.ticker.period
-                and self.ticker.late_ticks_recent()
-                <= self.cfg.safety.max_overrun_fraction * self.cfg.safety.overrun_window
+                and self.ticker.late_ticks_recent() <= self.cfg.safety.max_late_ticks
             )
             if healthy and math.isnan(self.loop_stopped_t):
                 self.notifier.watchdog()

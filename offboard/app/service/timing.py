@@ -64,8 +64,8 @@ class Ticker:
         self.k = 0
         self.ticks = 0
         self.overruns = 0
-        self.recent_overruns: deque[int] = deque(maxlen=100)  # per tick: ticks skipped before it
-        self.recent_stall_s: deque[float] = deque(maxlen=100)  # per tick: lateness if it overran
+        # per tick of the last 100: how late it started past the deadline it missed (0 if none)
+        self.recent_stall_s: deque[float] = deque(maxlen=100)
         self.lateness: deque[float] = deque(maxlen=window)
         self.last_tick_t = -math.inf
 
@@ -89,11 +89,9 @@ class Ticker:
                 skipped = int((now - due) / self.period)
                 self.k += skipped
                 self.overruns += skipped
-                self.recent_overruns.append(skipped)
                 self.recent_stall_s.append(now - due)
                 due = self.deadline(self.k)
             else:
-                self.recent_overruns.append(0)
                 self.recent_stall_s.append(0.0)
         now = self.clock()
         rem_wall = (due - now) / self.time_scale
@@ -117,13 +115,13 @@ class Ticker:
         return self.k, due
 
     def overruns_recent(self) -> int:
-        """Deadlines missed over the last 100 ticks."""
-        return sum(self.recent_overruns)
+        """Deadlines missed over the last 100 ticks (each late tick skipped int(stall / period))."""
+        return sum(int(s / self.period) for s in self.recent_stall_s)
 
     def late_ticks_recent(self) -> int:
         """Ticks of the last 100 that started after an overrun (each counts once, however many
         deadlines it missed)."""
-        return sum(1 for n in self.recent_overruns if n > 0)
+        return sum(1 for s in self.recent_stall_s if s > 0.0)
 
     def longest_stall_recent_s(self) -> float:
         """How late the latest-starting of the last 100 ticks was (s past its deadline; 0 if
