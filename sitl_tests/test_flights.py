@@ -90,17 +90,24 @@ def test_chapter5_path(tmp_path: Path) -> None:
     assert mx < 0.08 and rms < 0.04
 
 
+def into_hover(svc: FlightService, state: dict[str, float], t: float) -> float | None:
+    """Seconds since the service first flew the hover phase (``t0`` kept in ``state``), at
+    time ``t``; None outside it."""
+    runner = svc.runner
+    if runner is None or svc.mode != Mode.FLYING or runner.phase.name != "hover":
+        return None
+    return t - state.setdefault("t0", t)
+
+
 def dropout(svc: FlightService, start_s: float, length_s: float) -> None:
     """Camera fixes stop for ``length_s`` from ``start_s`` after the hover phase begins."""
     inner = svc.on_fix
     state: dict[str, float] = {}
 
     def on_fix(t: float, p: Any, t_rx: float | None = None) -> None:
-        runner = svc.runner
-        if runner is not None and svc.mode == Mode.FLYING and runner.phase.name == "hover":
-            t0 = state.setdefault("t0", t)
-            if start_s <= t - t0 < start_s + length_s:
-                return
+        dt = into_hover(svc, state, t)
+        if dt is not None and start_s <= dt < start_s + length_s:
+            return
         inner(t, p, t_rx)
 
     svc.on_fix = on_fix  # type: ignore[method-assign,assignment]
@@ -139,12 +146,10 @@ def slow_ticks(svc: FlightService, start_s: float, sleep_s: float, once: bool) -
     state: dict[str, float] = {}
 
     def tick(k: int, dt: float) -> None:
-        runner = svc.runner
-        if runner is not None and svc.mode == Mode.FLYING and runner.phase.name == "hover":
-            t0 = state.setdefault("t0", svc.clock())
-            if svc.clock() - t0 >= start_s and not (once and "done" in state):
-                state["done"] = 1.0
-                time.sleep(sleep_s)
+        since = into_hover(svc, state, svc.clock())
+        if since is not None and since >= start_s and not (once and "done" in state):
+            state["done"] = 1.0
+            time.sleep(sleep_s)
         inner(k, dt)
 
     svc._tick = tick  # type: ignore[method-assign]
