@@ -99,6 +99,93 @@ def test_every_controller_observer_pair_has_a_space_that_round_trips() -> None:
             assert again == pytest.approx(start)
 
 
+def test_fixed_gains_leave_the_search_and_every_point_flies_them() -> None:
+    thesis = load_gains("thesis")
+    space = SearchSpace("bsmc", "ndo", fixed=(("att.ff_acc", 0.6), ("ndo.l_p", 30.0)))
+    assert "att.ff_acc" not in space.names() and "ndo.l_p" not in space.names()
+    assert len(space.params) == len(space.all_params) - 2
+    g = space.to_gains(space.from_gains(thesis), thesis)
+    assert g.controller.attitude.ff_acc == 0.6 and g.observer.ndo.l_p == 30.0
+    # the rest is the point's: here the thesis gains
+    assert g.controller.position == thesis.controller.position
+    assert g.observer.ndo.l_theta == thesis.observer.ndo.l_theta
+    with pytest.raises(ValueError, match=r"'att.kp'.*choose from"):
+        SearchSpace("bsmc", "ndo", fixed=(("att.kp", 1.0),))
+    with pytest.raises(ValueError, match=r"att.ff_acc: 1.5 is outside \[0, 1\]"):
+        SearchSpace("bsmc", "ndo", fixed=(("att.ff_acc", 1.5),))
+    with pytest.raises(ValueError, match=r"ndo.l_p.*not searched by bsmc/sto"):
+        SearchSpace("bsmc", "sto", fixed=(("ndo.l_p", 10.0),))
+
+
+def test_a_local_search_space_keeps_within_span_of_its_centre() -> None:
+    g0 = load_gains(REPO / "mission_configs" / "gains" / "ch3-circle-gust-kinect-margin.yaml")
+    full = SearchSpace("bsmc", "ndo", fixed=(("att.ff_acc", 0.6),))
+    centre = full.from_gains(g0)
+    local = full.around(centre, 1.5)
+    assert local.names() == full.names()
+    for p in local.params:
+        c = centre[p.name]
+        f = next(q for q in full.params if q.name == p.name)
+        assert p.low == pytest.approx(max(f.low, c / 1.5))
+        assert p.high == pytest.approx(min(f.high, c * 1.5))
+        assert p.low <= c <= p.high
+    # pos.k2.x = 0.0163 sits near the full space's floor (0.01): a span of 2 stops there
+    kx = next(p for p in full.around(centre, 2.0).params if p.name == "pos.k2.x")
+    assert kx.low == 0.01 and kx.high == pytest.approx(2.0 * centre["pos.k2.x"])
+    # the centre is a point of the local space: the search starts on it
+    assert local.from_gains(g0) == pytest.approx(centre)
+    # a point outside the box is clipped to it
+    far = local.from_gains(load_gains("thesis"))
+    assert all(p.low <= far[p.name] <= p.high for p in local.params)
+    with pytest.raises(ValueError, match="span: must be > 1"):
+        full.around(centre, 1.0)
+    with pytest.raises(ValueError, match=r"bounds of att\.a"):
+        SearchSpace("bsmc", "ndo", bounds=(("att.a", 3.0, 2.0),))
+
+
+def test_tune_cli_fixes_gains_and_searches_around_a_file(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    around = REPO / "mission_configs" / "gains" / "ch3-circle-gust-kinect-margin.yaml"
+    out = tmp_path / "l" / "gains.yaml"
+    rc = cli.main(["tune", "ch3-circle-gust", "--controller", "bsmc", "--observer", "ndo",
+                   "--sensing", "ideal", "--rate", "100", "--duration", "4", "--seeds", "1",
+                   "--fix", "att.ff_acc=0.5", "--around", str(around), "--span", "1.2",
+                   "--trials", "3", "--batch", "3", "--workers", "1",
+                   "--out", str(out), "--report-seeds", "0", "--json"])
+    assert rc == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["trial0_gains"] == str(around)
+    study = open_study(tmp_path / "l" / "gains.study.log",
+                       optuna_study_name(tmp_path / "l" / "gains.study.log"))
+    done = completed(study)
+    space = SearchSpace("bsmc", "ndo", fixed=(("att.ff_acc", 0.5),))
+    centre = space.from_gains(load_gains(around))
+    # trial 0 is the file searched around; no trial leaves its box or moves the fixed gain
+    assert done[0].params == pytest.approx(centre)
+    for t in done:
+        assert "att.ff_acc" not in t.params
+        for name, v in t.params.items():
+            assert centre[name] / 1.2 * (1 - 1e-9) <= v <= centre[name] * 1.2 * (1 + 1e-9)
+    g = load_gains(out)
+    assert g.controller.attitude.ff_acc == 0.5
+    text = out.read_text()
+    assert "trial 0 = " + str(around) in text and "fixed att.ff_acc=0.5" in text
+
+
+@pytest.mark.parametrize("fix, message", [
+    ("att.ff_acc", "'att.ff_acc' is not NAME=VALUE"),
+    ("att.ff_acc=x", "'att.ff_acc=x' is not NAME=VALUE"),
+    ("att.ff_acc=0.5,att.ff_acc=0.6", "att.ff_acc given twice"),
+    ("pos.k9=1", "'pos.k9': not searched"),
+])
+def test_tune_cli_names_a_bad_fix(fix: str, message: str, tmp_path: Path,
+                                  capsys: pytest.CaptureFixture[str]) -> None:
+    rc = cli.main(["tune", "ch3-circle-gust", "--controller", "bsmc", "--observer", "ndo",
+                   "--fix", fix, "--trials", "1", "--out", str(tmp_path / "g.yaml")])
+    assert rc == 2
+    assert message in capsys.readouterr().err
+
+
 def _toy_study(tmp_path: Path, name: str, executor: Any, trials: int, seed: int = 3) -> Any:
     study = open_study(tmp_path / f"{name}.log", "toy", "tpe", seed)
     return optimise(ToyProblem(), study, executor, trials, batch=4, seed=seed)

@@ -88,6 +88,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="critical",
         help="critical: keep K1 - K2 = 2 (Table 3.2); free: K1, K2 independent",
     )
+    p.add_argument(
+        "--fix",
+        metavar="NAME=VALUE[,...]",
+        help="hold these searched gains at these values (e.g. att.ff_acc=0.6): they leave the "
+        "search, every trial flies them",
+    )
+    p.add_argument(
+        "--around",
+        metavar="GAINS",
+        help="local search: each searched gain within [g / span, g x span] of its value in GAINS "
+        "(a gains file or name)",
+    )
+    p.add_argument(
+        "--span",
+        type=float,
+        default=2.0,
+        help="the factor of --around (> 1, default 2)",
+    )
     p.add_argument("--rate", type=float, help="outer loop rate, Hz (default: scenario's)")
     p.add_argument("--inner-rate", type=float, help="inner loop rate, Hz")
     p.add_argument("--duration", type=float, help="simulated seconds per trial simulation")
@@ -131,15 +149,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--sat-limit",
         type=float,
         metavar="REL",
-        help="constraint: mean saturated fraction <= REL x the baseline's "
-        "(e.g. 1: no more rotor saturation than the thesis gains)",
+        help="constraint: saturated ticks <= REL x trial 0's (the baseline, or the --around "
+        "gains; e.g. 1: no more rotor saturation than the thesis gains)",
     )
     p.add_argument(
         "--near-sat-limit",
         type=float,
         metavar="REL",
         help=f"constraint: ticks with a rotor command within {NEAR_SATURATION_N:g} N of a limit "
-        "<= REL x the baseline's (the saturation margin: 15-50x the events of saturation)",
+        "<= REL x trial 0's (the saturation margin: 15-50x the events of saturation)",
     )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
@@ -182,7 +200,32 @@ def _study_name(args: argparse.Namespace, scenarios: list[str], c: str, o: str) 
         parts.append(f"startup{args.startup_seeds}x{args.startup_duration:g}")
     if args.enqueue:
         parts.append(f"enqueue-{args.enqueue}")
+    if args.fix:
+        parts.append(f"fix-{args.fix}")
+    if args.around:
+        parts.append(f"around-{args.around}x{args.span:g}")
     return "/".join(parts)
+
+
+def parse_fix(text: str | None) -> tuple[tuple[str, float], ...]:
+    """``--fix NAME=VALUE[,...]`` as (name, value) pairs, or ValueError naming the bad item."""
+    out: list[tuple[str, float]] = []
+    for item in (text or "").split(","):
+        item = item.strip()
+        if not item:
+            continue
+        name, eq, value = item.partition("=")
+        try:
+            if not eq or not name.strip():
+                raise ValueError
+            out.append((name.strip(), float(value)))
+        except ValueError:
+            raise ValueError(f"--fix: {item!r} is not NAME=VALUE (e.g. att.ff_acc=0.6)") from None
+    names = [n for n, _ in out]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ValueError(f"--fix: {', '.join(dup)} given twice")
+    return tuple(out)
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -207,7 +250,16 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 2
     base = load_gains(args.baseline)
-    space = SearchSpace(c, o, args.structure)
+    # trial 0: the baseline, or in a local search the gains it is around (the saturation
+    # limits compare every trial with trial 0)
+    first_gains = load_gains(args.around) if args.around else base
+    try:
+        space = SearchSpace(c, o, args.structure, fixed=parse_fix(args.fix))
+        if args.around:
+            space = space.around(space.from_gains(first_gains), args.span)
+    except ValueError as exc:
+        print(f"offboard tune: {exc}", file=sys.stderr)
+        return 2
     weights = CostWeights(
         w_max=args.w_max, w_effort=args.w_effort, w_sat=args.w_sat, w_feas=args.w_feas
     )
@@ -245,7 +297,7 @@ def run(args: argparse.Namespace) -> int:
 
     say(
         f"study {paths['study']} ({n_before} completed trials), {len(space.params)} gains, "
-        f"{len(problem.tasks(space.from_gains(base)))} simulations per trial, "
+        f"{len(problem.tasks(space.from_gains(first_gains)))} simulations per trial, "
         f"{executor.describe()}"
     )
     t0 = time.monotonic()
@@ -259,7 +311,7 @@ def run(args: argparse.Namespace) -> int:
             batch=args.batch,
             sampler=args.sampler,
             seed=args.seed,
-            start=space.from_gains(base),
+            start=space.from_gains(first_gains),
             progress=lambda d, n: bar.update(d / max(n, 1)),
             constraint=(
                 None
@@ -280,7 +332,7 @@ def run(args: argparse.Namespace) -> int:
         header = (
             f"offboard tune {args.scenarios} --controller {c} --observer {o} --sensing "
             f"{args.sensing or 'scenario'}: best of {res.n_complete} trials, cost "
-            f"{res.best_value:.5f} (trial 0 = {args.baseline}: "
+            f"{res.best_value:.5f} (trial 0 = {args.around or args.baseline}: "
             f"{completed(study)[0].value:.5f})"
         )
         detail = (
@@ -288,13 +340,15 @@ def run(args: argparse.Namespace) -> int:
             f"{args.rate or 'scenario'} Hz, {args.duration or 'full'} s, seeds {args.seeds}, "
             f"variants {args.variants}, structure {args.structure}, weights max {args.w_max:g} "
             f"effort {args.w_effort:g} sat {args.w_sat:g} feas {args.w_feas:g}"
-            + (f", saturation <= {args.sat_limit:g} x baseline" if args.sat_limit is not None
+            + (f", saturation <= {args.sat_limit:g} x trial 0" if args.sat_limit is not None
                else "")
-            + (f", near saturation <= {args.near_sat_limit:g} x baseline"
+            + (f", near saturation <= {args.near_sat_limit:g} x trial 0"
                if args.near_sat_limit is not None else "")
             + (f", start-up flights {args.startup_seeds} x {args.startup_duration:g} s"
                if args.startup_seeds else "")
             + (f", warm start {args.enqueue}" if args.enqueue else "")
+            + (f", fixed {args.fix}" if args.fix else "")
+            + (f", within x/{args.span:g} of {args.around}" if args.around else "")
         )
         write_gains(tuned, space.families(), paths["gains"], header + "\n" + detail)
         values = [float(t.value or 0.0) for t in completed(study)]
@@ -305,7 +359,8 @@ def run(args: argparse.Namespace) -> int:
             "trials": res.n_complete,
             "new_trials": res.n_new,
             "best_cost": res.best_value,
-            "baseline_cost": values[0],
+            "baseline_cost": values[0],  # trial 0's: the baseline, or the --around gains
+            "trial0_gains": args.around or args.baseline,
             "best_params": res.best_params,
             "best_figures": res.best_attrs,
             "search_wall_s": time.monotonic() - t0,
@@ -366,7 +421,8 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summary, default=float))
     else:
         print(
-            f"wrote {paths['gains']} (cost {res.best_value:.5f} vs baseline {values[0]:.5f}), "
+            f"wrote {paths['gains']} (cost {res.best_value:.5f} vs trial 0, "
+            f"{args.around or args.baseline}: {values[0]:.5f}), "
             f"{paths['progress']}" + (f", {paths['report_md']}" if args.report_seeds else "")
         )
     return 0

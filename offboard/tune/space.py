@@ -19,6 +19,10 @@ Parameters (``name -> gain``):
 - pid: ``pid.pos_p.{xy,z}``, ``pid.vel_p.{xy,z}``, ``pid.vel_i.{xy,z}``, ``pid.vel_d.xy``;
 - ndo: ``ndo.l_p``, ``ndo.l_theta``; sto: ``sto.lambda_p``, ``sto.lambda_theta``, ``sto.alpha_p``,
   ``sto.alpha_theta``; kdo: ``kdo.window_s``; none: nothing.
+
+Two refinements (``offboard tune --fix``, ``--around``/``--span``): ``fixed`` holds some of these
+at given values (they leave the search and every trial flies them), and ``bounds`` narrows others
+(a local search around a gains file: :meth:`SearchSpace.around`).
 """
 
 from __future__ import annotations
@@ -50,9 +54,57 @@ class SearchSpace:
     controller: str
     observer: str
     structure: Structure = "critical"
+    # (name, value): held out of the search at that value
+    fixed: tuple[tuple[str, float], ...] = ()
+    # (name, low, high): narrower bounds than the full space's
+    bounds: tuple[tuple[str, float, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        full = {p.name: p for p in self.all_params}
+        for name, value in self.fixed:
+            if name not in full:
+                raise ValueError(f"fixed gain {name!r}: not searched by {self.controller}/"
+                                 f"{self.observer} (choose from {', '.join(full)})")
+            p = full[name]
+            if not (math.isfinite(value) and p.low <= value <= p.high):
+                raise ValueError(f"fixed gain {name}: {value!r} is outside [{p.low:g}, {p.high:g}]")
+        for name, lo, hi in self.bounds:
+            if name not in full:
+                raise ValueError(f"bounds of {name!r}: not searched by {self.controller}/"
+                                 f"{self.observer} (choose from {', '.join(full)})")
+            p = full[name]
+            if not (p.low <= lo < hi <= p.high):
+                raise ValueError(f"bounds of {name}: [{lo:g}, {hi:g}] is not a non-empty part "
+                                 f"of [{p.low:g}, {p.high:g}]")
 
     @property
     def params(self) -> tuple[Param, ...]:
+        """The searched parameters: :attr:`all_params` less the fixed ones, with their bounds."""
+        fixed = dict(self.fixed)
+        narrow = {n: (lo, hi) for n, lo, hi in self.bounds}
+        return tuple(replace(p, low=narrow[p.name][0], high=narrow[p.name][1])
+                     if p.name in narrow else p
+                     for p in self.all_params if p.name not in fixed)
+
+    def around(self, center: Mapping[str, float], span: float) -> SearchSpace:
+        """This space with each searched parameter narrowed to [c / span, c x span] around its
+        value ``c`` in ``center`` (within the full bounds): a local search. A parameter whose
+        centre is 0 (a uniform weight) keeps its bounds."""
+        if not (math.isfinite(span) and span > 1.0):
+            raise ValueError(f"span: must be > 1, got {span!r}")
+        out = dict((n, (lo, hi)) for n, lo, hi in self.bounds)
+        for p in self.params:
+            c = p.clip(center[p.name])
+            if c <= 0.0:
+                continue
+            lo, hi = max(p.low, c / span), min(p.high, c * span)
+            if lo < hi:
+                out[p.name] = (lo, hi)
+        return replace(self, bounds=tuple((n, lo, hi) for n, (lo, hi) in out.items()))
+
+    @property
+    def all_params(self) -> tuple[Param, ...]:
+        """Every parameter of this controller and observer, with the full bounds."""
         out: list[Param] = []
         c, o = self.controller, self.observer
         if c == "pid":
@@ -97,6 +149,7 @@ class SearchSpace:
         if missing:
             raise ValueError(f"search point: missing {', '.join(missing)}")
         v = {k: float(x) for k, x in values.items()}
+        v.update(self.fixed)
         ctl, obs = base.controller, base.observer
         if self.controller == "pid":
             pid = ctl.pid
