@@ -12,6 +12,7 @@ import pytest
 
 from offboard.app import cli
 from offboard.config.gains import load_gains
+from offboard.sim.closed_loop import NEAR_SATURATION_N
 from offboard.tune.cost import CostWeights, cost, cost_terms
 from offboard.tune.evaluate import SimTask, run_task
 from offboard.tune.executors import ProcessExecutor, SerialExecutor, make_executor
@@ -21,6 +22,7 @@ from offboard.tune.problem import (
     ToyProblem,
     ToyTask,
     saturation_constraint,
+    summarise,
     summarise_trial,
     toy_worker,
 )
@@ -502,3 +504,13 @@ def test_the_simulator_counts_near_saturation_around_every_saturated_tick() -> N
         assert r["near_saturation_ticks"] >= r["saturation_ticks"]
     # a faster observer amplifies the noise: it comes nearer the limits
     assert rows[1]["near_saturation_ticks"] > rows[0]["near_saturation_ticks"] > 0
+    # the margin is the flight's extreme: below 0.5 N exactly when a tick came near, below 0
+    # exactly when one saturated, and nearer for the faster observer
+    for r in rows:
+        m = r["rotor_margin_n"]
+        assert (m < NEAR_SATURATION_N) == (r["near_saturation_ticks"] > 0)
+        assert (m < 0.0) == (r["saturation_ticks"] > 0)
+    assert rows[1]["rotor_margin_n"] < rows[0]["rotor_margin_n"]
+    s = summarise([{**r, "cost": 0.0, "tag": {}} for r in rows])
+    assert s["rotor_margin_n_mean"] == pytest.approx(
+        (rows[0]["rotor_margin_n"] + rows[1]["rotor_margin_n"]) / 2)

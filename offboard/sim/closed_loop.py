@@ -256,6 +256,7 @@ def run(
     infeasible = 0
     saturated = 0
     near_saturated = 0  # within NEAR_SATURATION_N of a limit: the margin, in counts
+    margin = math.inf  # the smallest distance of a rotor command to [0, f_max] (< 0: outside)
     f_max = plant.f_max
     near_lo, near_hi = NEAR_SATURATION_N, f_max - NEAR_SATURATION_N
     cmd = AttitudeCommand((0.0, 0.0, 0.0), params.hover_thrust_n, params.gravity_m_s2)
@@ -326,6 +327,11 @@ def run(
                     )
                 f_lo = min(f_cmd)
                 f_hi = max(f_cmd)
+                mg = f_max - f_hi
+                if f_lo < mg:
+                    mg = f_lo
+                if mg < margin:
+                    margin = mg
                 if f_lo < near_lo or f_hi > near_hi:
                     near_saturated += 1
                     if f_lo < 0.0 or f_hi > f_max:
@@ -365,7 +371,7 @@ def run(
 
     return _result(
         scenario, ctl_name, obs_name, outer_hz, inner_hz, duration, wall, h, xs, fs,
-        t_outer, cmds, t_obs_p, dh_p, t_obs_a, dh_a, infeasible, saturated, near_saturated,
+        t_outer, cmds, t_obs_p, dh_p, t_obs_a, dh_a, infeasible, saturated, near_saturated, margin,
         diverged, sense.metrics(), d_fine, keep_series,
     )
 
@@ -422,6 +428,7 @@ def _result(
     infeasible: int,
     saturated: int,
     near_saturated: int,
+    margin: float,
     diverged: bool,
     sensing_metrics: dict[str, float],
     d_fine: np.ndarray,
@@ -467,6 +474,9 @@ def _result(
     metrics["rotor_force_range_n"] = [float(np.min(F)), float(np.max(F))]
     metrics["rotor_saturation_ticks"] = saturated
     metrics["rotor_near_saturation_ticks"] = near_saturated
+    # one flight's extreme, where the counts above are rare events: its mean over noise seeds
+    # compares saturation risk smoothly (None without an inner tick)
+    metrics["rotor_command_margin_n"] = margin if math.isfinite(margin) else None
     metrics["feasibility_violations"] = infeasible
     metrics["diverged"] = diverged
 

@@ -157,6 +157,7 @@ def figures(sc: Scenario, metrics: Mapping[str, Any], series: Mapping[str, np.nd
         "saturation_ticks": int(metrics["rotor_saturation_ticks"]),
         "saturation_fraction": metrics["rotor_saturation_ticks"] / inner_ticks,
         "near_saturation_ticks": int(metrics["rotor_near_saturation_ticks"]),
+        "rotor_margin_n": metrics.get("rotor_command_margin_n"),
         "feasibility_violations": int(metrics["feasibility_violations"]),
         "infeasible_fraction": metrics["feasibility_violations"] / outer_ticks,
         "diverged": diverged,

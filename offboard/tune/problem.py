@@ -73,6 +73,11 @@ def make_startup_tasks(scenarios: Sequence[str], controller: str, observer: str,
     return [replace(t, tag={**t.tag, "startup": True}) for t in out]
 
 
+def _mean_or_none(values: Sequence[Any]) -> float | None:
+    vals = [float(v) for v in values if v is not None and math.isfinite(float(v))]
+    return float(np.mean(vals)) if vals else None
+
+
 def summarise(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Mean cost and figures over a trial's simulations (JSON-ready)."""
     costs = [r["cost"] for r in results]
@@ -87,6 +92,7 @@ def summarise(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "pos_max_norm_max": float(np.max(mx)) if mx else None,
         "saturation_ticks": int(sum(r["saturation_ticks"] for r in results)),
         "near_saturation_ticks": int(sum(r.get("near_saturation_ticks", 0) for r in results)),
+        "rotor_margin_n_mean": _mean_or_none([r.get("rotor_margin_n") for r in results]),
         "saturation_fraction_mean": float(np.mean([r["saturation_fraction"] for r in results])),
         "feasibility_violations": int(sum(r["feasibility_violations"] for r in results)),
         "diverged": int(sum(bool(r["diverged"]) for r in results)),
