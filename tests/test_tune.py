@@ -120,7 +120,7 @@ def test_fixed_gains_leave_the_search_and_every_point_flies_them() -> None:
 
 
 def test_a_local_search_space_keeps_within_span_of_its_centre() -> None:
-    g0 = load_gains(REPO / "mission_configs" / "gains" / "ch3-circle-gust-kinect-margin.yaml")
+    g0 = load_gains(REPO / "mission_configs" / "gains" / "ch3-circle-gust-kinect.yaml")
     full = SearchSpace("bsmc", "ndo", fixed=(("att.ff_acc", 0.6),))
     centre = full.from_gains(g0)
     local = full.around(centre, 1.5)
@@ -131,7 +131,7 @@ def test_a_local_search_space_keeps_within_span_of_its_centre() -> None:
         assert p.low == pytest.approx(max(f.low, c / 1.5))
         assert p.high == pytest.approx(min(f.high, c * 1.5))
         assert p.low <= c <= p.high
-    # pos.k2.x = 0.0163 sits near the full space's floor (0.01): a span of 2 stops there
+    # pos.k2.x = 0.0199 sits near the full space's floor (0.01): a span of 2 stops there
     kx = next(p for p in full.around(centre, 2.0).params if p.name == "pos.k2.x")
     assert kx.low == 0.01 and kx.high == pytest.approx(2.0 * centre["pos.k2.x"])
     # the centre is a point of the local space: the search starts on it
@@ -147,7 +147,7 @@ def test_a_local_search_space_keeps_within_span_of_its_centre() -> None:
 
 def test_tune_cli_fixes_gains_and_searches_around_a_file(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    around = REPO / "mission_configs" / "gains" / "ch3-circle-gust-kinect-margin.yaml"
+    around = REPO / "mission_configs" / "gains" / "ch3-circle-gust-kinect.yaml"
     out = tmp_path / "l" / "gains.yaml"
     rc = cli.main(["tune", "ch3-circle-gust", "--controller", "bsmc", "--observer", "ndo",
                    "--sensing", "ideal", "--rate", "100", "--duration", "4", "--seeds", "1",

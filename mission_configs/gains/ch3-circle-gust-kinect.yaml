@@ -1,20 +1,27 @@
-# trial 26 of: offboard tune ch3-circle-gust --controller bsmc --observer ndo --sensing kinect --rate 100 --duration 80 --seeds 3 --trials 60 --sat-limit 0 --near-sat-limit 4 (out/tune/k11; its lowest cost, trial 51, saturates more on held-out seeds); held-out Kinect flights of 80 s: seeds 10000-10004 RMS 0.0284 m vs thesis 0.0410 (-30.7 %), saturated ticks 4 vs 1, near 31 vs 48; seeds 10005-10019 0.0282 vs 0.0410 (-31.2 %), 2 vs 1, near 54 vs 81; seeds 20000-20005 0.0286 vs 0.0410 (-30.2 %), 0 vs 1, near 36 vs 46
+# trial 21 of a local search around the fourth pass's gains with att.ff_acc held at 0.6:
+# offboard tune ch3-circle-gust --controller bsmc --observer ndo --sensing kinect --rate 100 --duration 80
+#   --seeds 4 --trials 44 --sat-limit 0 --near-sat-limit 1 --fix att.ff_acc=0.6
+#   --around <the fourth pass's gains, ff_acc 0.6> --span 1.4   (out/tune/k12)
+# chosen among four trials on held-out Kinect seeds 40000-40019 (80 s): RMS 0.02785 m vs thesis 0.04105
+#   (-32.2 %), saturated ticks 3 (1 flight) vs 6 (5 flights), near 102 vs 167;
+# validated on fresh seeds 50000-50039: RMS 0.02790 vs 0.04103 (-32.0 %), saturated ticks 1 (1 flight)
+#   vs 10 (8 flights), near 134 vs 257, mean rotor-command margin 0.416 vs 0.169 N
 schema: offboard.gains/1
-description: 'offboard tune ch3-circle-gust (bsmc/ndo, Kinect, 100 Hz): trial 26 of out/tune/k11'
+description: 'offboard tune ch3-circle-gust (bsmc/ndo, Kinect, 100 Hz): trial 21 of out/tune/k12'
 controller:
   position:
-    k1: [2.016259091104414, 2.012378725893229, 2.204006120404032]
-    k2: [0.0162590911044139, 0.012378725893228984, 0.204006120404032]
+    k1: [2.019852004198363, 2.016696096614241, 2.2016414384372527]
+    k2: [0.019852004198363186, 0.016696096614241124, 0.2016414384372525]
     form: ch3
     max_tilt_rad: 0.6108652381980153
     u_zd_min_m_s2: 0.5
   attitude:
-    k1: [12.842429476969413, 12.842429476969413, 3.265228491198436]
-    k2: [10.842429476969413, 10.842429476969413, 1.2652284911984364]
-    a: [4.111247652826255, 4.111247652826255, 0.12481604996388415]
-    varsigma: 0.026554389277959063
-    filter_rad_s: 30.50606782570908
-    ff_acc: 0.681683640957972
+    k1: [15.1174271728678, 15.1174271728678, 3.115204511165813]
+    k2: [13.1174271728678, 13.1174271728678, 1.1152045111658129]
+    a: [3.949111811215514, 3.949111811215514, 0.11801579100619282]
+    varsigma: 0.026055644046766992
+    filter_rad_s: 28.085727497436103
+    ff_acc: 0.6
   pid:
     pos_p: [0.95, 0.95, 1.0]
     vel_p: [1.8, 1.8, 4.0]
@@ -26,7 +33,7 @@ controller:
     rate_d: [0.5, 0.5, 0.0]
     vel_i_limit_m_s2: 3.0
 observer:
-  ndo: {l_p: 35.928157861928305, l_theta: 13.062648538425695}
+  ndo: {l_p: 36.01889601031194, l_theta: 17.198413034661947}
   sto: {lambda_p: 15.0, lambda_theta: 20.0, alpha_p: 15.0, alpha_theta: 15.0}
   kdo: {window_s: 0.1, n_knots: 20, rho: 1.0e-05, eval_point: 1.0, cond_max: 10000000000.0,
     order: 4, min_samples: 21, noise_pos_m: 0.0, noise_att_rad: 0.0, prior_rad_s: 20.0,
