@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -11,7 +12,8 @@ import pytest
 
 from offboard.app import cli
 from offboard.config.gains import load_gains
-from offboard.tune.evaluate import build_scenario
+from offboard.tune.evaluate import build_scenario, run_task
+from offboard.tune.space import SearchSpace
 from offboard.tune.sweep import (
     BIAS_MAX_M_S2,
     RANGES,
@@ -114,3 +116,20 @@ def test_sweep_cli_prints_the_success_rate_and_percentiles(
     assert rc == 0
     text = capsys.readouterr().out
     assert "success rate" in text and "p95" in text and "1 samples" in text
+
+
+def test_a_diverging_sample_is_reported_without_numpy_warnings() -> None:
+    # the fourth pass's tuned gains, rounded: sample 119 of the Kinect sweep diverges with them
+    # (its state overflows on the way; the run used to print numpy's warnings 18 times)
+    space = SearchSpace("bsmc", "ndo")
+    point = {"pos.k2.x": 0.01626, "pos.k2.y": 0.01238, "pos.k2.z": 0.20401, "att.k2": 10.84243,
+             "att.a": 4.11125, "att.k2.yaw": 1.26523, "att.a.yaw": 0.12482,
+             "att.varsigma": 0.02655, "att.filter_rad_s": 30.50607, "att.ff_acc": 0.68168,
+             "ndo.l_p": 35.92816, "ndo.l_theta": 13.06265}
+    s = SweepSettings("ch3-circle-gust", "bsmc", "ndo", space.to_gains(point, load_gains("thesis")),
+                      sensing="kinect", rate_hz=100.0, duration_s=20.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = run_task(sample_task(s, 119))
+    assert r["diverged"] and r["cost"] == 100.0
+    assert success(r) == (False, "diverged")

@@ -173,15 +173,18 @@ def run_task(task: SimTask) -> dict[str, Any]:
     from offboard.sim import closed_loop
 
     sc = build_scenario(task)
-    res = closed_loop.run(
-        sc,
-        controller=task.controller,
-        observer=task.observer,
-        rate_hz=task.rate_hz,
-        inner_rate_hz=task.inner_rate_hz,
-        seed=task.seed,
-        keep_series=True,
-    )
+    # a search or a sweep flies gains that diverge: the state overflows on the way, which the
+    # figures report (diverged, the divergence cost), so numpy's warnings would only be noise
+    with np.errstate(over="ignore", invalid="ignore"):
+        res = closed_loop.run(
+            sc,
+            controller=task.controller,
+            observer=task.observer,
+            rate_hz=task.rate_hz,
+            inner_rate_hz=task.inner_rate_hz,
+            seed=task.seed,
+            keep_series=True,
+        )
     figs = figures(sc, res.metrics, res.series)
     terms = cost_terms(figs, task.weights)
     return {**figs, "terms": terms, "cost": terms["cost"], "seed": task.seed,
