@@ -152,7 +152,7 @@ def test_tune_cli_fixes_gains_and_searches_around_a_file(
     rc = cli.main(["tune", "ch3-circle-gust", "--controller", "bsmc", "--observer", "ndo",
                    "--sensing", "ideal", "--rate", "100", "--duration", "4", "--seeds", "1",
                    "--fix", "att.ff_acc=0.5", "--around", str(around), "--span", "1.2",
-                   "--trials", "3", "--batch", "3", "--workers", "1",
+                   "--margin-limit", "0", "--trials", "3", "--batch", "3", "--workers", "1",
                    "--out", str(out), "--report-seeds", "0", "--json"])
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
@@ -168,10 +168,14 @@ def test_tune_cli_fixes_gains_and_searches_around_a_file(
         assert "att.ff_acc" not in t.params
         for name, v in t.params.items():
             assert centre[name] / 1.2 * (1 - 1e-9) <= v <= centre[name] * 1.2 * (1 + 1e-9)
+    # the margin constraint: every trial carries its mean margin; trial 0 against itself is 0
+    assert all(t.user_attrs["rotor_margin_n_mean"] is not None for t in done)
+    assert done[0].user_attrs["constraint"] == 0.0
     g = load_gains(out)
     assert g.controller.attitude.ff_acc == 0.5
     text = out.read_text()
     assert "trial 0 = " + str(around) in text and "fixed att.ff_acc=0.5" in text
+    assert "rotor margin >= trial 0's +0 N" in text
 
 
 @pytest.mark.parametrize("fix, message", [
@@ -491,6 +495,27 @@ def test_near_saturation_constraint_compares_the_margin_and_takes_the_worse_of_b
     assert both(attrs(0, 100), base) == pytest.approx(-0.5)
     # a baseline never near saturation counts as one tick
     assert near_only(attrs(0, 1), attrs(0, 0)) == pytest.approx(0.0)
+
+
+def test_margin_constraint_compares_the_mean_rotor_margin_with_trial_0s() -> None:
+    def attrs(ticks: int, margin: float | None) -> dict[str, Any]:
+        return {"saturation_ticks": ticks, "saturation_ticks_all": ticks,
+                "near_saturation_ticks": 10, "rotor_margin_n_mean": margin}
+
+    base = attrs(2, 0.17)
+    margin_only = saturation_constraint(None, None, 0.0)
+    # in units of the near band (0.5 N): 0.05 N short is 0.1, 0.25 N to spare is -0.5
+    assert margin_only(attrs(0, 0.12), base) == pytest.approx(0.1)
+    assert margin_only(attrs(9, 0.42), base) == pytest.approx(-0.5)  # ticks ignored
+    assert margin_only(base, base) == pytest.approx(0.0)
+    # ask for 0.1 N more than trial 0
+    assert saturation_constraint(None, None, 0.1)(attrs(0, 0.22), base) == pytest.approx(0.1)
+    # with the tick test, the worse of the two
+    both = saturation_constraint(1.0, None, 0.0)
+    assert both(attrs(4, 0.42), base) == pytest.approx(1.0)
+    assert both(attrs(0, 0.12), base) == pytest.approx(0.1)
+    # a study begun before the figure existed cannot be compared: infeasible
+    assert margin_only(attrs(0, None), base) == 1.0e3
 
 
 def test_the_simulator_counts_near_saturation_around_every_saturated_tick() -> None:

@@ -159,6 +159,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help=f"constraint: ticks with a rotor command within {NEAR_SATURATION_N:g} N of a limit "
         "<= REL x trial 0's (the saturation margin: 15-50x the events of saturation)",
     )
+    p.add_argument(
+        "--margin-limit",
+        type=float,
+        metavar="NEWTONS",
+        help="constraint: mean over the flights of each flight's rotor-command margin (its "
+        "smallest distance of a rotor command to [0, f_max]) >= trial 0's + NEWTONS (0: no "
+        "less margin than trial 0; smooth where saturated ticks are a rare count)",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
@@ -196,6 +204,8 @@ def _study_name(args: argparse.Namespace, scenarios: list[str], c: str, o: str) 
         parts.append(f"satlimit{args.sat_limit:g}")
     if args.near_sat_limit is not None:
         parts.append(f"nearsat{args.near_sat_limit:g}")
+    if args.margin_limit is not None:
+        parts.append(f"margin{args.margin_limit:g}")
     if args.startup_seeds:
         parts.append(f"startup{args.startup_seeds}x{args.startup_duration:g}")
     if args.enqueue:
@@ -316,7 +326,9 @@ def run(args: argparse.Namespace) -> int:
             constraint=(
                 None
                 if args.sat_limit is None and args.near_sat_limit is None
-                else saturation_constraint(args.sat_limit, args.near_sat_limit)
+                and args.margin_limit is None
+                else saturation_constraint(args.sat_limit, args.near_sat_limit,
+                                           args.margin_limit)
             ),
             enqueue=warm,
             on_batch=None
@@ -344,6 +356,8 @@ def run(args: argparse.Namespace) -> int:
                else "")
             + (f", near saturation <= {args.near_sat_limit:g} x trial 0"
                if args.near_sat_limit is not None else "")
+            + (f", rotor margin >= trial 0's {args.margin_limit:+g} N"
+               if args.margin_limit is not None else "")
             + (f", start-up flights {args.startup_seeds} x {args.startup_duration:g} s"
                if args.startup_seeds else "")
             + (f", warm start {args.enqueue}" if args.enqueue else "")

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from offboard.core.gains import Gains
+from offboard.sim.closed_loop import NEAR_SATURATION_N
 from offboard.tune.cost import CostWeights
 from offboard.tune.evaluate import TUNE_SEED0, VARIANTS, SimTask, run_task
 from offboard.tune.space import Param, SearchSpace
@@ -125,7 +126,8 @@ def summarise_trial(results: Sequence[dict[str, Any]],
     return s
 
 
-def saturation_constraint(rel: float | None, near_rel: float | None = None) -> Any:
+def saturation_constraint(rel: float | None, near_rel: float | None = None,
+                          margin_n: float | None = None) -> Any:
     """Feasible (<= 0) when a trial's saturated inner ticks, summed over all its flights, are at
     most ``rel`` times trial 0's (the baseline gains on the same seeds, durations and
     variants: like with like): "no more rotor saturation than the thesis gains". The value is
@@ -133,8 +135,16 @@ def saturation_constraint(rel: float | None, near_rel: float | None = None) -> A
 
     ``near_rel`` adds the same test on the near-saturation ticks of the main flights (a rotor
     command within NEAR_SATURATION_N of a limit): saturation is too rare to compare over a few
-    flights (the thesis gains: 1 tick in 400 s), its margin is not. The value is the larger of
-    the two."""
+    flights (the thesis gains: 1 tick in 400 s), its margin is not.
+
+    ``margin_n`` adds a test on the mean over the main flights of each flight's rotor-command
+    margin (``rotor_margin_n``: its smallest distance of a rotor command to [0, f_max]): at
+    least trial 0's + ``margin_n`` newtons. One number per flight, so it compares where the
+    counts are zero or a few: a trial with no saturated tick over four flights but 4 times the
+    thesis' saturation over 40 had a smaller mean margin on those four. Its value is the
+    shortfall divided by NEAR_SATURATION_N (so 1 is a shortfall as large as the near band).
+
+    The value is the largest of the tests given."""
 
     def ticks(a: dict[str, Any]) -> float:
         return float(a.get("saturation_ticks_all", a["saturation_ticks"]))
@@ -148,6 +158,11 @@ def saturation_constraint(rel: float | None, near_rel: float | None = None) -> A
         if near_rel is not None:
             near = float(attrs.get("near_saturation_ticks", 0))
             out = max(out, near / max(float(base.get("near_saturation_ticks", 0)), 1.0) - near_rel)
+        if margin_n is not None:
+            m, m0 = attrs.get("rotor_margin_n_mean"), base.get("rotor_margin_n_mean")
+            if m is None or m0 is None:
+                return 1.0e3  # not measured (a study begun before the figure): not comparable
+            out = max(out, (float(m0) + margin_n - float(m)) / NEAR_SATURATION_N)
         return out
 
     return constraint
