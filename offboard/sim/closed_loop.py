@@ -256,7 +256,8 @@ def run(
     infeasible = 0
     saturated = 0
     near_saturated = 0  # within NEAR_SATURATION_N of a limit: the margin, in counts
-    margin = math.inf  # the smallest distance of a rotor command to [0, f_max] (< 0: outside)
+    # the extremes of the rotor commands: their margin to [0, f_max] is derived at the end
+    cmd_lo, cmd_hi = math.inf, -math.inf
     f_max = plant.f_max
     near_lo, near_hi = NEAR_SATURATION_N, f_max - NEAR_SATURATION_N
     cmd = AttitudeCommand((0.0, 0.0, 0.0), params.hover_thrust_n, params.gravity_m_s2)
@@ -327,11 +328,10 @@ def run(
                     )
                 f_lo = min(f_cmd)
                 f_hi = max(f_cmd)
-                mg = f_max - f_hi
-                if f_lo < mg:
-                    mg = f_lo
-                if mg < margin:
-                    margin = mg
+                if f_lo < cmd_lo:
+                    cmd_lo = f_lo
+                if f_hi > cmd_hi:
+                    cmd_hi = f_hi
                 if f_lo < near_lo or f_hi > near_hi:
                     near_saturated += 1
                     if f_lo < 0.0 or f_hi > f_max:
@@ -371,7 +371,8 @@ def run(
 
     return _result(
         scenario, ctl_name, obs_name, outer_hz, inner_hz, duration, wall, h, xs, fs,
-        t_outer, cmds, t_obs_p, dh_p, t_obs_a, dh_a, infeasible, saturated, near_saturated, margin,
+        t_outer, cmds, t_obs_p, dh_p, t_obs_a, dh_a, infeasible, saturated, near_saturated,
+        min(cmd_lo, f_max - cmd_hi),
         diverged, sense.metrics(), d_fine, keep_series,
     )
 
