@@ -192,6 +192,21 @@ def test_tune_cli_names_a_bad_fix(fix: str, message: str, tmp_path: Path,
     assert message in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("extra, message", [
+    (["--around", "no-such"], "no such gain 'no-such'"),
+    (["--baseline", "no-such"], "no such gain 'no-such'"),
+    (["--enqueue", "no-such"], "no such gain 'no-such'"),
+])
+def test_tune_cli_names_a_missing_gains_file(extra: list[str], message: str, tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    rc = cli.main(["tune", "ch3-circle-gust", "--controller", "bsmc", "--observer", "ndo",
+                   *extra, "--trials", "1", "--out", str(tmp_path / "g.yaml")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert err.startswith("offboard tune: ") and message in err and "Traceback" not in err
+    assert not (tmp_path / "g.study.log").exists()
+
+
 def _toy_study(tmp_path: Path, name: str, executor: Any, trials: int, seed: int = 3) -> Any:
     study = open_study(tmp_path / f"{name}.log", "toy", "tpe", seed)
     return optimise(ToyProblem(), study, executor, trials, batch=4, seed=seed)

@@ -12,6 +12,8 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from offboard.config.errors import ConfigError
+
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("offboard.app.cmd_sim", "closed-loop simulation of a scenario"),
@@ -61,6 +63,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = sub.parse_args(args_list[1:])
     try:
         return int(module.run(args))
+    except ConfigError as exc:
+        # a bad scenario, gains or config named on the command line, by any subcommand: the
+        # error names the file and the field; a traceback would add nothing
+        print(f"offboard {name}: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"offboard {name}: interrupted", file=sys.stderr)
         return 130
