@@ -61,18 +61,19 @@ class SearchSpace:
 
     def __post_init__(self) -> None:
         full = {p.name: p for p in self.all_params}
-        for name, value in self.fixed:
+
+        def known(what: str, name: str) -> Param:
             if name not in full:
-                raise ValueError(f"fixed gain {name!r}: not searched by {self.controller}/"
+                raise ValueError(f"{what} {name!r}: not searched by {self.controller}/"
                                  f"{self.observer} (choose from {', '.join(full)})")
-            p = full[name]
+            return full[name]
+
+        for name, value in self.fixed:
+            p = known("fixed gain", name)
             if not (math.isfinite(value) and p.low <= value <= p.high):
                 raise ValueError(f"fixed gain {name}: {value!r} is outside [{p.low:g}, {p.high:g}]")
         for name, lo, hi in self.bounds:
-            if name not in full:
-                raise ValueError(f"bounds of {name!r}: not searched by {self.controller}/"
-                                 f"{self.observer} (choose from {', '.join(full)})")
-            p = full[name]
+            p = known("bounds of", name)
             if not (p.low <= lo < hi <= p.high):
                 raise ValueError(f"bounds of {name}: [{lo:g}, {hi:g}] is not a non-empty part "
                                  f"of [{p.low:g}, {p.high:g}]")
