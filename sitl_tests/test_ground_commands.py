@@ -253,7 +253,11 @@ def test_hold_freezes_the_reference_then_start_mission_flies_a_new_mission_and_l
     first = flown[i0]
     assert math.dist(first["ref"]["p"], hold_ticks[-1]["ref"]["p"]) < 1e-3
     assert math.hypot(*first["ref"]["v"]) < 0.01
-    steps = [math.dist(a["ref"]["p"], b["ref"]["p"]) for a, b in itertools.pairwise(flown)]
+    # per tick period: after a stall the next tick steps the mission over every deadline it
+    # missed (dt = (k - k_prev) period). One CI-like run stalled 70 ms while landing: 2.9 cm in
+    # one logged tick over 7 periods, 4.2 mm per period (the largest per period: 5.6 mm)
+    steps = [math.dist(a["ref"]["p"], b["ref"]["p"]) / (b["k"] - a["k"])
+             for a, b in itertools.pairwise(flown)]
     assert max(steps[i0 - 5 :]) < 0.01  # no jump from the hold on, landing included
     hop = ticks(recs, "hop")
     assert hop and max(math.dist(r["state"]["p_L"], (0.3, 0.2, 0.9)) for r in hop) < 0.1
