@@ -191,6 +191,12 @@ def test_a_loop_too_slow_for_its_rate_lands(tmp_path: Path) -> None:
     res, final = hover_with_slow_ticks(tmp_path, 53, 0.025, once=False)
     assert res.landed and not res.mission_completed and not res.ok
     assert "late ticks in 100" in res.reason and "stalled" not in res.reason, res.reason
+    # the guard saw the sick loop at once (above 5 late ticks), in the hover, not 6 s later
+    # when the slow phase ended: a late tick still yields to the event loop. Before, it read
+    # "99 late ticks", and no message or fix was read while the ticks were slow
+    late = int(res.reason.split(" late ticks")[0].rsplit(" ", 1)[-1])
+    assert late < 30, res.reason
+    assert not any(d.startswith("hover done") for _, name, d in res.events if name == "mission")
     assert not final["armed"] and abs(final["p_L"][2]) < 0.05
 
 

@@ -71,6 +71,10 @@ log = logging.getLogger("offboard.service")
 
 # ground commands hold / start-mission: accepted this high above the take-off point or higher
 OPERATOR_MIN_HEIGHT_M = 0.3
+# pre-flight: the estimate must be fresh and at rest (below this speed) before arming, and
+# a gap in the fixes at that moment (a machine stall) is waited through for this long
+PREFLIGHT_MAX_SPEED_M_S = 0.2
+PREFLIGHT_SETTLE_S = 5.0
 
 MSG_ATTITUDE_QUATERNION = 31
 MSG_HIGHRES_IMU = 105
@@ -673,16 +677,45 @@ class FlightService:
         hb = self.link.heartbeat.value
         return bool(hb and hb.armed)
 
-    async def _wait(self, cond: Callable[[], bool], timeout_s: float, what: str) -> None:
+    async def _wait(
+        self, cond: Callable[[], bool], timeout_s: float, what: str | Callable[[], str]
+    ) -> None:
+        """Until ``cond()``; else a PreflightError naming ``what`` (a callable: formatted at
+        the moment of failure, with the last values it saw)."""
         t_end = self.clock() + timeout_s
+
+        def say() -> str:
+            return what() if callable(what) else what
+
         while not cond():
             if self.done.is_set():
-                raise PreflightError(f"pre-flight: stopped while waiting: {what}")
+                raise PreflightError(f"pre-flight: stopped while waiting: {say()}")
             if self.kill_requested:
-                raise PreflightError(f"pre-flight: killed while waiting: {what}")
+                raise PreflightError(f"pre-flight: killed while waiting: {say()}")
             if self.clock() > t_end:
-                raise PreflightError(f"pre-flight: {what} (waited {timeout_s:g} s)")
+                raise PreflightError(f"pre-flight: {say()} (waited {timeout_s:g} s)")
             await asyncio.sleep(0.02)
+
+    async def _settle_estimate(self, timeout_s: float = PREFLIGHT_SETTLE_S) -> tuple[Vec3, float]:
+        """The start position once the estimate is fresh (a fix fused within hold_after_s) and
+        at rest, and how long that took after a first 0.5 s of fixes. The check used to be one
+        instant: one stall of the fixes then (a fresh-clone CI run) refused a good flight."""
+        await asyncio.sleep(0.5)  # let the estimator converge on a few fixes
+        t0 = self.clock()
+        seen: list[Any] = [ZERO3, math.nan, True]
+
+        def settled() -> bool:
+            seen[:] = self.estimator.estimate(self.clock())
+            return not seen[2] and math.hypot(*seen[1]) <= PREFLIGHT_MAX_SPEED_M_S
+
+        await self._wait(
+            settled,
+            timeout_s,
+            lambda: f"estimate not converged (speed {math.hypot(*seen[1]):.2f} m/s, "
+            f"stale {seen[2]})",
+        )
+        p = seen[0]
+        return (float(p[0]), float(p[1]), float(p[2])), self.clock() - t0
 
     async def _preflight(self) -> Vec3:
         await self._wait(
@@ -711,18 +744,12 @@ class FlightService:
             self.preflight_timeout_s,
             "no fresh position fix (camera)",
         )
-        await asyncio.sleep(0.5)  # let the estimator converge on a few fixes
-        t = self.clock()
-        p, v, stale = self.estimator.estimate(t)
-        if stale or math.hypot(*v) > 0.2:
-            raise PreflightError(
-                f"pre-flight: estimate not converged (speed {math.hypot(*v):.2f}"
-                f" m/s, stale {stale})"
-            )
+        p, waited = await self._settle_estimate(min(PREFLIGHT_SETTLE_S, self.preflight_timeout_s))
         if self.armed():
             raise PreflightError("pre-flight: PX4 is already armed; refusing to take over")
-        self.event("preflight", f"ok: start at {tuple(round(c, 3) for c in p)}")
-        return (float(p[0]), float(p[1]), float(p[2]))
+        settle = f" (the estimate settled after {waited:.2f} s more)" if waited > 0.05 else ""
+        self.event("preflight", f"ok: start at {tuple(round(c, 3) for c in p)}{settle}")
+        return p
 
     async def _check_px4_params(self) -> None:
         values, via = await self.actions.get_params(PX4_PARAMS, INT_PARAMS)

@@ -2,8 +2,14 @@
 
 Tick k is due at ``t0 + k * period``: no drift however long a tick takes. A tick that starts
 later than one period after its deadline is an *overrun*: the ticker counts the missed ticks and
-jumps to the next deadline in the future (no burst of catch-up ticks). Jitter is the lateness of
-each tick's wake-up against its deadline.
+runs at once on the latest deadline passed (no burst of catch-up ticks, and no extra period of
+delay after a stall). Jitter is the lateness of each tick's wake-up against its deadline.
+
+Every tick yields to the event loop at least once, late or not: the loop shares its thread with
+the MAVLink reader, the camera fixes and the safety guard. A loop too slow for its rate (each
+tick past the next deadline) used to run tick after tick without yielding: no message was read
+and the guard never ran, so the vehicle flew blind on a stale estimate until the mission left
+that phase (a SITL test caught it as a 2.4 m tracking error in a fresh-clone CI run).
 
 The safety guard reads two things of the last 100 ticks: how many of them were *late* (started
 after an overrun) and the longest *stall* (how late the worst of them was). One scheduler stall
@@ -100,7 +106,7 @@ class Ticker:
             # seconds -> ns -> ms conversion can add one more): ask for whole ms ending at least
             # spin_s + 1 ms before the deadline, then spin the rest (at most about 2.2 ms).
             await asyncio.sleep(math.floor((rem_wall - self.spin_s - 1e-3) * 1e3) * 1e-3)
-        elif rem_wall > self.spin_s:
+        else:  # late, or nearly due: still one pass of the event loop (I/O, timers, guard)
             await asyncio.sleep(0)
         # datagrams arriving now wait in the socket buffer and are read right after the tick
         rem_wall = (due - self.clock()) / self.time_scale
