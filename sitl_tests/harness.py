@@ -74,6 +74,8 @@ class Vehicle:
         inner: str = "px4",
         inner_rate_hz: float = 250.0,
         gcs_port: int = 0,
+        truth_port: int = 0,
+        realtime_priority: int = 0,
     ) -> None:
         cmd = [
             sys.executable,
@@ -92,6 +94,10 @@ class Vehicle:
         cmd.append("--log-requests")
         if camera_port:
             cmd += ["--camera-port", str(camera_port)]
+        if truth_port:
+            cmd += ["--truth-port", str(truth_port)]  # the true pose for a mocap replay
+        if realtime_priority:
+            cmd += ["--realtime-priority", str(realtime_priority)]
         self.trace_path = trace
         self.proc = subprocess.Popen(
             cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
@@ -141,6 +147,8 @@ def vehicle(
     inner: str = "px4",
     inner_rate_hz: float = 250.0,
     gcs_port: int = 0,
+    truth_port: int = 0,
+    realtime_priority: int = 0,
 ) -> Iterator[Vehicle | None]:
     """A simulated vehicle paced at ``speed`` x real time (None when flying real PX4)."""
     if REAL_PX4:
@@ -155,6 +163,8 @@ def vehicle(
         inner,
         inner_rate_hz,
         gcs_port,
+        truth_port,
+        realtime_priority,
     )
     try:
         yield v

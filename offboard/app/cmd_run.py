@@ -76,6 +76,10 @@ def source_factory(cfg: ServiceConfig) -> Any:
         return None
     if src == "px4":
         return lambda svc: Px4PositionSource(svc.link)
+    if src == "zenoh":
+        from offboard.io.mocap import mocap_source
+
+        return lambda svc: mocap_source(cfg.camera, svc)
 
     def make(svc: FlightService) -> Any:
         from vision.camera import load_extrinsic, load_rig

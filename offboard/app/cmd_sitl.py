@@ -73,6 +73,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="ALT_M",
         help="take off to ALT_M at boot and hold (demos, benchmarks)",
     )
+    p.add_argument(
+        "--truth-port", type=int, default=0, help="send the true pose here (UDP; mocap replay)"
+    )
     p.add_argument("--stats", action="store_true", help="print run figures (JSON) on exit")
 
 
@@ -162,6 +165,14 @@ def run(args: argparse.Namespace) -> int:
             camera = VehicleCamera(args.camera_rate, args.camera_port, args.seed)
         except ImportError as exc:
             print(f"offboard sitl: --camera needs the vision package ({exc})", file=sys.stderr)
+            return 2
+    if args.truth_port:
+        from offboard.sim.vehicle.truth import TruthSender
+
+        try:
+            camera = TruthSender(args.truth_port, inner=camera)  # type: ignore[assignment]
+        except ValueError as exc:
+            print(f"offboard sitl: --truth-port: {exc}", file=sys.stderr)
             return 2
     try:
         runner = SitlRunner(cfg, ep, args.speed, camera)  # type: ignore[arg-type]

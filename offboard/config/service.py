@@ -8,7 +8,9 @@ the dotted key and the rule. Paths inside the file are relative to the file.
     vehicle: ../vehicles/s500.yaml
     link: {url: "udpin://0.0.0.0:14540", target_system: 1, vision_message: odometry,
            vision_rate_hz: 30, mavsdk: auto}  # mavsdk: auto | on | off (actions, parameters)
-    camera: {source: synthetic, rate_hz: 30}          # synthetic | kinect | px4 | none
+    camera: {source: synthetic, rate_hz: 30}          # synthetic | kinect | px4 | zenoh | none
+    # zenoh: motion capture, {source: zenoh, key: mocap/s500-1, endpoint: "tcp/127.0.0.1:7450",
+    #        listen: false, clock: synced, max_age_s: 0.2}   (docs/tools/mocap.md)
     estimator: {name: imu}                            # imu | cv
     controller: {name: bsmc}                          # offboard.core.controllers
     observer: {name: ndo}                             # offboard.core.observers
@@ -25,6 +27,7 @@ the dotted key and the rule. Paths inside the file are relative to the file.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -61,7 +64,8 @@ VISION_MESSAGES = ("odometry", "vision_position_estimate", "none")
 # on: required before arming (in flight a failed action still falls back to pymavlink);
 # off: pymavlink only.
 MAVSDK_MODES = ("auto", "on", "off")
-CAMERA_SOURCES = ("synthetic", "kinect", "px4", "none")
+CAMERA_SOURCES = ("synthetic", "kinect", "px4", "zenoh", "none")
+MOCAP_CLOCKS = ("synced", "map")
 ESTIMATORS = ("imu", "cv")
 
 
@@ -84,6 +88,12 @@ class CameraConfig:
     pos_sigma_m: float = 0.01
     frame_port: int = 15540  # loopback frame transport of the simulated Kinect (vision.transport)
     latency_s: float = 0.0  # known capture-to-delivery latency beyond the transport's
+    # source zenoh (a mocap bridge publishing offboard.mocap/1 fixes, offboard.io.mocap):
+    key: str = ""
+    endpoint: str = "tcp/127.0.0.1:7450"  # the bridge's (connect), or ours (listen: true)
+    listen: bool = False
+    clock: str = "synced"  # MOCAP_CLOCKS: UNIX time on a synced clock, or mapped (ClockMap)
+    max_age_s: float = 0.2  # older fixes are dropped (the estimator replays 0.5 s at most)
 
 
 @dataclass(frozen=True)
@@ -151,6 +161,38 @@ def _section(m: Mapping[str, object], key: str, allowed: tuple[str, ...]) -> Map
     return sec
 
 
+def _with_mocap(camera: CameraConfig, cam: Mapping[str, object]) -> CameraConfig:
+    """camera.key/endpoint/listen/clock/max_age_s: required and checked for source zenoh only."""
+    from offboard.io.zenoh_link import LinkConfig as ZenohLink
+    from offboard.io.zenoh_link import LinkConfigError
+
+    source = cam.get("source", "synthetic")
+    mocap_keys = ("key", "endpoint", "listen", "clock", "max_age_s")
+    if source != "zenoh":
+        extra = [k for k in mocap_keys if k in cam]
+        if extra:
+            raise SpecError(f"camera.{extra[0]}", "only with source: zenoh")
+        return camera
+    if "key" not in cam:
+        raise SpecError("camera.key", "required with source: zenoh (the mocap bridge's key)")
+    key = get_str(cam, "key", "camera")
+    if not key or any(c in key for c in "*$?#") or key.startswith("/") or key.endswith("/"):
+        raise SpecError("camera.key", f"{key!r}: a plain Zenoh key, e.g. mocap/s500-1")
+    endpoint = get_str(cam, "endpoint", "camera", default="tcp/127.0.0.1:7450")
+    try:
+        ZenohLink(connect=(endpoint,))
+    except LinkConfigError as exc:
+        raise SpecError("camera.endpoint", str(exc)) from None
+    return dataclasses.replace(
+        camera,
+        key=key,
+        endpoint=endpoint,
+        listen=get_bool(cam, "listen", "camera", default=False),
+        clock=get_str(cam, "clock", "camera", default="synced", choices=MOCAP_CLOCKS),
+        max_age_s=get_float(cam, "max_age_s", "camera", default=0.2, gt=0.0, max=0.5),
+    )
+
+
 def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
     base = path.parent
     check_keys(
@@ -213,7 +255,21 @@ def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
         mavsdk=_mavsdk_mode(lk),
     )
     cam = _section(
-        m, "camera", ("source", "rate_hz", "calibration", "pos_sigma_m", "frame_port", "latency_s")
+        m,
+        "camera",
+        (
+            "source",
+            "rate_hz",
+            "calibration",
+            "pos_sigma_m",
+            "frame_port",
+            "latency_s",
+            "key",
+            "endpoint",
+            "listen",
+            "clock",
+            "max_age_s",
+        ),
     )
     camera = CameraConfig(
         source=get_str(cam, "source", "camera", default="synthetic", choices=CAMERA_SOURCES),
@@ -225,6 +281,7 @@ def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
         ),
         latency_s=get_float(cam, "latency_s", "camera", default=0.0, min=0.0, max=0.5),
     )
+    camera = _with_mocap(camera, cam)
     est = _section(m, "estimator", ("name",))
     ctl = _section(m, "controller", ("name",))
     obs = _section(m, "observer", ("name",))

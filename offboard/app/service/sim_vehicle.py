@@ -111,6 +111,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--gust", action="store_true")
     p.add_argument("--camera-port", type=int, default=0, help="serve the virtual Kinect here")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--truth-port", type=int, default=0, help="send the true pose here (UDP, for mocap replay)"
+    )
     p.add_argument("--inner", choices=("px4", "smc"), default="px4", help="attitude inner loop")
     p.add_argument("--gcs-port", type=int, default=0, help="ground-station port (0: none)")
     p.add_argument("--inner-rate", type=float, default=250.0, help="inner loop rate (Hz)")
@@ -157,11 +160,15 @@ def main(argv: list[str] | None = None) -> int:
     runner = SitlRunner(cfg, EndpointConfig(instance=a.instance, gcs_port=a.gcs_port), a.speed)
     if dist is not None:
         dist.vehicle = runner.vehicle
-    camera = None
+    camera: Any = None
     if a.camera_port:
         from offboard.sim.vehicle.camera import VehicleCamera
 
         camera = VehicleCamera(port=a.camera_port, seed=a.seed)
+    if a.truth_port:
+        from offboard.sim.vehicle.truth import TruthSender
+
+        camera = TruthSender(a.truth_port, inner=camera)
     out = open(a.trace, "w", encoding="utf-8")  # noqa: SIM115 (closed in finally)
     runner.camera = Tracer(
         out, runner.vehicle, camera, endpoint=runner.endpoint if a.log_requests else None
