@@ -267,7 +267,10 @@ def test_recordings_are_standard_mcap_with_json_schemas_foxglove_reads(
         topics = sorted(c.topic for c in summary.channels.values())
         assert topics == [
             f"/offboard/uav3/{s}"
-            for s in ("events", "health", "observer", "pose", "pose_ref", "setpoint", "state")
+            for s in (
+                "error", "events", "health", "log", "observer", "pose", "pose_ref", "scene",
+                "setpoint", "state",
+            )
         ]
         pose_schemas = [s for s in summary.schemas.values() if s.name == "foxglove.PoseInFrame"]
         assert len(pose_schemas) == 1  # Foxglove's 3D panel draws the track and the reference

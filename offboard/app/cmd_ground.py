@@ -1,7 +1,8 @@
 """``offboard ground``: the ground station.
 
     offboard ground [--connect EP ...] [--vehicle ID|all] [--record FILE] [--web PORT]
-    offboard ground replay FILE [--speed X] [--publish EP] [--web PORT]
+                    [--foxglove PORT]
+    offboard ground replay FILE [--speed X] [--publish EP] [--web PORT] [--foxglove PORT]
     offboard ground send COMMAND [NAME] --vehicle ID --auth FILE [--connect EP]
     offboard ground send kill --yes --vehicle ID --auth FILE     (emergency motor stop)
     offboard ground feed [--listen EP] [--vehicles N] [--accept-commands DICT]
@@ -55,6 +56,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--record", metavar="FILE", help="record to an MCAP file (Foxglove)")
     p.add_argument("--web", type=int, metavar="PORT", help="serve the dashboard on 127.0.0.1:PORT")
     p.add_argument("--web-host", default="127.0.0.1", help="address the dashboard binds to")
+    p.add_argument("--foxglove", type=int, metavar="PORT", help="serve Foxglove's WebSocket here")
     p.add_argument("--no-view", action="store_true", help="no terminal view")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--auth", metavar="FILE", help="Zenoh credentials (YAML user/password)")
@@ -145,9 +147,11 @@ def run_view(
 
 
 def run_live(args: argparse.Namespace) -> int:
+    from offboard.app.ground.foxglove_live import serve_station
     from offboard.app.ground.station import GroundStation
 
     station = GroundStation(_link(args), args.vehicle, args.record)
+    fox = serve_station(station, args.foxglove, args.web_host)
     station.start()
     stop = _stop_event(args.duration)
     header = f"connect {' '.join(station.link.connect)}" if station.link else ""
@@ -155,6 +159,8 @@ def run_live(args: argparse.Namespace) -> int:
         run_view(station, stop, not args.no_view, args.web, args.web_host, header)
     finally:
         station.close()
+        if fox is not None:
+            fox.close()
     if args.record:
         n = station.recorder.count if station.recorder else 0
         print(f"recorded {n} messages to {args.record}", file=sys.stderr)
@@ -170,7 +176,10 @@ def run_replay(args: argparse.Namespace) -> int:
     if len(args.args) != 1:
         print("offboard ground replay: give one recording FILE", file=sys.stderr)
         return 2
+    from offboard.app.ground.foxglove_live import serve_station
+
     station = GroundStation(None, args.vehicle)
+    fox = serve_station(station, args.foxglove, args.web_host)
     session = open_session(service_link(args.publish, _auth(args))) if args.publish else None
     sinks = (republish(session),) if session is not None else ()
     stop = _stop_event(args.duration)
@@ -199,6 +208,8 @@ def run_replay(args: argparse.Namespace) -> int:
         stop.set()
         if session is not None:
             session.close()
+        if fox is not None:
+            fox.close()
     if "error" in result:
         print(f"offboard ground replay: {result['error']}", file=sys.stderr)
         return 1
