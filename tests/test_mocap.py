@@ -264,3 +264,41 @@ def test_replay_names_a_bad_file_and_line(tmp_path: Path) -> None:
     assert res.returncode == 2 and f"{back}:2: t=1.0 not after" in res.stderr
     res = subprocess.run(replay_cmd("sitl:notaport"), capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 2 and "sitl:PORT" in res.stderr
+
+
+def test_replay_turns_offboard_sitl_truth_into_fixes(tmp_path: Path) -> None:
+    """``offboard sitl --truth-port P`` + ``offboard mocap replay sitl:P``: the simulated
+    vehicle's pose reaches a subscriber as fixes (the replay exits once the vehicle stops)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    got: list[bytes] = []
+    sub = open_session(LinkConfig(mode="peer", listen=(ep,)))
+    sub.subscribe("mocap/**", lambda _k, p, _e: got.append(p))
+    replay = subprocess.Popen(
+        replay_cmd(f"sitl:{port}", "--connect", ep, "--idle-exit-s", "1", "--json",
+                   "--latency-s", "0.02", "--log", str(tmp_path / "bridge.jsonl")),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+    )
+    try:
+        sitl = subprocess.run(
+            [sys.executable, "-m", "offboard.app.cli", "sitl", "--instance", "9",
+             "--truth-port", str(port), "--duration", "4", "--gcs-port", "0"],
+            capture_output=True, text=True, timeout=120, cwd=ROOT,
+        )
+        assert sitl.returncode == 0, sitl.stderr
+        assert f"true pose to UDP port {port}" in sitl.stdout + sitl.stderr
+        out, err = replay.communicate(timeout=60)
+    finally:
+        if replay.poll() is None:
+            replay.kill()
+            replay.wait()
+        sub.close()
+    assert replay.returncode == 0, err
+    assert json.loads(out.strip().splitlines()[-1])["published"] > 200
+    assert len(got) > 100
+    f = decode_fix(got[-1])
+    assert f.q_LB is not None and abs(f.p_L[2]) < 0.05  # on the ground, disarmed
+    logged = (tmp_path / "bridge.jsonl").read_text().splitlines()
+    assert len(logged) > 200 and {"t", "t_mono", "p_true", "p_sent"} <= set(json.loads(logged[0]))

@@ -6,7 +6,8 @@ SOURCE is a recorded trajectory (``.csv`` with a header ``t,x,y,z`` and optional
 pace, or ``sitl:PORT``: the true pose of a simulated vehicle started with ``--truth-port PORT``
 (``offboard sitl``). Each fix is stamped with the wall-clock time of its capture (the ``synced``
 clock), perturbed by ``--noise-m`` (Gaussian, per axis) and published ``--latency-s`` later.
-Exit codes: 0 done (end of file, SIGINT/SIGTERM, or the vehicle silent for ``--idle-exit-s``),
+Exit codes: 0 done (end of file, SIGINT/SIGTERM, or the vehicle silent for ``--idle-exit-s``
+after its first pose),
 2 bad arguments or a malformed file (``FILE:LINE: what``).
 """
 
@@ -159,8 +160,8 @@ def sitl_fixes(
         while not stop.is_set():
             r, _, _ = select.select([sock], [], [], 0.1)
             if not r:
-                if time.monotonic() - t_heard > idle_exit_s:
-                    return
+                if seq and time.monotonic() - t_heard > idle_exit_s:
+                    return  # the vehicle has stopped (before its first pose: wait)
                 continue
             data = sock.recv(65536)
             t_wall = time.time()

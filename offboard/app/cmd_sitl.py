@@ -11,6 +11,7 @@ import threading
 from dataclasses import replace
 from pathlib import Path
 from types import FrameType
+from typing import Any
 
 
 def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
@@ -157,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, OSError) as exc:  # bad vehicle/scenario file, bad fault list
         print(f"offboard sitl: {exc}", file=sys.stderr)
         return 2
-    camera = None
+    camera: Any = None
     if args.camera:
         try:
             from offboard.sim.vehicle.camera import VehicleCamera
@@ -170,7 +171,7 @@ def run(args: argparse.Namespace) -> int:
         from offboard.sim.vehicle.truth import TruthSender
 
         try:
-            camera = TruthSender(args.truth_port, inner=camera)  # type: ignore[assignment]
+            camera = TruthSender(args.truth_port, inner=camera)
         except ValueError as exc:
             print(f"offboard sitl: --truth-port: {exc}", file=sys.stderr)
             return 2
@@ -203,7 +204,10 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, _on_signal)
     signal.signal(signal.SIGTERM, _on_signal)
     ports = runner.ports
-    extra = f", camera frames on port {camera.port}" if camera is not None else ""
+    port = getattr(camera.inner if args.truth_port else camera, "port", None)
+    extra = f", camera frames on port {port}" if port is not None else ""
+    if args.truth_port:
+        extra += f", true pose to UDP port {args.truth_port}"
     print(
         f"offboard sitl: instance {args.instance}, system id {runner.endpoint.system_id}, "
         f"offboard link {args.host}:{ports['offboard']} -> {args.mavlink_port + args.instance}"
