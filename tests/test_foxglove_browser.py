@@ -64,16 +64,17 @@ def test_a_browser_client_draws_the_live_foxglove_stream(tmp_path: Path) -> None
 
         assert wait_for(lambda: all(seen().get(f"/offboard/uav{i}/state", 0) > 50
                                     for i in (1, 2, 3)), 30.0), seen()
+        # the feeder says its events before the page connects: a few, as a service says them
         events = [
-            ("mocap", "listening for offboard.mocap/1 fixes on mocap/uav1", "info"),
-            ("mission", "start circle", "info"),
-            ("mocap-drop", "old fix on mocap/uav1 dropped: 230 ms old (max 200) (1 so far)",
-             "warning"),
-            ("safety-hold", "vision stale for 0.32 s", "warning"),
+            ("uav1", "mocap", "listening for offboard.mocap/1 fixes on mocap/uav1", "info"),
+            ("uav2", "mission", "start circle", "info"),
+            ("uav3", "mocap-drop", "old fix on mocap/uav3 dropped: 230 ms old (max 200) "
+             "(1 so far)", "warning"),
+            ("uav3", "safety-hold", "vision stale for 0.32 s", "warning"),
         ]
-        for k, (name, detail, level) in enumerate(events):
+        for k, (vid, name, detail, level) in enumerate(events):
             station.ingest_message(
-                Message(f"uav{k % 3 + 1}", "events", 100 + k, time.time_ns(),
+                Message(vid, "events", 100 + k, time.time_ns(),
                         Event(0.0, name, detail, level))  # type: ignore[arg-type]
             )
         assert wait_for(lambda: seen().get("/offboard/uav1/scene", 0) > 5, 20.0)

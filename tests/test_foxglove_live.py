@@ -115,7 +115,7 @@ def test_three_vehicles_stream_to_a_foxglove_client_at_the_state_rate(tmp_path: 
                             Event(1.0, "mocap-drop", "old fix dropped", "warning"))
                 )
             return False
-        return time.monotonic() - t_all[0] > window_s + 0.5
+        return time.monotonic() - t_all[0] > window_s + 1.5
 
     try:
         asyncio.run(client.run(live.url, done, timeout_s=60.0))
@@ -126,12 +126,14 @@ def test_three_vehicles_stream_to_a_foxglove_client_at_the_state_rate(tmp_path: 
         feeder.wait(timeout=10)
     assert t_all, "the client never saw all three vehicles"
     assert client.server_info is not None
-    # the state rate per vehicle over the window after all three streamed
-    t0 = t_all[0]
+    # the state rate per vehicle: the states the client received that the vehicle sent in a
+    # window of its clock (a burst of late frames cannot count twice, a lost one is missing)
     rates = {}
     for v in ids:
-        n = sum(1 for rx, top, _ns, _d in client.received
-                if top == f"/offboard/{v}/state" and t0 < rx <= t0 + window_s)
+        sent = sorted(d["t_send_ns"] for _rx, top, _ns, d in client.received
+                      if top == f"/offboard/{v}/state")
+        a = sent[0] + 0.5e9  # after the subscription settled
+        n = sum(1 for t in sent if a <= t < a + window_s * 1e9)
         rates[v] = n / window_s
     print("state rates at the Foxglove client (Hz):", rates)
     assert all(r >= 90.0 for r in rates.values()), rates
