@@ -3,7 +3,7 @@ PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: venv demo test lint bench clean sysdeps
+.PHONY: venv demo test lint bench clean sysdeps docs
 
 $(BIN)/offboard: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -26,9 +26,16 @@ sysdeps:
 	  else echo "sysdeps: chromium/chromium-driver missing (not root): browser test skips"; fi; \
 	fi
 
+# The docs site: the reference pages are generated from the code, then mkdocs builds strictly.
+docs: venv
+	$(BIN)/python docs/gen_reference.py
+	$(BIN)/mkdocs build --strict --quiet
+
 test: sysdeps venv
 	$(BIN)/ruff check .
 	$(BIN)/mypy
+	$(BIN)/python docs/gen_reference.py --check
+	$(BIN)/mkdocs build --strict --quiet
 	$(BIN)/pytest -q
 
 bench: venv

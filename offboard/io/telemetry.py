@@ -1,4 +1,4 @@
-"""Telemetry schema and codec, version 1 (DESIGN section 6).
+"""Telemetry schema and codec, version 1.
 
 Key space (``vehicle_id`` matches ``[A-Za-z0-9_-]{1,32}``)::
 

@@ -1,0 +1,47 @@
+site_name: offboard
+site_description: Observer-based offboard flight for PX4 quadrotors positioned by a Kinect RGB-D camera
+docs_dir: docs
+site_dir: out/site
+theme:
+  name: mkdocs
+strict: true
+validation:
+  links:
+    not_found: warn
+    absolute_links: warn
+    unrecognized_links: warn
+    anchors: warn
+exclude_docs: |
+  changelog.d/
+  gen_reference.py
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Architecture: architecture.md
+  - Guide:
+      - Simulation: guide/simulation.md
+      - Kernel observer and tables: guide/kdo.md
+      - Kinect positioning: guide/vision.md
+      - Simulated PX4 vehicle: guide/sitl.md
+      - Flight service and deployment: guide/service.md
+      - Telemetry and ground station: guide/ground.md
+      - Identification: guide/identify.md
+      - Tuning and sweeps: guide/tuning.md
+  - Operations:
+      - PX4: operations/px4.md
+  - Reference:
+      - CLI: reference/cli.md
+      - Run config: reference/config.md
+      - Telemetry v1: reference/telemetry.md
+      - Flight log v1: reference/flightlog.md
+  - Design:
+      - Frames and units: design/frames.md
+      - Model: design/model.md
+      - Control and observers: design/control.md
+      - Kernel observer: design/kdo.md
+  - Results:
+      - Observer tables: results/observer-tables.md
+      - Noise study: results/noise-study.md
+      - Tuning: results/tuning.md
+      - Benchmarks: results/benchmarks.md
+  - Changelog: changelog.md
