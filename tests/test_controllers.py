@@ -1,4 +1,5 @@
-"""Control laws (DESIGN 4): analytic error response, sign checks, a contract over every law."""
+"""Control laws (docs/design/control.md): analytic error response, sign checks, a contract over
+every law."""
 
 from __future__ import annotations
 
@@ -39,7 +40,7 @@ def test_ch3_position_error_is_critically_damped_with_table_3_2_gains() -> None:
 
 
 def test_ch5_form_with_the_same_gains_has_a_slow_pole() -> None:
-    # DESIGN 4: eq. 5.79 with Table 3.2 gains leaves a ~32 s pole in x and y.
+    # docs/design/control.md: eq. 5.79 with Table 3.2 gains leaves a ~32 s pole in x and y.
     k1, k2 = G.k1[0], G.k2[0]
     slow = ((k1 + k2) - math.sqrt((k1 + k2) ** 2 - 4 * k1 * k2)) / 2
     assert 25.0 < 1.0 / slow < 40.0

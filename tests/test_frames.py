@@ -1,4 +1,4 @@
-"""Lab (ENU/FLU) <-> PX4 (NED/FRD) conversions, pinned both ways (DESIGN 2)."""
+"""Lab (ENU/FLU) <-> PX4 (NED/FRD) conversions, pinned both ways (docs/design/frames.md)."""
 
 from __future__ import annotations
 

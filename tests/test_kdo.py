@@ -1,4 +1,5 @@
-"""Kernel disturbance observer: kernels, regression, reconstruction, the observer (KDO.md)."""
+"""Kernel disturbance observer: kernels, regression, reconstruction, the observer
+(docs/design/kdo.md)."""
 
 from __future__ import annotations
 
@@ -92,7 +93,8 @@ def test_precomputed_and_naive_kernels_agree() -> None:
 
 
 def _explicit_moments(y: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """I^(m)_i of KDO.md 2.4 at s = 1 from its printed polynomials (an independent check)."""
+    """I^(m)_i of docs/design/kdo.md at s = 1 from its printed polynomials (an independent
+    check)."""
     x = s
     hf = {
         4: [

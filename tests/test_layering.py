@@ -1,4 +1,4 @@
-"""Imports flow one way (STYLE: core <- config <- io <- app; sim and vision may use core).
+"""Imports flow one way (core <- config <- io <- app; sim and vision may use core).
 
 offboard.core is pure maths: it imports no other layer and nothing that does I/O.
 """

@@ -1,4 +1,4 @@
-"""Physics invariants of the corrected model (DESIGN 3)."""
+"""Physics invariants of the corrected model (docs/design/model.md)."""
 
 from __future__ import annotations
 
@@ -57,7 +57,7 @@ def _rk4(x: tuple[float, ...], h: float, omega_r: float) -> tuple[float, ...]:
 
 
 def test_torque_free_spin_with_gyroscopic_term_conserves_energy() -> None:
-    # DESIGN 3.4: with omega_r = 800 rad/s the gyroscopic torque does no work.
+    # docs/design/model.md: with omega_r = 800 rad/s the gyroscopic torque does no work.
     x: tuple[float, ...] = (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.1, -0.2, 0.3, 1.5, -2.0, 3.0)
     e0 = model.kinetic_energy(P, x)
     for _ in range(5000):
@@ -146,7 +146,7 @@ def test_motor_curve_round_trip_and_hover_throttle() -> None:
         assert math.isclose(model.force_from_pwm(P.motor, pwm), f, rel_tol=1e-12)
     assert math.isclose(model.max_rotor_force(P), 7.26, abs_tol=0.01)
     hover = model.thrust_norm_from_force(P, P.hover_thrust_n)
-    assert 0.63 < hover < 0.67  # DESIGN 5: hover is about 0.65
+    assert 0.63 < hover < 0.67  # docs/operations/px4.md: hover is about 0.65
     assert math.isclose(model.force_from_thrust_norm(P, hover), P.hover_thrust_n, rel_tol=1e-9)
     assert model.thrust_norm_from_force(P, 1e6) == 1.0
     assert model.thrust_norm_from_force(P, -5.0) == 0.0

@@ -1,4 +1,5 @@
-"""Observers behind the one interface (DESIGN 4): NDO decay rate, STO finite-time convergence."""
+"""Observers behind the one interface (docs/design/control.md): NDO decay rate, STO finite-time
+convergence."""
 
 from __future__ import annotations
 
@@ -66,7 +67,7 @@ def test_sto_converges_in_finite_time_and_stays() -> None:
 
 
 def test_sto_does_not_chatter_at_100_hz() -> None:
-    # explicit Euler chatters at these gains below 1 kHz (DESIGN 4); ours settles
+    # explicit Euler chatters at these gains below 1 kHz (docs/design/control.md); ours settles
     g = ObserverGains(sto=STOGains(lambda_theta=20.0, alpha_theta=15.0), d0=0.45)
     d = (0.5, -0.5, 0.2)
     est = _constant_disturbance_run("sto", "attitude", d, 0.01, 600, g)

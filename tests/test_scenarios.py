@@ -1,4 +1,4 @@
-"""Scenario regressions on the foundation issue's acceptance figures (`offboard sim --json`)."""
+"""Scenario regressions on the simulator's acceptance figures (`offboard sim --json`)."""
 
 from __future__ import annotations
 

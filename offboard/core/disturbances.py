@@ -1,4 +1,5 @@
-"""External disturbances of the simulated airframe, as ACCELERATIONS (DESIGN 3.6): d_p in m/s^2
+"""External disturbances of the simulated airframe, as ACCELERATIONS (docs/design/model.md): d_p in
+m/s^2
 in the lab frame L and d_euler in rad/s^2, entering p'' = ... + d_p and Theta'' = ... + d_Theta.
 
 Models: :class:`Zero`; the chapter-3 gust :class:`Gust` (section 3.8); the chapter-5
@@ -98,8 +99,9 @@ class Zero:
 @dataclass(frozen=True)
 class Gust:
     """The chapter-3 "gust of wind" (thesis section 3.8):
-    d1 = [1.5 + 2.5 sin 4t, 1.5 + 2.5 sin 4t, 1.5] N, divided by the mass (DESIGN 3.6);
-    d2 = [2.5 sin 4t, sin 0.1t, sin 0.1t], printed in N m, taken as rad/s^2 (DESIGN 3.6: as
+    d1 = [1.5 + 2.5 sin 4t, 1.5 + 2.5 sin 4t, 1.5] N, divided by the mass (docs/design/model.md);
+    d2 = [2.5 sin 4t, sin 0.1t, sin 0.1t], printed in N m, taken as rad/s^2 (docs/design/model.md:
+    as
     torques they would need rotor forces of -21 to +27 N)."""
 
     mass_kg: float
@@ -243,7 +245,8 @@ class Chaotic:
     (sigma 10, rho 28, beta 8/3, time scale 0.15) from a(0) = [-6, -5, 22, -10, -12, 24].
 
     ``variant=1`` (Chaotic 1): phases phi = [25, 45, 65, 10, 30, 50] read in radians
-    (DESIGN 4). ``variant=2`` (Chaotic 2): the thesis prints it as an exact copy of Chaotic 1
+    (docs/design/control.md). ``variant=2`` (Chaotic 2): the thesis prints it as an exact copy of
+    Chaotic 1
     (section 5.8.3, eq. 5.111-5.112) although its Table 5.2 differs; we define it as the same
     printed numbers with the phases read in DEGREES. ``phases_rad`` overrides either.
 

@@ -1,4 +1,4 @@
-"""Frames and rotations (DESIGN section 2).
+"""Frames and rotations (docs/design/frames.md).
 
 Lab L: ENU, z up (the thesis' inertial frame). Body B: FLU. PX4: local NED, body FRD.
 This module is the ONLY place where L/B and NED/FRD meet:

@@ -1,4 +1,5 @@
-"""Gains of the controllers and observers (Table 3.2; Table 4.1 as corrected in DESIGN 4).
+"""Gains of the controllers and observers (Table 3.2; Table 4.1 as corrected in
+docs/design/control.md).
 
 One frozen value per family; ``offboard tune`` writes them, every other part reads them.
 """
@@ -15,7 +16,8 @@ from offboard.core.types import Vec3
 @dataclass(frozen=True, slots=True)
 class PositionGains:
     """Backstepping/SMC position law gains (Table 3.2: K1 - K2 = 2, critically damped in the
-    chapter-3 form). ``form`` picks the chapter-3 law (DESIGN 4, default) or eq. 5.79."""
+    chapter-3 form). ``form`` picks the chapter-3 law (docs/design/control.md, default) or eq.
+    5.79."""
 
     k1: Vec3 = (2.0313, 2.0313, 2.216)
     k2: Vec3 = (0.0313, 0.0313, 0.216)
@@ -27,7 +29,8 @@ class PositionGains:
 @dataclass(frozen=True, slots=True)
 class AttitudeGains:
     """Attitude SMC gains (Table 3.2: K1 = 12.861, K2 = 10.861, A = 0.7) and the boundary
-    layer varsigma of eq. 3.75; the command filter (DESIGN 4) gives Theta_r' and Theta_r''.
+    layer varsigma of eq. 3.75; the command filter (docs/design/control.md) gives Theta_r' and
+    Theta_r''.
 
     ff_acc weighs the filter's Theta_r'' (roll, pitch) in the law: 1 is eq. 3.74 as printed. The
     filter differentiates a virtual attitude made of noisy estimates twice; with Kinect sensing
@@ -87,7 +90,8 @@ class STOGains:
 
 @dataclass(frozen=True, slots=True)
 class KDOGains:
-    """Kernel observer (KDO.md): window, knots, regularisation towards alpha = 0, evaluation
+    """Kernel observer (docs/design/kdo.md): window, knots, regularisation towards alpha = 0,
+    evaluation
     point in the window (1.0 = causal end point), fall-back threshold on cond(P)."""
 
     window_s: float = 0.1
@@ -113,7 +117,7 @@ class ObserverGains:
     sto: STOGains = field(default_factory=STOGains)
     kdo: KDOGains = field(default_factory=KDOGains)
     d0: float = 0.0  # initial estimate in every component (the tables use 0.45)
-    saturation_m_s2: float = 20.0  # observer-estimate saturation (DESIGN 7)
+    saturation_m_s2: float = 20.0  # observer-estimate saturation (docs/operations/safety.md)
 
 
 @dataclass(frozen=True, slots=True)

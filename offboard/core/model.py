@@ -1,9 +1,9 @@
-"""Quadrotor dynamics with the corrections of DESIGN section 3 (thesis eq. 3.1-3.4, 2.28-2.38).
+"""Quadrotor dynamics with the corrections of docs/design/model.md (thesis eq. 3.1-3.4, 2.28-2.38).
 
 Written with plain floats: these functions run thousands of times per simulated second.
 
-Translational (eq. 3.2a, DESIGN 3.6):  p'' = R(Theta) e_z U1 / m - g e_z + d_p
-Rotational (eq. 3.2b, DESIGN 3.1-3.3): Theta'' = Phi + Psi T_prop + d_Theta,
+Translational (eq. 3.2a, docs/design/model.md):  p'' = R(Theta) e_z U1 / m - g e_z + d_p
+Rotational (eq. 3.2b, docs/design/model.md): Theta'' = Phi + Psi T_prop + d_Theta,
     Psi = (I W)^-1,  Phi = -(I W)^-1 [I N + Omega x (I Omega) + T_g],
     T_g = Omega x [0, 0, J_r omega_r],  omega_r = w1 - w2 + w3 - w4.
 """
@@ -23,7 +23,7 @@ State12Like = tuple[float, ...] | list[float]
 
 
 def euler_rate_matrix(euler: Vec3) -> tuple[Vec3, Vec3, Vec3]:
-    """W(Theta) with Omega = W Theta' (eq. 3.1, third row corrected: DESIGN 3.1)."""
+    """W(Theta) with Omega = W Theta' (eq. 3.1, third row corrected: docs/design/model.md)."""
     ph, th = euler[0], euler[1]
     cph, sph, cth, sth = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
     return ((1.0, 0.0, -sth), (0.0, cph, sph * cth), (0.0, -sph, cph * cth))
@@ -47,7 +47,7 @@ def euler_rates_from_body(euler: Vec3, omega: Vec3) -> Vec3:
 
 
 def n_term(euler: Vec3, euler_rate: Vec3) -> Vec3:
-    """N = W' Theta' (DESIGN 3.2: the thesis drops c_th in N2 and truncates N3)."""
+    """N = W' Theta' (docs/design/model.md: the thesis drops c_th in N2 and truncates N3)."""
     ph, th = euler[0], euler[1]
     cph, sph, cth, sth = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
     dph, dth, dps = euler_rate
@@ -59,7 +59,8 @@ def n_term(euler: Vec3, euler_rate: Vec3) -> Vec3:
 
 
 def phi_term(params: VehicleParams, euler: Vec3, euler_rate: Vec3, omega_r: float) -> Vec3:
-    """Phi(Theta, Theta') = -(I W)^-1 [I N + Omega x I Omega + T_g] (eq. 3.2b, DESIGN 3.3):
+    """Phi(Theta, Theta') = -(I W)^-1 [I N + Omega x I Omega + T_g] (eq. 3.2b,
+    docs/design/model.md):
     the Euler-angle acceleration with no propeller torque and no disturbance."""
     p = phi_trig(constants(params), euler, euler_rate, omega_r)
     return (p[0], p[1], p[2])
@@ -154,7 +155,7 @@ def derivative(
     d_p: Vec3,
     d_euler: Vec3,
 ) -> State12:
-    """Time derivative of the 12-state (eq. 3.2a-b with DESIGN 3.1-3.6)."""
+    """Time derivative of the 12-state (eq. 3.2a-b with docs/design/model.md)."""
     return derivative_c(constants(params), x, thrust_n, torque_b, omega_r, d_p, d_euler)
 
 
@@ -234,7 +235,7 @@ def kinetic_energy(params: VehicleParams, x: State12) -> float:
 def mixer(params: VehicleParams) -> tuple[Vec4, Vec4, Vec4, Vec4]:
     """Rows map rotor forces (f1..f4) to (U1, tau_x, tau_y, tau_z).
 
-    plus (DESIGN 3.5): U1 = sum f, tau_x = h (f4 - f2), tau_y = h (f3 - f1),
+    plus (docs/design/model.md): U1 = sum f, tau_x = h (f4 - f2), tau_y = h (f3 - f1),
     tau_z = c (-f1 + f2 - f3 + f4).
     X (eq. 2.28): tau_x = l/sqrt2 (f3 + f4 - f1 - f2), tau_y = l/sqrt2 (f1 + f4 - f2 - f3),
     tau_z = c (-f1 + f2 - f3 + f4).
@@ -316,7 +317,7 @@ def allocator(params: VehicleParams) -> Callable[[float, Vec3], Vec4]:
 
 
 def saturate_forces(f: Vec4, f_max: float) -> Vec4:
-    """Clamp rotor forces to 0 <= f_i <= f_max (DESIGN 3.7)."""
+    """Clamp rotor forces to 0 <= f_i <= f_max (docs/design/model.md)."""
     return (
         min(max(f[0], 0.0), f_max),
         min(max(f[1], 0.0), f_max),
@@ -326,13 +327,13 @@ def saturate_forces(f: Vec4, f_max: float) -> Vec4:
 
 
 def rotor_speed_sum(params: VehicleParams, f: Vec4) -> float:
-    """omega_r = w1 - w2 + w3 - w4 with w_i = sqrt(f_i / b) (DESIGN 3.4)."""
+    """omega_r = w1 - w2 + w3 - w4 with w_i = sqrt(f_i / b) (docs/design/model.md)."""
     b = params.thrust_factor
     w = [math.sqrt(max(fi, 0.0) / b) for fi in f]
     return w[0] - w[1] + w[2] - w[3]
 
 
-# --- motor curve (eq. 2.37) and PX4 normalised thrust (DESIGN 5) ---------------------------------
+# --- motor curve (eq. 2.37) and PX4 normalised thrust (docs/operations/px4.md) ------------------
 
 
 def pwm_from_force(curve: MotorCurve, f: float) -> float:
@@ -401,7 +402,8 @@ def rk4_step(
     s_mid: StageInput,
     s_end: StageInput,
 ) -> State12:
-    """One classical RK4 step of eq. (3.2a-b) (DESIGN 3.1-3.6): the stages at t, t + h/2 (twice)
+    """One classical RK4 step of eq. (3.2a-b) (docs/design/model.md): the stages at t, t + h/2
+    (twice)
     and t + h take the inputs ``s0``, ``s_mid``, ``s_mid``, ``s_end``.
 
     The same arithmetic, operation for operation, as four :func:`derivative_c` calls combined by

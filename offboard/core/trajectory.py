@@ -10,7 +10,8 @@ Conventions shared by every trajectory:
   twin for plots and metrics and gives the same values.
 
 The thesis references: the chapter-3 circle (eq. 3.83, :class:`Ch3Circle`) and the chapter-5
-piecewise cubic path (section 5.8, :class:`Ch5Path`, with the continuity offsets of DESIGN 4).
+piecewise cubic path (section 5.8, :class:`Ch5Path`, with the continuity offsets of
+docs/design/control.md).
 """
 
 from __future__ import annotations
@@ -580,7 +581,7 @@ class Ch3Circle:
 
 
 # Section 5.8: on each interval (t_k, t_k+1], axis value = off + c2 tau^2 + c3 tau^3, tau = t - t_k.
-# The printed segments lack their offsets (DESIGN 4): x = 0.2 + ... on (20, 30],
+# The printed segments lack their offsets (docs/design/control.md): x = 0.2 + ... on (20, 30],
 # y = 0.2 + ... on (30, 40], x = y = 0.3 - ... on (50, 60]. After 60 s it holds (0.2, 0.2, 0.2).
 _CH5_BREAKS: tuple[float, ...] = (0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
 _RISE_1 = (0.0, 6e-3, -4e-4)  # 0 -> 0.2 in 10 s
@@ -598,7 +599,8 @@ _CH5_SEGMENTS: tuple[tuple[tuple[float, float, float], ...], ...] = (
 @dataclass(frozen=True)
 class Ch5Path:
     """The chapter-5 piecewise cubic path (thesis section 5.8) with the continuity offsets of
-    DESIGN 4: from the origin up to (0.2, 0.2, 0.2), then x to 0.3, y to 0.3, and both back to
+    docs/design/control.md: from the origin up to (0.2, 0.2, 0.2), then x to 0.3, y to 0.3, and
+    both back to
     0.2, holding (0.2, 0.2, 0.2) after 60 s. Position and velocity are continuous; the
     acceleration of the printed cubics jumps at the breakpoints. Yaw 0."""
 

@@ -1,6 +1,6 @@
 """Typed values shared by every part of offboard.
 
-Frames (DESIGN section 2): lab frame L is ENU, z up; body frame B is FLU. Euler angles are
+Frames (docs/design/frames.md): lab frame L is ENU, z up; body frame B is FLU. Euler angles are
 ZYX, stored as ``(phi, theta, psi)`` = (roll, pitch, yaw) in rad. Everything is SI.
 
 Vectors are tuples of three floats: fixed length (checked by the type checker and by
@@ -48,7 +48,7 @@ class MotorCurve:
 
 @dataclass(frozen=True, slots=True)
 class VehicleParams:
-    """Physical parameters of the vehicle (thesis chapter 2-3; DESIGN section 3).
+    """Physical parameters of the vehicle (thesis chapter 2-3; docs/design/model.md).
 
     ``arm_m`` is h, the centre-to-rotor distance; ``drag_ratio_m`` is c in U4 = c sum (-1)^i f_i
     (eq. 2.38 gives c = 1/72.17 m); ``thrust_factor`` is b in f = b w^2.
@@ -119,7 +119,8 @@ class AttitudeCommand:
 
 @dataclass(frozen=True, slots=True)
 class DisturbanceEstimate:
-    """Disturbance estimates as accelerations (DESIGN 3.6): d_p in m/s^2 (L), d_euler in rad/s^2."""
+    """Disturbance estimates as accelerations (docs/design/model.md): d_p in m/s^2 (L), d_euler in
+    rad/s^2."""
 
     d_p: Vec3 = ZERO3
     d_euler: Vec3 = ZERO3

@@ -1,4 +1,4 @@
-"""The simulated airframe: RK4 on the full rigid body (DESIGN 3.7) with motor lag, rotor
+"""The simulated airframe: RK4 on the full rigid body (docs/design/model.md) with motor lag, rotor
 saturation and ground contact. Shared by ``offboard sim`` and the simulated PX4 vehicle.
 """
 

@@ -1,8 +1,8 @@
-"""What the controller sees of the simulated vehicle (the seam for the vision issue).
+"""What the controller sees of the simulated vehicle (the simulator-sensing seam).
 
 A ``Sensing`` is told the truth at every plant step and answers, at control ticks, with the
 state the controller is allowed to know. ``ideal`` returns the truth; ``noisy`` models a camera
-(rate, noise, latency) plus attitude and rate noise and an estimator; ``kinect`` (vision issue)
+(rate, noise, latency) plus attitude and rate noise and an estimator; ``kinect``
 renders frames, detects the marker and runs the IMU-aided Kalman filter.
 """
 

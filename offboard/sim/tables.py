@@ -6,7 +6,7 @@ per channel (from ``offboard.sim.metrics.observer_figures``): convergence time =
 estimation error from +-0.1; the maximum error after convergence and after 5 s.
 
 The thesis' values are copied from its text (section 5.8, Tables 5.1-5.4; "max error (m)" is
-printed for every channel, although the disturbances are accelerations). DESIGN 4: the
+printed for every channel, although the disturbances are accelerations). docs/design/control.md: the
 thesis' convergence times cannot be reproduced with its published gains (they need gains about
 100x smaller), so ours are printed beside them, not fitted to them.
 """
@@ -224,7 +224,8 @@ def tables_json(runs: Sequence[TableRun], rate_hz: float, sensing: str) -> dict[
         "rows_per_observer": per_obs,
         "note": (
             "convergence_s: last exit of the error from +-0.1; thesis values from section 5.8. "
-            "The thesis' times cannot be reproduced with its published gains (DESIGN 4)."
+            "The thesis' times cannot be reproduced with its published gains "
+            "(docs/design/control.md)."
         ),
     }
 

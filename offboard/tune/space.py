@@ -4,7 +4,8 @@ of the space becomes a :class:`~offboard.core.gains.Gains`.
 Every gain stays positive (log-uniform bounds; the one weight, ``att.ff_acc``, is uniform).
 With ``structure="critical"`` (the default) the position and attitude pairs keep the thesis'
 relation K1 - K2 = 2 (Table 3.2), which is critical damping of the chapter-3 position law
-(DESIGN 4: double pole at -(K1 - 1)): the search moves K2 per axis and K1 = K2 + 2. With
+(docs/design/control.md: double pole at -(K1 - 1)): the search moves K2 per axis and K1 = K2 + 2.
+With
 ``structure="free"`` K1 and K2 move independently.
 
 Parameters (``name -> gain``):
@@ -14,7 +15,8 @@ Parameters (``name -> gain``):
   h / c = 16 times the rotor-force difference of the same roll torque, eq. 2.38, so yaw is where
   a stiff attitude loop saturates the rotors first), ``att.varsigma`` (the sliding term's
   boundary layer, eq. 3.75: wider chatters less), ``att.filter_rad_s`` (the command filter of
-  DESIGN 4), ``att.ff_acc`` (the weight of that filter's Theta_r'' in the law, 0..1 uniform;
+  docs/design/control.md), ``att.ff_acc`` (the weight of that filter's Theta_r'' in the law, 0..1
+  uniform;
   1 is eq. 3.74);
 - pid: ``pid.pos_p.{xy,z}``, ``pid.vel_p.{xy,z}``, ``pid.vel_i.{xy,z}``, ``pid.vel_d.xy``;
 - ndo: ``ndo.l_p``, ``ndo.l_theta``; sto: ``sto.lambda_p``, ``sto.lambda_theta``, ``sto.alpha_p``,

@@ -40,7 +40,8 @@ class BSMC:
         rotor_speed_sum: float = 0.0,
     ) -> Vec3:
         # Theta_r itself is the virtual attitude (eq. 3.65: e3 = Theta_1r - Theta_1); the command
-        # filter supplies only its derivatives, which the thesis never says how to get (DESIGN 4).
+        # filter supplies only its derivatives, which the thesis never says how to get
+        # (docs/design/control.md).
         # Filtering Theta_r too would add the filter's lag to the attitude loop.
         (_, dph, ddph), (_, dth, ddth) = self.filter.step(dt, cmd.euler_r[0], cmd.euler_r[1])
         ff = self.gains.attitude.ff_acc  # 1: eq. 3.74 as printed (AttitudeGains.ff_acc)

@@ -1,4 +1,4 @@
-"""Pieces shared by the position and attitude laws (thesis chapters 3-5, DESIGN 4)."""
+"""Pieces shared by the position and attitude laws (thesis chapters 3-5, docs/design/control.md)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ def position_law(
 ) -> Vec3:
     """Desired acceleration U_p / m (m/s^2, L) of the backstepping position law.
 
-    ch3 (eq. 3.52 as corrected in DESIGN 4), e1 = p_r - p, e2 = e1' + K1 e1:
+    ch3 (eq. 3.52 as corrected in docs/design/control.md), e1 = p_r - p, e2 = e1' + K1 e1:
         U_p / m = e1 + K2 e2 + K1 e1' + p_r'' + g e_z - d_hat
     ch5 (eq. 5.79):  U_p = (K1 + K2) e1' + K1 K2 e1 + p_r'' - d_hat - G
     """
@@ -77,7 +77,8 @@ def thrust_from_measured(mass: float, uzd: float, euler: Vec3, max_tilt: float) 
 
 class CommandFilter:
     """Second-order, critically damped filter on (phi_r, theta_r) giving Theta_r' and Theta_r''
-    for the attitude law (DESIGN 4: the thesis never says how to get them). Discretised exactly
+    for the attitude law (docs/design/control.md: the thesis never says how to get them).
+    Discretised exactly
     for a zero-order-held input; the yaw reference's rates come from the trajectory."""
 
     def __init__(self, omega_rad_s: float) -> None:

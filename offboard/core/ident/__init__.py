@@ -1,4 +1,4 @@
-"""Identification of the vehicle's parameters (thesis section 2.6; DESIGN section 3).
+"""Identification of the vehicle's parameters (thesis section 2.6; docs/design/model.md).
 
 Pure fits, one module per method:
 

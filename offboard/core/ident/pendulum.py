@@ -3,7 +3,7 @@
 A disc of mass M_d and radius r (attachment radius of the wires) hangs from three wires of
 length L. With a body of mass m on it, small torsional oscillations have the period T with
 
-    I_total = (M_d + m) r^2 T^2 / (4 pi^2 L)          (eq. 2.34, T squared: DESIGN 3)
+    I_total = (M_d + m) r^2 T^2 / (4 pi^2 L)          (eq. 2.34, T squared: docs/design/model.md)
 
 and the body's inertia is what remains after the empty disc's own (the reference-disc
 correction; the thesis writes the disc's contribution off as negligible, its Table 2.1 numbers
@@ -116,7 +116,7 @@ class TrifilarResult:
 
 def trifilar_inertia(total_mass_kg: float, radius_m: float, wire_length_m: float,
                      period_s: float) -> float:
-    """I = M r^2 T^2 / (4 pi^2 L) (eq. 2.34 with T squared, DESIGN 3)."""
+    """I = M r^2 T^2 / (4 pi^2 L) (eq. 2.34 with T squared, docs/design/model.md)."""
     return total_mass_kg * radius_m**2 * period_s**2 / (4.0 * math.pi**2 * wire_length_m)
 
 

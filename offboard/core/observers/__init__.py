@@ -1,5 +1,5 @@
 """Observers chosen by name: ``none``, ``ndo`` (eq. 3.6/5.19), ``sto`` (eq. 4.11-4.14/5.20-5.23),
-``kdo`` (eq. 5.9-5.18, KDO.md)."""
+``kdo`` (eq. 5.9-5.18, docs/design/kdo.md)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The one observer interface (DESIGN 4): ``update(dt, measurement, applied input) -> d_hat``.
+"""The one observer interface (docs/design/control.md): ``update(dt, measurement, applied input) ->
+d_hat``.
 
 An observer serves one subsystem of the cascade: ``position`` (d_p, m/s^2 in L) or ``attitude``
 (d_Theta, rad/s^2). The flight service runs only position observers (PX4 flies the attitude);

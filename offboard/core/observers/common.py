@@ -55,7 +55,7 @@ def rate_of(subsystem: Subsystem, state: State) -> Vec3:
 
 
 def clamp3(v: Vec3, limit: float) -> Vec3:
-    """Observer-estimate saturation (DESIGN 7)."""
+    """Observer-estimate saturation (docs/operations/safety.md)."""
     a, b, c = v
     if -limit <= a <= limit and -limit <= b <= limit and -limit <= c <= limit:
         return v

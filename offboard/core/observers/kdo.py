@@ -1,4 +1,4 @@
-"""Kernel disturbance observer (thesis section 5.5.1, eq. 5.9-5.18; kernels in KDO.md).
+"""Kernel disturbance observer (thesis section 5.5.1, eq. 5.9-5.18; kernels in docs/design/kdo.md).
 
 Each channel of the subsystem (x, y, z or phi, theta, psi) is fitted over the moving window
 [t - T, t] by the 4th-order surrogate y'''' + a_3 y''' + ... + a_0 y = 0 (5.9) through its
@@ -6,7 +6,8 @@ integral representation (5.10-5.15); the fitted kernels give y, y', y'' at the e
 (5.16-5.17), and the disturbance is the estimated acceleration minus the model (5.18):
     d_p     = p''_hat - (R(Theta) e_z U1 / m - g e_z)
     d_Theta = Theta''_hat - Phi(Theta_hat, Theta'_hat, omega_r) - Psi(Theta_hat) T_prop
-(the corrected model of DESIGN 3.3), the model terms taken at the same instant as the estimate.
+(the corrected model of docs/design/model.md), the model terms taken at the same instant as the
+estimate.
 
 Real time: the kernels and quadrature weights are precomputed for the window length and the
 sample period (:mod:`kdo_kernels`, rebuilt only when those change); an update is one product
@@ -236,7 +237,8 @@ class KDO:
 
     def _model_accel(self, t: float, euler: Vec3, applied: AppliedInput) -> Vec3:
         """The known part of the acceleration over the interval that ends at this sample
-        (eq. 5.5-5.8 with DESIGN 3.3): the held input, the angles at the interval's middle."""
+        (eq. 5.5-5.8 with docs/design/model.md): the held input, the angles at the interval's
+        middle."""
         e = euler
         prev = self._prev_sample
         if prev is not None:
@@ -383,7 +385,7 @@ class KDO:
         ring's newest row, as floats), when it is."""
         (n_s, k_e, comp, offset0, ring, w_t, bt_e, buf, anchor_rows, r_store, anchor, store,
          mu_e, solver, t_win, tau_e) = self._hot  # fmt: skip
-        # One product gives every integral of the window (KDO.md 3, step 5). The ring holds
+        # One product gives every integral of the window (docs/design/kdo.md). The ring holds
         # w = y - Q; the fitted signal is z = w + Q(a) + Q'(a)(tau - a): the output minus the
         # model's own response since the window start. With ``remove_mean`` z also loses its
         # window mean (folded into Bt_e, whose last column then gives the mean; the constant
@@ -426,7 +428,7 @@ class KDO:
         self._alpha, self._yk, self._t_win = solver.alpha, yk, t_win
         self._last = (yk, e, f, offset, tau_e, inv_t, comp)
         # eq. 5.18: d_hat = (estimated second derivative) - (model terms at the same instant);
-        # with the compensation y''_hat = T^-2 Z'' + a_m, so d_hat = T^-2 Z'' (KDO.md 1)
+        # with the compensation y''_hat = T^-2 Z'' + a_m, so d_hat = T^-2 Z'' (docs/design/kdo.md)
         y0, y1, y2 = yk
         if comp:
             d = (y0[2] * inv_t2, y1[2] * inv_t2, y2[2] * inv_t2)

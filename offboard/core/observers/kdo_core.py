@@ -1,4 +1,4 @@
-"""One window of the kernel differentiator for C channels at once (KDO.md section 3, steps 5-7).
+"""One window of the kernel differentiator for C channels at once (docs/design/kdo.md).
 
 ``solve_window`` takes the bank's integrals mu = Y^T @ Bt (one row per channel) and returns, per
 channel, the surrogate parameters alpha (normalised time, alpha_i = a_i T^(n-i)) and
@@ -128,7 +128,8 @@ def _ones(c: int) -> FloatArray:
 
 
 def reconstruct(bank: KernelBank, mu: FloatArray, alpha: FloatArray) -> list[list[float]]:
-    """Y, Y', ..., Y^(n-1) at the evaluation point for every channel (eq. 5.16-5.17, KDO.md 2.3):
+    """Y, Y', ..., Y^(n-1) at the evaluation point for every channel (eq. 5.16-5.17,
+    docs/design/kdo.md):
     D Y^(k) = -sum_{l<k} beta_kl(alpha) Y^(l) - sum_i alpha_i V[k, i] Y."""
     n = bank.n
     c = mu.shape[0]
@@ -202,7 +203,7 @@ def naive_window(
 
 class WindowSolver:
     """:func:`solve_window` for one bank and C channels with every buffer preallocated: the
-    observer's hot path (KDO.md 3, steps 6-7).
+    observer's hot path (docs/design/kdo.md, steps 6-7).
 
     The caller writes the window's integrals into ``mu`` (C, bank rows + ``extra`` columns:
     one product ``np.matmul(Y^T, Bt_e, out=solver.mu)``), then calls :meth:`solve`. The

@@ -1,11 +1,11 @@
-"""Kernels and quadrature weights of the kernel observer (KDO.md section 2-3; thesis eq. 5.10-5.17).
+"""Kernels and quadrature weights of the kernel observer (docs/design/kdo.md; thesis eq. 5.10-5.17).
 
 Everything here runs offline: for a fixed model order n, window grid (N_s uniform samples on the
 normalised window s in [0, 1]), knot set and evaluation point, :func:`build_bank` returns one
 matrix ``B`` such that ``B @ Y`` (Y: N_s x C samples of C channels) gives every integral the
 estimator needs, plus the constant boundary table of the derivative recursion.
 
-Notation (KDO.md 2.1): forward and backward weights of order m at the point s,
+Notation (docs/design/kdo.md): forward and backward weights of order m at the point s,
     h^F_m(s, sig) = (s - sig)^(m-1)/(m-1)! sig^n        on [0, s]
     h^B_m(s, sig) = (sig - s)^(m-1)/(m-1)! (1 - sig)^n  on [s, 1],
 and the double-sided identity E^DS_m = E^F_m + (-1)^m E^B_m, whose highest-derivative
@@ -96,7 +96,7 @@ def point_kernels(
 ) -> tuple[FloatArray, FloatArray]:
     """For the grid point s = grid[k_split] and order m: the quadrature rows of
     int_0^1 W[m, i](s, .) Y for i = 0..n (shape (n+1, N_s)) and the boundary table b[i, l]
-    (shape (n+1, n)) of E^DS_m (KDO.md 2.1, 2.3).
+    (shape (n+1, n)) of E^DS_m (docs/design/kdo.md).
 
     ``weights`` are the quadrature weights of [0, s] (k_split + 1 nodes) and [s, 1]."""
     s = float(grid[k_split])
@@ -169,7 +169,7 @@ def knot_indices(n_samples: int, n_knots: int) -> tuple[int, ...]:
 def build_bank(
     n: int, n_samples: int, n_knots: int, eval_point: float = 1.0, quad_order: int = 6
 ) -> KernelBank:
-    """Build the kernel bank (KDO.md section 3, steps 1-4) on the normalised window."""
+    """Build the kernel bank (docs/design/kdo.md) on the normalised window."""
     if n < 1:
         raise ValueError(f"kdo: model order must be >= 1, got {n}")
     if not 0.0 <= eval_point <= 1.0:
@@ -190,7 +190,7 @@ def build_bank(
         s = grid[kj]
         d = s**n + (1.0 - s) ** n
         w_rows, _ = point_kernels(n, n, kj, grid, split_weights(kj))
-        g = -w_rows / d  # g_i(s_j) = -int W[n, i](s_j, .) Y / D(s_j)  (KDO.md 2.2)
+        g = -w_rows / d  # g_i(s_j) = -int W[n, i](s_j, .) Y / D(s_j)  (docs/design/kdo.md)
         for i in range(n):
             rows[i * nk + j] = g[i]
         rows[n * nk + j] = -g[n]

@@ -1,4 +1,5 @@
-"""Nonlinear disturbance observer, eq. (3.6) / (5.19), attitude bracket as corrected in DESIGN 4:
+"""Nonlinear disturbance observer, eq. (3.6) / (5.19), attitude bracket as corrected in
+docs/design/control.md:
 
     z' = -L z - L [L x' + f(x) + U],   d_hat = z + L x'
 

@@ -1,5 +1,5 @@
 """Super-twisting observer, eq. (4.11)-(4.14) / (5.20)-(5.23), with the error taken as estimate
-minus measurement (DESIGN 4; as printed it is unstable):
+minus measurement (docs/design/control.md; as printed it is unstable):
 
     xh'' = f(x) + U + v,   e = xh' - x',   v = -lambda |e|^1/2 sign(e) + u,   u' = -alpha sign(e),
     d_hat = v   (eq. 4.14).
