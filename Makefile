@@ -3,7 +3,7 @@ PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: venv demo test lint bench clean sysdeps docs
+.PHONY: venv demo test lint bench clean sysdeps docs test-unit test-integration test-sitl soak
 
 $(BIN)/offboard: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -37,6 +37,17 @@ test: sysdeps venv
 	$(BIN)/python docs/gen_reference.py --check
 	$(BIN)/mkdocs build --strict --quiet
 	$(BIN)/pytest -q
+
+# One tier at a time (tests/conftest.py assigns them): the fast loop while changing code.
+test-unit: venv
+	$(BIN)/pytest -q -m unit
+test-integration: venv
+	$(BIN)/pytest -q -m integration
+test-sitl: venv
+	$(BIN)/pytest -q -m sitl
+# Long soaks (marked slow), kept out of `make test`.
+soak: venv
+	$(BIN)/pytest -q -m slow
 
 bench: venv
 	$(BIN)/python -m benchmarks

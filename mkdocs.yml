@@ -18,6 +18,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Architecture: architecture.md
+  - Development: development.md
   - Guide:
       - Simulation: guide/simulation.md
       - Kernel observer and tables: guide/kdo.md
