@@ -32,7 +32,10 @@ def _subparsers(parser: argparse.ArgumentParser) -> list[tuple[str, argparse.Arg
 
 
 def _help_blocks(prog: str, parser: argparse.ArgumentParser, level: int) -> list[str]:
-    blocks = [f"{'#' * level} `{prog}`\n\n```text\n{parser.format_help().rstrip()}\n```\n"]
+    # defaults computed from the checkout's location are shown relative to it, so the page is
+    # the same in every clone
+    text = parser.format_help().rstrip().replace(f"{DOCS.parent}/", "")
+    blocks = [f"{'#' * level} `{prog}`\n\n```text\n{text}\n```\n"]
     for name, sub in _subparsers(parser):
         blocks += _help_blocks(f"{prog} {name}", sub, level + 1)
     return blocks
