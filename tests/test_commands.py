@@ -36,7 +36,9 @@ def dictionary(tmp_path: Path) -> Path:
 def vehicle(dictionary: Path) -> Iterator[tuple[Session, list[Command], CommandServer]]:
     port = 7521
     session = open_session(
-        service_link(f"tcp/127.0.0.1:{port}", ZenohAuth(dictionary_file=dictionary))
+        service_link(
+            f"tcp/127.0.0.1:{port}", ZenohAuth(dictionary_file=dictionary, operators=("ground-1",))
+        )
     )
     executed: list[Command] = []
 
@@ -81,39 +83,43 @@ def test_an_unauthenticated_command_is_refused_and_an_authenticated_one_executes
         assert ack is not None and ack.ok and ack.reason == "executing land"
         ack2 = client.send("uav1", "start-mission", "figure8")
         assert ack2 is not None and ack2.ok
-    assert [(c.name, c.arg, c.sender) for c in executed] == [
-        ("land", "", "ground-1"),
-        ("start-mission", "figure8", "ground-1"),
+    assert [(c.name, c.arg, c.sender, c.vehicle) for c in executed] == [
+        ("land", "", "ground-1", "uav1"),
+        ("start-mission", "figure8", "ground-1", "uav1"),
     ]
 
 
-def test_replayed_stale_and_malformed_commands_are_rejected_and_logged(
+def test_replayed_stale_and_malformed_commands_are_rejected_nacked_and_logged(
     vehicle: tuple[Session, list[Command], CommandServer], caplog: pytest.LogCaptureFixture
 ) -> None:
     _session, executed, server = vehicle
     caplog.set_level(logging.WARNING, logger="offboard.io.commands")
     with _ground(7521, ZenohAuth("ground-1", "correct-horse")) as g:
-        client = CommandClient(g, "ground-1")
+        client = CommandClient(g)
         client.prepare("uav1")
         assert wait_for(lambda: len(g.peers()) == 1)
         time.sleep(0.3)
-        cmd = Command("hold", sender="ground-1")
+        cmd = Command("hold", vehicle="uav1")
         first = client.send_raw("uav1", "hold", cmd.to_json(), cmd.id, 3.0)
         assert first is not None and first.ok
         again = client.send_raw("uav1", "hold", cmd.to_json(), cmd.id, 3.0)
         assert again is not None and not again.ok and again.reason == "replayed"
-        old_seq = Command("hold", seq=cmd.seq - 1, sender="ground-1")
-        back = client.send_raw("uav1", "hold", old_seq.to_json(), old_seq.id, 3.0)
-        assert back is not None and back.reason == "replayed"
-        stale = Command("land", t_unix=time.time() - 60.0, sender="ground-1")
+        stale = Command("land", t_unix=time.time() - 60.0, vehicle="uav1")
         s_ack = client.send_raw("uav1", "land", stale.to_json(), stale.id, 3.0)
         assert s_ack is not None and not s_ack.ok and s_ack.reason == "stale"
-        wrong_key = Command("land", sender="ground-1")
-        client.send_raw("uav1", "hold", wrong_key.to_json(), wrong_key.id, 0.5)
-        client.send_raw("uav1", "land", b"{not json", "0" * 32, 0.5)
-        assert wait_for(lambda: server.stats.rejected["malformed"] == 2)
+        assert "-60." in s_ack.detail and "window +-5 s" in s_ack.detail
+        wrong_key = Command("land", vehicle="uav1")
+        wk = client.send_raw("uav1", "hold", wrong_key.to_json(), wrong_key.id, 3.0)
+        assert wk is not None and wk.reason == "key-mismatch"
+        client.send_raw("uav1", "land", b"{not json", "", 3.0)
+        assert wait_for(lambda: [a.reason for a in client.orphans] == ["malformed"])
     assert [c.name for c in executed] == ["hold"]
-    assert server.stats.rejected["replayed"] == 2 and server.stats.rejected["stale"] == 1
+    assert dict(server.stats.rejected) == {
+        "replayed": 1,
+        "stale": 1,
+        "key-mismatch": 1,
+        "malformed": 1,
+    }
     text = caplog.text
     assert "command rejected (replayed)" in text and "command rejected (malformed)" in text
 
@@ -132,11 +138,13 @@ def test_handlers_run_on_the_asyncio_loop(dictionary: Path) -> None:
             done.set()
             return Verdict(True, "abort accepted")
 
-        link = service_link(f"tcp/127.0.0.1:{port}", ZenohAuth(dictionary_file=dictionary))
+        link = service_link(
+            f"tcp/127.0.0.1:{port}", ZenohAuth(dictionary_file=dictionary, operators=("ground-1",))
+        )
         with open_session(link) as s:
             server = CommandServer(s, "uav9", handler, loop=loop).start()
             g = _ground(port, ZenohAuth("ground-1", "correct-horse"))
-            client = CommandClient(g, "ground-1")
+            client = CommandClient(g)
             client.prepare("uav9")
             await asyncio.sleep(0.4)
             ack = await loop.run_in_executor(None, client.send, "uav9", "abort-mission")
@@ -156,69 +164,78 @@ def test_handlers_run_on_the_asyncio_loop(dictionary: Path) -> None:
         ({"name": "land"}, "schema"),
         (
             {
-                "schema": "offboard.cmd/1",
+                "schema": "offboard.cmd/2",
                 "name": "fly-away",
                 "arg": "",
                 "id": "a" * 32,
-                "seq": 1,
+                "vehicle": "uav1",
                 "t_unix": 1.0,
-                "sender": "g",
             },
             "unknown",
         ),
         (
             {
-                "schema": "offboard.cmd/1",
+                "schema": "offboard.cmd/2",
                 "name": "start-mission",
                 "arg": "",
                 "id": "a" * 32,
-                "seq": 1,
+                "vehicle": "uav1",
                 "t_unix": 1.0,
-                "sender": "g",
             },
             "mission NAME",
         ),
         (
             {
-                "schema": "offboard.cmd/1",
+                "schema": "offboard.cmd/2",
                 "name": "land",
                 "arg": "now",
                 "id": "a" * 32,
-                "seq": 1,
+                "vehicle": "uav1",
                 "t_unix": 1.0,
-                "sender": "g",
             },
             "takes no argument",
         ),
         (
             {
-                "schema": "offboard.cmd/1",
+                "schema": "offboard.cmd/2",
                 "name": "land",
                 "arg": "",
                 "id": "xyz",
-                "seq": 1,
+                "vehicle": "uav1",
                 "t_unix": 1.0,
-                "sender": "g",
             },
             "32 lowercase hex",
         ),
         (
             {
-                "schema": "offboard.cmd/1",
+                "schema": "offboard.cmd/2",
                 "name": "land",
                 "arg": "",
                 "id": "a" * 32,
-                "seq": "1",
+                "vehicle": "uav 1",
                 "t_unix": 1.0,
-                "sender": "g",
             },
-            "'seq'",
+            "'vehicle'",
         ),
     ],
 )
 def test_malformed_command_documents_name_what_is_wrong(doc: dict[str, object], match: str) -> None:
     with pytest.raises(CommandError, match=match):
         parse_command(json.dumps(doc).encode())
+
+
+def test_the_old_schema_with_a_sender_and_a_sequence_is_malformed() -> None:
+    old = {
+        "schema": "offboard.cmd/1",
+        "name": "land",
+        "arg": "",
+        "id": "a" * 32,
+        "seq": 1,
+        "t_unix": 1.0,
+        "sender": "ground",
+    }
+    with pytest.raises(CommandError, match=r"schema 'offboard\.cmd/1'"):
+        parse_command(json.dumps(old).encode())
 
 
 def test_the_cli_sends_commands_only_with_credentials(tmp_path: Path) -> None:

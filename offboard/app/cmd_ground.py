@@ -69,6 +69,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="feed: require auth with this dictionary and answer commands",
     )
     p.add_argument(
+        "--operator",
+        action="append",
+        metavar="USER",
+        help="feed: a user of the dictionary who may send commands (repeatable; default ground)",
+    )
+    p.add_argument(
         "--timeout",
         type=float,
         help="send: seconds to wait for the ack (default 3; kill 10: acknowledged once PX4 "
@@ -232,7 +238,7 @@ def run_send(args: argparse.Namespace) -> int:
         args.timeout = 10.0 if name == "kill" else 3.0
     link = _link(args)
     with open_session(link) as session:
-        client = CommandClient(session, sender=(link.auth and link.auth.user) or "ground")
+        client = CommandClient(session)
         try:
             client.prepare(args.vehicle)
             time.sleep(0.3)  # let the ack subscription reach the vehicle
@@ -248,6 +254,15 @@ def run_send(args: argparse.Namespace) -> int:
         )
         return 1
     print(f"{args.vehicle}: {name} {'accepted' if ack.ok else 'REFUSED'} {ack.reason}".rstrip())
+    if ack.detail:
+        print(f"  {ack.detail}")
+    off = client.clock_offset_s
+    if abs(off) > 1.0:  # the vehicle judges freshness against its own clock (+-5 s)
+        print(
+            f"warning: {args.vehicle}'s clock is {off:+.2f} s from this one "
+            f"(round trip {client.round_trip_s * 1e3:.0f} ms): synchronise the clocks (NTP)",
+            file=sys.stderr,
+        )
     return 0 if ack.ok else 1
 
 
@@ -260,7 +275,10 @@ def run_feed(args: argparse.Namespace) -> int:
     auth = _auth(args)
     if args.accept_commands:
         auth = ZenohAuth(
-            auth.user if auth else None, auth.password if auth else None, Path(args.accept_commands)
+            auth.user if auth else None,
+            auth.password if auth else None,
+            Path(args.accept_commands),
+            operators=tuple(args.operator or ("ground",)),
         )
     session = open_session(service_link(args.listen, auth))
     ids = (

@@ -1,24 +1,30 @@
-"""Ground -> drone commands over ``offboard/<vehicle_id>/cmd/<name>``, acknowledged on
+"""Ground -> drone commands over ``offboard/<vehicle_id>/cmd/<name>/<sender>``, acknowledged on
 ``offboard/<vehicle_id>/ack`` (DESIGN sections 6 and 7).
 
 Commands: ``land``, ``hold``, ``abort-mission``, ``start-mission NAME``, ``kill`` (emergency
 motor stop: a forced disarm, the vehicle falls; same authentication). A command is a JSON
-document (encoding ``application/json;offboard.cmd/1``)::
+document (encoding ``application/json;offboard.cmd/2``)::
 
-    {"schema": "offboard.cmd/1", "name": "start-mission", "arg": "figure8",
-     "id": "<32 hex>", "seq": <sender's time_ns>, "t_unix": <s>, "sender": "ground-1"}
+    {"schema": "offboard.cmd/2", "name": "start-mission", "arg": "figure8",
+     "vehicle": "uav1", "id": "<32 hex>", "t_unix": <sender's clock, s>}
 
 and its acknowledgement (``application/json;offboard.ack/1``)::
 
     {"schema": "offboard.ack/1", "id": ..., "name": ..., "ok": true|false, "reason": "...",
-     "t_unix": ...}
+     "detail": "...", "t_unix": <vehicle's clock, s>}
 
-Security: no command path is open by default. :class:`CommandServer` refuses to start on a
-session that does not require authentication (a ``transport/auth/usrpwd`` dictionary): on such
-a session only peers with valid credentials connect, so an unauthenticated sender's puts never
-arrive. On top of that the server rejects, logs and NACKs: malformed documents, unknown
-commands, a key/name mismatch, stale commands (``|now - t_unix| > max_age_s``), replays (an
-``id`` already seen, or a ``seq`` not greater than the last one from that sender).
+Security (docs/operations/command-security.md):
+
+- who: the sender is the authenticated Zenoh user, never a payload field. The last chunk of the
+  key is the sender, and Zenoh's access control (:mod:`offboard.io.zenoh_acl`) lets only
+  operators put on ``cmd/**``, each only under its own name. :class:`CommandServer` refuses to
+  start on a session that does not require authentication;
+- which vehicle: the payload names its target; a vehicle refuses a command for another;
+- when: fresh within ``window_s`` (5 s) of the vehicle's clock, an id never seen before
+  (:class:`offboard.io.command_guard.ReplayGuard`); no sequence number, so no lock-out;
+- every refusal is NACKed with its reason (``malformed``, ``key-mismatch``, ``wrong-vehicle``,
+  ``stale``, ``replayed``; the ack's ``detail`` says more), logged, and published as a
+  ``command-rejected`` event. A document too broken to carry an id is NACKed with id ``""``.
 
 API for the flight service::
 
@@ -39,6 +45,7 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import dataclasses
 import inspect
 import json
 import logging
@@ -52,18 +59,20 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from offboard.io import telemetry as tm
+from offboard.io.command_guard import DEFAULT_WINDOW_S, ReplayGuard
 from offboard.io.zenoh_link import Session
 
 log = logging.getLogger(__name__)
 
 COMMAND_NAMES = ("land", "hold", "abort-mission", "start-mission", "kill")
-CMD_SCHEMA = "offboard.cmd/1"
+CMD_SCHEMA = "offboard.cmd/2"
 ACK_SCHEMA = "offboard.ack/1"
-CMD_ENCODING = "application/json;offboard.cmd/1"
+CMD_ENCODING = "application/json;offboard.cmd/2"
 ACK_ENCODING = "application/json;offboard.ack/1"
+REASONS = ("malformed", "key-mismatch", "wrong-vehicle", "stale", "replayed")
 _ID_RE = re.compile(r"^[0-9a-f]{32}$")
 _ARG_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
-_SENDER_RE = re.compile(r"^[A-Za-z0-9_.@-]{1,64}$")
+_SENDER_RE = re.compile(r"^[A-Za-z0-9_-]{1,32}$")  # a Zenoh user name (offboard.io.zenoh_acl)
 
 
 class CommandPathClosed(RuntimeError):
@@ -76,12 +85,15 @@ class CommandError(ValueError):
 
 @dataclass(frozen=True, slots=True)
 class Command:
+    """One command. ``sender`` is not in the payload: the vehicle reads it from the key, where
+    Zenoh's access control put the authenticated user's name."""
+
     name: str
     arg: str = ""
     id: str = field(default_factory=lambda: uuid.uuid4().hex)
-    seq: int = field(default_factory=time.time_ns)
     t_unix: float = field(default_factory=time.time)
-    sender: str = "ground"
+    vehicle: str = ""
+    sender: str = ""
 
     def to_json(self) -> bytes:
         return json.dumps(
@@ -89,10 +101,9 @@ class Command:
                 "schema": CMD_SCHEMA,
                 "name": self.name,
                 "arg": self.arg,
+                "vehicle": self.vehicle,
                 "id": self.id,
-                "seq": self.seq,
                 "t_unix": self.t_unix,
-                "sender": self.sender,
             },
             separators=(",", ":"),
         ).encode()
@@ -111,6 +122,7 @@ class Ack:
     ok: bool
     reason: str
     t_unix: float
+    detail: str = ""
 
     def to_json(self) -> bytes:
         return json.dumps(
@@ -120,6 +132,7 @@ class Ack:
                 "name": self.name,
                 "ok": self.ok,
                 "reason": self.reason,
+                "detail": self.detail,
                 "t_unix": self.t_unix,
             },
             separators=(",", ":"),
@@ -135,7 +148,12 @@ class Ack:
             raise CommandError(f"ack: expected schema {ACK_SCHEMA}")
         try:
             return cls(
-                str(d["id"]), str(d["name"]), bool(d["ok"]), str(d["reason"]), float(d["t_unix"])
+                str(d["id"]),
+                str(d["name"]),
+                bool(d["ok"]),
+                str(d["reason"]),
+                float(d["t_unix"]),
+                str(d.get("detail", "")),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise CommandError(f"ack: bad field ({exc})") from exc
@@ -152,32 +170,47 @@ def validate_command(name: str, arg: str = "") -> None:
         raise CommandError(f"command {name!r}: takes no argument (got {arg!r})")
 
 
-def parse_command(payload: bytes, key_name: str | None = None) -> Command:
+def command_key(vehicle_id: str, name: str, sender: str) -> str:
+    """``offboard/<vehicle_id>/cmd/<name>/<sender>``: where ``sender`` may put ``name``."""
+    return tm.key(vehicle_id, f"cmd/{name}/{sender}")
+
+
+def document_id(payload: bytes) -> str:
+    """The well-formed ``id`` of a command document, or "" (what a NACK can answer to)."""
+    try:
+        d = json.loads(payload)
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        return ""
+    cid = d.get("id") if isinstance(d, dict) else None
+    return cid if isinstance(cid, str) and _ID_RE.match(cid) else ""
+
+
+def parse_command(payload: bytes) -> Command:
     """Parse and validate a command document; CommandError on any defect."""
     if len(payload) > 4096:
         raise CommandError(f"command: {len(payload)} bytes, at most 4096")
     try:
         d = json.loads(payload)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         raise CommandError(f"command: bad JSON ({exc})") from exc
     if not isinstance(d, dict):
         raise CommandError("command: not a JSON object")
     if d.get("schema") != CMD_SCHEMA:
         raise CommandError(f"command: schema {d.get('schema')!r}, expected {CMD_SCHEMA!r}")
-    for k, typ in (("name", str), ("arg", str), ("id", str), ("seq", int), ("sender", str)):
-        if not isinstance(d.get(k), typ) or isinstance(d.get(k), bool):
-            raise CommandError(f"command: field {k!r} missing or not a {typ.__name__}")
+    for k in ("name", "arg", "vehicle", "id"):
+        if not isinstance(d.get(k), str):
+            raise CommandError(f"command: field {k!r} missing or not a string")
     t = d.get("t_unix")
     if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
         raise CommandError("command: field 't_unix' missing or not a finite number")
     if not _ID_RE.match(d["id"]):
         raise CommandError("command: 'id' must be 32 lowercase hex digits")
-    if not _SENDER_RE.match(d["sender"]):
-        raise CommandError("command: bad 'sender'")
     validate_command(d["name"], d["arg"])
-    if key_name is not None and key_name != d["name"]:
-        raise CommandError(f"command: key says {key_name!r}, payload says {d['name']!r}")
-    return Command(d["name"], d["arg"], d["id"], d["seq"], float(t), d["sender"])
+    try:
+        tm.check_vehicle_id(d["vehicle"])
+    except ValueError as exc:
+        raise CommandError(f"command: field 'vehicle': {exc}") from None
+    return Command(d["name"], d["arg"], d["id"], float(t), d["vehicle"])
 
 
 Handler = Callable[[Command], "Verdict | bool | Awaitable[Verdict | bool]"]
@@ -199,7 +232,7 @@ class CommandServer:
         vehicle_id: str,
         handler: Handler,
         loop: asyncio.AbstractEventLoop | None = None,
-        max_age_s: float = 5.0,
+        window_s: float = DEFAULT_WINDOW_S,
         on_event: Callable[..., None] | None = None,
         wall: Callable[[], float] = time.time,
     ) -> None:
@@ -212,17 +245,19 @@ class CommandServer:
         self._session = session
         self._handler = handler
         self._loop = loop
-        self._max_age_s = max_age_s
         self._on_event = on_event
         self._wall = wall
         self._lock = threading.Lock()
-        self._seen: collections.OrderedDict[str, None] = collections.OrderedDict()
-        self._last_seq: dict[str, int] = {}
+        self.guard = ReplayGuard(window_s)
         self._tasks: set[asyncio.Future[Any]] = set()
         self.stats = CommandStats()
         self._prefix = f"{tm.ROOT}/{self.vehicle_id}/cmd/"
         self._ack_key = tm.key(self.vehicle_id, "ack")
         self._sub: Any = None
+
+    @property
+    def window_s(self) -> float:
+        return self.guard.window_s
 
     def start(self) -> CommandServer:
         if self._sub is None:
@@ -239,29 +274,63 @@ class CommandServer:
 
     # zenoh thread
     def _on_sample(self, key: str, payload: bytes, _encoding: str) -> None:
-        key_name = key[len(self._prefix) :] if key.startswith(self._prefix) else None
-        try:
-            cmd = parse_command(payload, key_name)
-        except CommandError as exc:
-            self._reject(None, key_name or "?", "malformed", str(exc))
+        parts = key[len(self._prefix) :].split("/") if key.startswith(self._prefix) else []
+        key_name = parts[0] if parts else "?"
+        if len(parts) != 2 or not _SENDER_RE.match(parts[1]):
+            self._reject(
+                document_id(payload),
+                key_name,
+                "malformed",
+                f"key {key}: expected {self._prefix}<name>/<sender>",
+            )
             return
-        now = self._wall()
+        sender = parts[1]
+        try:
+            cmd = parse_command(payload)
+        except CommandError as exc:
+            self._reject(document_id(payload), key_name, "malformed", f"{exc} (from {sender})")
+            return
+        cmd = dataclasses.replace(cmd, sender=sender)
+        who = f"{cmd.name} from {sender} ({cmd.id})"
+        if cmd.name != key_name:
+            self._reject(
+                cmd.id,
+                key_name,
+                "key-mismatch",
+                f"key says {key_name!r}, payload says {cmd.name!r}: {who}",
+            )
+            return
+        if cmd.vehicle != self.vehicle_id:
+            self._reject(
+                cmd.id,
+                cmd.name,
+                "wrong-vehicle",
+                f"for {cmd.vehicle!r}, this is {self.vehicle_id!r}: {who}",
+            )
+            return
         with self._lock:
-            if abs(now - cmd.t_unix) > self._max_age_s:
-                reason = "stale"
-            elif cmd.id in self._seen or cmd.seq <= self._last_seq.get(cmd.sender, -1):
-                reason = "replayed"
-            else:
-                reason = ""
-                self._seen[cmd.id] = None
-                if len(self._seen) > 4096:
-                    self._seen.popitem(last=False)
-                self._last_seq[cmd.sender] = cmd.seq
-        if reason:
-            self._reject(cmd.id, cmd.name, reason, f"{cmd.name} from {cmd.sender} ({cmd.id})")
+            check = self.guard.check(cmd.id, cmd.t_unix, self._wall())
+        if check.reason == "stale":
+            self._reject(
+                cmd.id,
+                cmd.name,
+                "stale",
+                f"sender's clock {check.offset_s:+.3f} s from the vehicle's "
+                f"(window +-{self.window_s:g} s): {who}",
+            )
+            return
+        if check.reason:
+            self._reject(cmd.id, cmd.name, check.reason, who)
             return
         self.stats.accepted += 1
-        log.info("command %s %s from %s accepted (%s)", cmd.name, cmd.arg, cmd.sender, cmd.id)
+        log.info(
+            "command %s %s from %s accepted (%s, clock offset %+.3f s)",
+            cmd.name,
+            cmd.arg,
+            sender,
+            cmd.id,
+            check.offset_s,
+        )
         if self._loop is None:
             self._finish(cmd, self._call(cmd))
             return
@@ -270,13 +339,12 @@ class CommandServer:
         except RuntimeError:  # the service's loop is closed: shutting down
             self._ack(Ack(cmd.id, cmd.name, False, "vehicle shutting down", self._wall()))
 
-    def _reject(self, cmd_id: str | None, name: str, reason: str, detail: str) -> None:
+    def _reject(self, cmd_id: str, name: str, reason: str, detail: str) -> None:
         self.stats.rejected[reason] += 1
         log.warning("command rejected (%s): %s", reason, detail)
         if self._on_event is not None:
             self._on_event("command-rejected", f"{reason}: {detail}", "warning")
-        if cmd_id is not None:
-            self._ack(Ack(cmd_id, name, False, reason, self._wall()))
+        self._ack(Ack(cmd_id, name, False, reason, self._wall(), detail))
 
     def _call(self, cmd: Command) -> Any:
         try:
@@ -327,16 +395,26 @@ class CommandServer:
 
 
 class CommandClient:
-    """The ground station's end: ``send`` puts a command and waits for its acknowledgement."""
+    """The ground station's end: ``send`` puts a command and waits for its acknowledgement.
+
+    The command goes out under the session's Zenoh user (the key's last chunk); ``sender`` is
+    used only on a session without credentials (which no command path accepts). Each ack
+    measures the vehicle's clock against this one: ``clock_offset_s`` (vehicle - ground, from
+    the ack's stamp and the middle of the round trip) and ``round_trip_s``."""
 
     def __init__(self, session: Session, sender: str = "ground") -> None:
-        if not _SENDER_RE.match(sender):
-            raise CommandError(f"sender {sender!r}: use [A-Za-z0-9_.@-], 1-64 characters")
+        auth = session.link.auth
+        user = auth.user if auth is not None and auth.user is not None else sender
+        if not _SENDER_RE.match(user):
+            raise CommandError(f"sender {user!r}: use [A-Za-z0-9_-], 1-32 characters")
         self._session = session
-        self.sender = sender
+        self.sender = user
         self._lock = threading.Lock()
         self._waiting: dict[str, tuple[threading.Event, list[Ack]]] = {}
         self._subs: set[str] = set()
+        self.orphans: list[Ack] = []  # NACKs without an id (a document too broken to have one)
+        self.clock_offset_s = math.nan
+        self.round_trip_s = math.nan
 
     def _ensure_ack_sub(self, vehicle_id: str) -> None:
         k = tm.key(vehicle_id, "ack")
@@ -354,6 +432,8 @@ class CommandClient:
             return
         with self._lock:
             w = self._waiting.get(ack.id)
+            if not ack.id:
+                self.orphans.append(ack)
         if w is not None:
             w[1].append(ack)
             w[0].set()
@@ -365,23 +445,30 @@ class CommandClient:
     def send(self, vehicle_id: str, name: str, arg: str = "", timeout_s: float = 3.0) -> Ack | None:
         """Send a command; the Ack, or None when none came within ``timeout_s``."""
         validate_command(name, arg)
+        tm.check_vehicle_id(vehicle_id)
         self._ensure_ack_sub(vehicle_id)
-        cmd = Command(name, arg, sender=self.sender)
+        cmd = Command(name, arg, vehicle=vehicle_id)
         return self.send_raw(vehicle_id, name, cmd.to_json(), cmd.id, timeout_s)
 
     def send_raw(
         self, vehicle_id: str, key_name: str, payload: bytes, cmd_id: str, timeout_s: float
     ) -> Ack | None:
-        """Put an arbitrary payload on ``cmd/<key_name>`` (tests: malformed and replayed)."""
+        """Put an arbitrary payload on ``cmd/<key_name>/<sender>`` (tests: malformed, replayed)."""
         self._ensure_ack_sub(vehicle_id)
         ev = threading.Event()
         box: list[Ack] = []
         with self._lock:
             self._waiting[cmd_id] = (ev, box)
         try:
-            self._session.put(tm.key(vehicle_id, f"cmd/{key_name}"), payload, CMD_ENCODING)
+            t0 = time.time()
+            self._session.put(command_key(vehicle_id, key_name, self.sender), payload, CMD_ENCODING)
             ev.wait(timeout_s)
-            return box[0] if box else None
+            if not box:
+                return None
+            t1 = time.time()
+            self.round_trip_s = t1 - t0
+            self.clock_offset_s = box[0].t_unix - 0.5 * (t0 + t1)
+            return box[0]
         finally:
             with self._lock:
                 self._waiting.pop(cmd_id, None)

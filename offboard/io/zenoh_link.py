@@ -9,7 +9,11 @@ Defaults:
 - authentication (``transport/auth/usrpwd``): a session with a ``dictionary_file`` accepts only
   peers that present a user/password found in it; a peer without valid credentials never
   connects, so its puts never arrive. The command path (:mod:`offboard.io.commands`) opens only
-  on a session that has a dictionary.
+  on a session that has a dictionary;
+- access control: a peer with a dictionary also carries Zenoh's access control, written from
+  the dictionary's users and the roles of ``ZenohAuth`` (:mod:`offboard.io.zenoh_acl`): only
+  operators put commands, each under its own user name; a vehicle user puts only its own
+  telemetry; nobody else puts anything.
 
 Example::
 
@@ -35,6 +39,8 @@ from typing import Any, Literal
 import yaml
 import zenoh
 
+from offboard.io.zenoh_acl import DEFAULT_OPERATORS, AclError, access_control, read_users
+
 log = logging.getLogger(__name__)
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -54,12 +60,29 @@ class ZenohAuth:
     password: str | None = field(default=None, repr=False)
     dictionary_file: Path | None = None
     router_requires_auth: bool = False  # client mode: the router holds the dictionary
+    # roles of the dictionary's users (offboard.io.zenoh_acl); any other user is a vehicle
+    operators: tuple[str, ...] = DEFAULT_OPERATORS
+    viewers: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if (self.user is None) != (self.password is None):
             raise LinkConfigError("zenoh auth: give both user and password, or neither")
         if self.dictionary_file is not None and not Path(self.dictionary_file).is_file():
             raise LinkConfigError(f"zenoh auth: dictionary_file {self.dictionary_file} not found")
+        try:
+            access_control([], self.operators, self.viewers)
+        except AclError as exc:
+            raise LinkConfigError(f"zenoh auth: {exc}") from None
+
+    def acl(self) -> dict[str, Any] | None:
+        """The access control of a session holding the dictionary (None without one)."""
+        if self.dictionary_file is None:
+            return None
+        try:
+            users = read_users(self.dictionary_file)
+            return access_control(users, self.operators, self.viewers)
+        except AclError as exc:
+            raise LinkConfigError(f"zenoh auth: {exc}") from None
 
     @property
     def accepts_only_authenticated(self) -> bool:
@@ -77,7 +100,14 @@ class ZenohAuth:
             raise LinkConfigError(f"{p}: bad YAML: {exc}") from exc
         if not isinstance(doc, dict):
             raise LinkConfigError(f"{p}: expected a mapping with user, password, dictionary_file")
-        unknown = set(doc) - {"user", "password", "dictionary_file", "router_requires_auth"}
+        unknown = set(doc) - {
+            "user",
+            "password",
+            "dictionary_file",
+            "router_requires_auth",
+            "operators",
+            "viewers",
+        }
         if unknown:
             raise LinkConfigError(f"{p}: unknown key(s) {sorted(unknown)}")
         for k in ("user", "password", "dictionary_file"):
@@ -86,10 +116,18 @@ class ZenohAuth:
         rra = doc.get("router_requires_auth", False)
         if not isinstance(rra, bool):
             raise LinkConfigError(f"{p}: router_requires_auth must be true or false")
+        roles: dict[str, tuple[str, ...]] = {}
+        for k in ("operators", "viewers"):
+            v = doc.get(k)
+            if v is None:
+                continue
+            if not isinstance(v, list) or not all(isinstance(u, str) for u in v):
+                raise LinkConfigError(f"{p}: {k} must be a list of user names")
+            roles[k] = tuple(v)
         dic = doc.get("dictionary_file")
         dic_path = None if dic is None else (p.parent / dic).resolve()
         try:
-            return cls(doc.get("user"), doc.get("password"), dic_path, rra)
+            return cls(doc.get("user"), doc.get("password"), dic_path, rra, **roles)
         except LinkConfigError as exc:
             raise LinkConfigError(f"{p}: {exc}") from None
 
@@ -170,6 +208,9 @@ def build_config(link: LinkConfig) -> zenoh.Config:
             put("transport/auth/usrpwd/password", link.auth.password)
         if link.auth.dictionary_file is not None:
             put("transport/auth/usrpwd/dictionary_file", str(link.auth.dictionary_file))
+            acl = link.auth.acl()
+            if acl is not None and link.mode == "peer":
+                put("access_control", acl)
     return cfg
 
 
