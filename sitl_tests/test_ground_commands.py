@@ -326,9 +326,9 @@ def test_hold_and_start_mission_are_refused_on_the_ground(tmp_path: Path) -> Non
             dots = g.send("start-mission", "..")  # passes the transport's name rule
             with pytest.raises(CommandError, match="needs a mission NAME"):
                 g.client.send(vid, "start-mission", "../x")  # the client refuses to send it
-            # put on the wire anyway: rejected as malformed (no ack: its id is not trusted),
-            # the reason published as an event
-            raw = Command("start-mission", "../x", sender="ground-1")
+            # put on the wire anyway: rejected as malformed, NACKed, the reason published as
+            # an event
+            raw = Command("start-mission", "../x", vehicle=vid)
             slash = g.client.send_raw(vid, "start-mission", raw.to_json(), raw.id, 2.0)
             time.sleep(0.3)
             tel_events = list(g.events)
@@ -348,13 +348,13 @@ def test_hold_and_start_mission_are_refused_on_the_ground(tmp_path: Path) -> Non
         f"start-mission bad refused: {mdir / 'bad.yaml'}: segments[0].trajectory.duration_s:"
     )
     assert not dots.ok and "a plain name, no path" in dots.reason
-    assert slash is None
+    assert slash is not None and not slash.ok and slash.reason == "malformed"
     assert (
         "command-rejected",
-        "malformed: start-mission: needs a mission NAME ([A-Za-z0-9_.-], 1-64)",
+        "malformed: start-mission: needs a mission NAME ([A-Za-z0-9_.-], 1-64) (from ground)",
     ) in tel_events
     refusals = [d for n, d in tel_events if n == "command"]  # the service's own record
-    assert "hold  from ground-1: refused hold refused: on the ground (pre-flight, not armed)" in (
+    assert "hold  from ground: refused hold refused: on the ground (pre-flight, not armed)" in (
         refusals
     )
     recs = list(read_flight_log(log)[1])

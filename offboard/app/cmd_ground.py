@@ -4,7 +4,7 @@
     offboard ground replay FILE [--speed X] [--publish EP] [--web PORT]
     offboard ground send COMMAND [NAME] --vehicle ID --auth FILE [--connect EP]
     offboard ground send kill --yes --vehicle ID --auth FILE     (emergency motor stop)
-    offboard ground feed [--listen EP] [--vehicles N] [--accept-commands DICT]
+    offboard ground feed [--listen EP] [--vehicles N] [--accept-commands DICT] [--operator USER]
 
 ``feed`` runs simulated vehicles that publish telemetry (no flight service needed). Endpoints
 default to ``tcp/127.0.0.1:7447`` (DESIGN section 6); multicast scouting stays off.

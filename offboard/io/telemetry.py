@@ -7,7 +7,7 @@ Key space (``vehicle_id`` matches ``[A-Za-z0-9_-]{1,32}``)::
     offboard/<vehicle_id>/observer   ObserverSample  binary   50 Hz
     offboard/<vehicle_id>/health     HealthSample    JSON      2 Hz
     offboard/<vehicle_id>/events     Event           JSON    every event
-    offboard/<vehicle_id>/cmd/<name> Command (ground -> drone, see offboard.io.commands)
+    offboard/<vehicle_id>/cmd/<name>/<sender> Command (ground -> drone, offboard.io.commands)
     offboard/<vehicle_id>/ack        Ack (drone -> ground, see offboard.io.commands)
 
 Zenoh encodings declared on every put: ``application/octet-stream;offboard.<stream>/1`` for

@@ -10,10 +10,10 @@ Defaults:
   peers that present a user/password found in it; a peer without valid credentials never
   connects, so its puts never arrive. The command path (:mod:`offboard.io.commands`) opens only
   on a session that has a dictionary;
-- access control: a peer with a dictionary also carries Zenoh's access control, written from
-  the dictionary's users and the roles of ``ZenohAuth`` (:mod:`offboard.io.zenoh_acl`): only
-  operators put commands, each under its own user name; a vehicle user puts only its own
-  telemetry; nobody else puts anything.
+- access control: a listening peer with a dictionary also carries Zenoh's access control,
+  written from the dictionary's users and the roles of ``ZenohAuth``
+  (:mod:`offboard.io.zenoh_acl`): only operators put commands, each under its own user name;
+  a vehicle user puts only its own telemetry; nobody else puts anything.
 
 Example::
 
@@ -208,8 +208,10 @@ def build_config(link: LinkConfig) -> zenoh.Config:
             put("transport/auth/usrpwd/password", link.auth.password)
         if link.auth.dictionary_file is not None:
             put("transport/auth/usrpwd/dictionary_file", str(link.auth.dictionary_file))
+            # only where peers authenticate to this session: on an opener the remote side
+            # presents no user name, so every rule would deny it
             acl = link.auth.acl()
-            if acl is not None and link.mode == "peer":
+            if acl is not None and link.mode == "peer" and link.listen:
                 put("access_control", acl)
     return cfg
 
