@@ -29,6 +29,7 @@ nav:
       - Tuning and sweeps: guide/tuning.md
   - Operations:
       - PX4: operations/px4.md
+      - Command security: operations/command-security.md
   - Reference:
       - CLI: reference/cli.md
       - Run config: reference/config.md
