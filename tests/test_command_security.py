@@ -285,3 +285,48 @@ def test_a_subscriber_on_another_vehicles_commands_gets_nothing(router: str) -> 
         time.sleep(0.3)
         server.close()
     assert got == []
+
+
+def test_a_peer_that_connects_out_opens_no_command_path() -> None:
+    """Only those who connect to a session authenticate to it: a peer holding the dictionary
+    that connects to others would take commands from peers nobody checked."""
+    from offboard.io.zenoh_link import LinkConfig
+
+    def auth_of(link: LinkConfig) -> bool:
+        s = Session.__new__(Session)
+        s.link = link
+        return s.authenticated
+
+    dic = ZenohAuth(dictionary_file=USERS)
+    assert auth_of(service_link("tcp/127.0.0.1:7549", dic))
+    assert not auth_of(ground_link("tcp/127.0.0.1:7549", dic))
+    both = LinkConfig(listen=("tcp/127.0.0.1:7549",), connect=("tcp/127.0.0.1:7548",), auth=dic)
+    assert not auth_of(both)
+
+
+def test_on_a_vehicle_session_another_vehicles_login_reads_nothing_and_injects_nothing(
+    feed: Feed,
+) -> None:
+    """Who may subscribe to what, peer mode: ``uav2``'s login on the session serving uav1 sees
+    none of uav1's telemetry, commands or acks, and its puts under uav1's keys go nowhere; the
+    operator sees the telemetry."""
+    rogue_got: list[str] = []
+    ground_got: list[bytes] = []
+    with _peer(GROUND) as gnd, _peer(UAV2) as rogue:
+        rogue.subscribe("offboard/uav1/**", lambda k, _p, _e: rogue_got.append(k), True)
+        gnd.subscribe("offboard/uav1/events", lambda _k, p, _e: ground_got.append(p))
+        time.sleep(0.5)
+        with TelemetryPublisher(rogue, "uav1") as fake:
+            fake.event("mode", "-> fake")
+            assert wait_for(lambda: fake.stats().streams["events"].sent == 1)
+        with TelemetryPublisher(feed.session, "uav1") as pub:
+            pub.event("mode", "-> hold")
+            assert wait_for(lambda: len(ground_got) == 1)
+        op = CommandClient(gnd)
+        op.prepare("uav1")
+        time.sleep(0.3)
+        ack = op.send("uav1", "hold", timeout_s=5.0)
+        assert ack is not None and ack.ok
+        time.sleep(0.3)
+    assert rogue_got == []
+    assert len(ground_got) == 1 and b"-> hold" in ground_got[0]

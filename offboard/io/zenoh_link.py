@@ -233,13 +233,15 @@ class Session:
     @property
     def authenticated(self) -> bool:
         """True when everything that reaches this session was authenticated: a peer with a
-        dictionary (it accepts only peers whose credentials are in it), or a client with
-        credentials whose router is declared to require them (``router_requires_auth``)."""
+        dictionary that listens and connects nowhere (it accepts only peers whose credentials
+        are in it, under its access control; a peer it connected to would not have shown
+        any), or a client with credentials whose router is declared to require them
+        (``router_requires_auth``)."""
         a = self.link.auth
         if a is None:
             return False
         if self.link.mode == "peer":
-            return a.accepts_only_authenticated
+            return a.accepts_only_authenticated and bool(self.link.listen) and not self.link.connect
         return a.user is not None and a.router_requires_auth
 
     @property
