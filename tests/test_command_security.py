@@ -330,3 +330,29 @@ def test_on_a_vehicle_session_another_vehicles_login_reads_nothing_and_injects_n
         time.sleep(0.3)
     assert rogue_got == []
     assert len(ground_got) == 1 and b"-> hold" in ground_got[0]
+
+
+def test_a_vehicle_whose_clock_disagrees_says_by_how_much_and_the_ground_measures_it() -> None:
+    dic = ZenohAuth(dictionary_file=USERS)
+    executed: list[str] = []
+    with open_session(service_link("tcp/127.0.0.1:7547", dic)) as veh:
+        server = CommandServer(
+            veh,
+            "uav1",
+            lambda c: (executed.append(c.name), Verdict(True))[1],
+            wall=lambda: time.time() + 30.0,  # the vehicle's clock runs 30 s ahead
+        ).start()
+        with open_session(ground_link("tcp/127.0.0.1:7547", GROUND)) as g:
+            assert wait_for(lambda: len(g.peers()) == 1)
+            op = CommandClient(g)
+            op.prepare("uav1")
+            time.sleep(0.5)
+            nack = op.send("uav1", "land", timeout_s=5.0)
+            offset = op.clock_offset_s
+            landed = op.send("uav1", "land", timeout_s=5.0, adjust_clock=True)
+        server.close()
+    assert nack is not None and not nack.ok and nack.reason == "stale"
+    assert re.match(r"sender's clock -(29\.9|30\.0)\d* s from the vehicle's", nack.detail)
+    assert 29.0 < offset < 31.0
+    assert landed is not None and landed.ok  # re-sent on the vehicle's clock
+    assert executed == ["land"]

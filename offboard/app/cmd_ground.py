@@ -242,7 +242,7 @@ def run_send(args: argparse.Namespace) -> int:
         try:
             client.prepare(args.vehicle)
             time.sleep(0.3)  # let the ack subscription reach the vehicle
-            ack = client.send(args.vehicle, name, arg, timeout_s=args.timeout)
+            ack = client.send(args.vehicle, name, arg, timeout_s=args.timeout, adjust_clock=True)
         except CommandError as exc:
             print(f"offboard ground send: {exc}", file=sys.stderr)
             return 2
@@ -259,8 +259,9 @@ def run_send(args: argparse.Namespace) -> int:
     off = client.clock_offset_s
     if abs(off) > 1.0:  # the vehicle judges freshness against its own clock (+-5 s)
         print(
-            f"warning: {args.vehicle}'s clock is {off:+.2f} s from this one "
-            f"(round trip {client.round_trip_s * 1e3:.0f} ms): synchronise the clocks (NTP)",
+            f"warning: {args.vehicle}'s clock is {off:+.2f} s from this one (round trip "
+            f"{client.round_trip_s * 1e3:.0f} ms; a stale command is re-sent once on the "
+            "vehicle's clock): synchronise the clocks (NTP)",
             file=sys.stderr,
         )
     return 0 if ack.ok else 1

@@ -442,13 +442,34 @@ class CommandClient:
         """Subscribe to the vehicle's acks ahead of the first command."""
         self._ensure_ack_sub(vehicle_id)
 
-    def send(self, vehicle_id: str, name: str, arg: str = "", timeout_s: float = 3.0) -> Ack | None:
-        """Send a command; the Ack, or None when none came within ``timeout_s``."""
+    def send(
+        self,
+        vehicle_id: str,
+        name: str,
+        arg: str = "",
+        timeout_s: float = 3.0,
+        adjust_clock: bool = False,
+    ) -> Ack | None:
+        """Send a command; the Ack, or None when none came within ``timeout_s``.
+
+        ``adjust_clock``: when the vehicle NACKs it ``stale``, send it once more stamped on the
+        vehicle's clock as that NACK measured it (a new id), so that an operator whose clock is
+        off can still land; ``clock_offset_s`` tells by how much."""
         validate_command(name, arg)
         tm.check_vehicle_id(vehicle_id)
         self._ensure_ack_sub(vehicle_id)
         cmd = Command(name, arg, vehicle=vehicle_id)
-        return self.send_raw(vehicle_id, name, cmd.to_json(), cmd.id, timeout_s)
+        ack = self.send_raw(vehicle_id, name, cmd.to_json(), cmd.id, timeout_s)
+        if adjust_clock and ack is not None and ack.reason == "stale":
+            again = Command(name, arg, t_unix=time.time() + self.clock_offset_s, vehicle=vehicle_id)
+            log.warning(
+                "%s: clock %+.3f s from this one; %s re-sent on the vehicle's clock",
+                vehicle_id,
+                self.clock_offset_s,
+                name,
+            )
+            ack = self.send_raw(vehicle_id, name, again.to_json(), again.id, timeout_s)
+        return ack
 
     def send_raw(
         self, vehicle_id: str, key_name: str, payload: bytes, cmd_id: str, timeout_s: float
