@@ -9,6 +9,8 @@ import pytest
 from offboard.io.command_guard import ReplayGuard
 from offboard.io.zenoh_acl import AclError, access_control, read_users
 
+pytestmark = pytest.mark.unit  # pure: no socket, no process
+
 
 def test_fresh_commands_pass_once_and_stale_ones_report_the_clock_offset() -> None:
     g = ReplayGuard(window_s=5.0)
