@@ -89,13 +89,18 @@ def pages() -> dict[str, str]:
     }
 
 
+def _words(text: str) -> list[str]:
+    return text.split()
+
+
 def main(argv: list[str]) -> int:
     check = "--check" in argv
     stale = []
     for rel, text in pages().items():
         path = DOCS / rel
         if check:
-            if not path.exists() or path.read_text(encoding="utf-8") != text:
+            # argparse wraps to the path's length: compare the words, not the line breaks
+            if not path.exists() or _words(path.read_text(encoding="utf-8")) != _words(text):
                 stale.append(rel)
         else:
             path.parent.mkdir(parents=True, exist_ok=True)
