@@ -28,6 +28,9 @@ nav:
       - Telemetry and ground station: guide/ground.md
       - Identification: guide/identify.md
       - Tuning and sweeps: guide/tuning.md
+  - Tools:
+      - Motion capture: tools/mocap.md
+      - Live Foxglove: tools/foxglove.md
   - Operations:
       - PX4: operations/px4.md
       - Command security: operations/command-security.md
