@@ -97,6 +97,13 @@ def test_three_vehicles_stream_to_a_foxglove_client_at_the_state_rate(tmp_path: 
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=ROOT,
     )
     station = GroundStation(ground_link(ep), "all", tmp_path / "rec.mcap")
+    at_station: dict[str, list[int]] = {v: [] for v in ("uav1", "uav2", "uav3")}
+
+    def note(m: Message) -> None:
+        if m.stream == "state" and m.vehicle_id in at_station:
+            at_station[m.vehicle_id].append(m.t_send_ns)
+
+    station.add_listener(note)
     live = serve_station(station, 0)
     assert live is not None
     station.start()
@@ -128,15 +135,17 @@ def test_three_vehicles_stream_to_a_foxglove_client_at_the_state_rate(tmp_path: 
     assert client.server_info is not None
     # the state rate per vehicle: the states the client received that the vehicle sent in a
     # window of its clock (a burst of late frames cannot count twice, a lost one is missing)
-    rates = {}
+    rates, upstream = {}, {}
     for v in ids:
         sent = sorted(d["t_send_ns"] for _rx, top, _ns, d in client.received
                       if top == f"/offboard/{v}/state")
         a = sent[0] + 0.5e9  # after the subscription settled
         n = sum(1 for t in sent if a <= t < a + window_s * 1e9)
-        rates[v] = n / window_s
-    print("state rates at the Foxglove client (Hz):", rates)
-    assert all(r >= 90.0 for r in rates.values()), rates
+        m = sum(1 for t in at_station[v] if a <= t < a + window_s * 1e9)
+        rates[v], upstream[v] = n / window_s, m / window_s
+        assert n >= 0.99 * m, (v, n, m)  # the Foxglove path loses nothing the station got
+    print("state rates at the Foxglove client (Hz):", rates, "at the station:", upstream)
+    assert all(r >= 90.0 for r in rates.values()), (rates, "at the station:", upstream)
 
     # every topic of a vehicle: decoded and valid against its advertised JSON Schema
     by_topic = {ch["topic"]: ch for ch in client.channels.values()}
