@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import signal
 import socket
 import struct
 import subprocess
@@ -216,3 +217,38 @@ def test_the_live_server_and_the_recorder_build_the_same_bytes(tmp_path: Path) -
     with (tmp_path / "r.mcap").open("rb") as f:
         got = {(c.topic, m.data) for _s, c, m in make_reader(f).iter_messages()}
     assert got == {(fm.topic, fm.data) for fm in out_a}
+
+
+def test_offboard_ground_foxglove_serves_what_it_hears() -> None:
+    """The command line: ``offboard ground --foxglove PORT`` next to ``offboard ground feed``."""
+    ep, port = f"tcp/127.0.0.1:{free_port()}", free_port()
+    feeder = subprocess.Popen(
+        [sys.executable, "-m", "offboard.app.cli", "ground", "feed", "--vehicles", "2",
+         "--listen", ep, "--duration", "60"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT,
+    )
+    ground = subprocess.Popen(
+        [sys.executable, "-m", "offboard.app.cli", "ground", "--connect", ep, "--foxglove",
+         str(port), "--no-view", "--duration", "60"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+    )
+    client = FoxClient()
+    try:
+        assert ground.stderr is not None
+        lines = [ground.stderr.readline()]
+        while lines[-1] and "ws://" not in lines[-1] and len(lines) < 20:
+            lines.append(ground.stderr.readline())
+        assert f"ws://127.0.0.1:{port}" in lines[-1], lines
+
+        def done(c: FoxClient) -> bool:
+            return all(len(c.topic(f"/offboard/uav{i}/state")) > 20 for i in (1, 2))
+
+        asyncio.run(client.run(f"ws://127.0.0.1:{port}", done, timeout_s=60.0))
+        assert done(client), {t: len(client.topic(t)) for t in {r[1] for r in client.received}}
+        ground.send_signal(signal.SIGINT)
+        assert ground.wait(timeout=20) == 0
+    finally:
+        for p in (ground, feeder):
+            if p.poll() is None:
+                p.terminate()
+                p.wait(timeout=10)
