@@ -5,6 +5,7 @@ latency-compensated estimator; its estimate is compared with the truth the bridg
 from __future__ import annotations
 
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -29,6 +30,33 @@ def free_port(kind: int = socket.SOCK_STREAM) -> int:
     with socket.socket(socket.AF_INET, kind) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+def figure(png: Path, t: np.ndarray, est: np.ndarray, truth: np.ndarray, ref: np.ndarray) -> None:
+    """Top view of the flight (truth, estimate, reference) and |estimate - truth| over time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.5), gridspec_kw={"width_ratios": [1, 1.6]})
+    a.plot(ref[:, 0], ref[:, 1], "k--", lw=1, label="reference")
+    a.plot(truth[:, 0], truth[:, 1], lw=2, label="truth (simulated vehicle)")
+    a.plot(est[:, 0], est[:, 1], lw=1, label="service estimate (mocap fixes)")
+    a.set_xlabel("x (m)")
+    a.set_ylabel("y (m)")
+    a.set_aspect("equal")
+    a.legend(fontsize=8, loc="lower left")
+    a.set_title("ch3 circle flown on Zenoh mocap fixes")
+    e = np.linalg.norm(est - truth, axis=1) * 1e3
+    b.plot(t - t[0], e, lw=0.8)
+    b.set_xlabel("t (s)")
+    b.set_ylabel("|estimate - truth| (mm)")
+    rms = float(np.sqrt(np.mean(e**2)))
+    b.set_title(f"own-estimate error: RMS {rms:.1f} mm (5 mm noise, 20 ms latency, 100 Hz)")
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
 
 
 def test_the_circle_flown_on_mocap_fixes_tracks_the_truth(tmp_path: Path) -> None:
@@ -104,3 +132,7 @@ def test_the_circle_flown_on_mocap_fixes_tracks_the_truth(tmp_path: Path) -> Non
     rms = float(np.sqrt(np.mean(err**2)))
     print(f"own-estimate RMS vs truth on mocap fixes: {rms * 1e3:.1f} mm (max {err.max():.3f} m)")
     assert rms <= 0.03
+    out = os.environ.get("OFFBOARD_MOCAP_FIGURE")  # the docs' figure
+    if out:
+        refp = np.array([r["ref"]["p"] for r in ticks])[inside]
+        figure(Path(out), t[inside], est[inside], ref, refp)
