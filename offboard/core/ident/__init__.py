@@ -8,5 +8,5 @@ Pure fits, one module per method:
 - :mod:`flight`: flight-log regression -> thrust per newton (mass or thrust scale), hover
   thrust and the torque-to-angular-acceleration gains (inertias), with confidence intervals.
 
-File reading, plotting and vehicle-file writing live in ``offboard.app.cmd_identify``.
+File reading, plotting and vehicle-file writing live in the ``offboard.app.cmd_identify`` package.
 """
