@@ -8,6 +8,7 @@ their provenance (``--write`` alone... is not allowed: name the output, which ma
     offboard identify geometry mission_configs/bench/s500_geometry.yaml
     offboard identify motor DATA.csv --plot out/motor
     offboard identify flight LOG.jsonl
+    offboard identify flight FLIGHT.ulg.xz --write out/sih.yaml --inertia   # PX4 ULog of SIH
     offboard identify synth-bench OUT.csv --noise 0.02     # test data on eq. 2.37-2.38
 """
 
@@ -20,10 +21,12 @@ import sys
 from offboard.app.cmd_identify.bench_inertia import geometry, pendulum
 from offboard.app.cmd_identify.bench_motor import motor, read_bench_csv, synth_bench
 from offboard.app.cmd_identify.flight_log import flight
+from offboard.app.cmd_identify.from_ulog import run_ulog
 from offboard.config.errors import ConfigError
 from offboard.core.ident import flight as fl
 from offboard.core.ident import motor as mo
 from offboard.io.flightlog import FlightLogError
+from offboard.io.ulog import is_ulog_path
 
 __all__ = ["add_arguments", "read_bench_csv", "run"]
 
@@ -66,7 +69,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     common(sp)
     sp = sub.add_parser("flight", help="flight log -> mass or thrust scale, hover, inertia")
-    sp.add_argument("input", help="flight log (JSONL, offboard.flightlog/1)")
+    sp.add_argument(
+        "input", help="flight log (JSONL, offboard.flightlog/1) or PX4 ULog (.ulg, .ulg.xz)"
+    )
+    sp.add_argument(
+        "--rates",
+        choices=("auto", "groundtruth", "gyro"),
+        default="auto",
+        help="ULog only: angular rates from SIH's ground truth (auto: if logged) or the gyro",
+    )
     sp.add_argument(
         "--source",
         choices=("auto", "actuators", "cmd"),
@@ -106,6 +117,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     sp.add_argument("--repeat", type=int, default=5, help="samples per PWM step")
 
 
+def _check_flight_options(args: argparse.Namespace) -> None:
+    """Numeric options of ``flight``: finite and in range, else a one-line error (exit 2)."""
+    if not (math.isfinite(args.window) and args.window > 0.0):
+        raise ValueError(f"--window must be a finite number > 0 s, got {args.window!r}")
+    if args.blocks < 2:
+        raise ValueError(f"--blocks must be at least 2, got {args.blocks}")
+    if not math.isfinite(args.z_min):
+        raise ValueError(f"--z-min must be finite, got {args.z_min!r}")
+    for name in ("t0", "t1"):
+        if math.isnan(getattr(args, name)):
+            raise ValueError(f"--{name} must be a number, got nan")
+    if not args.t0 < args.t1:
+        raise ValueError(f"--t0 ({args.t0:g}) must be before --t1 ({args.t1:g})")
+
+
 def run(args: argparse.Namespace) -> int:
     handlers = {
         "pendulum": pendulum,
@@ -115,6 +141,10 @@ def run(args: argparse.Namespace) -> int:
         "synth-bench": synth_bench,
     }
     try:
+        if args.what == "flight":
+            _check_flight_options(args)
+            if is_ulog_path(args.input):
+                return run_ulog(args)
         return handlers[args.what](args)
     except (
         ConfigError,
