@@ -28,6 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "identify": ("offboard.app.cmd_identify", "identify inertia, motor curve, flight params"),
     "tune": ("offboard.app.cmd_tune", "search controller and observer gains"),
     "sweep": ("offboard.app.cmd_sweep", "Monte Carlo robustness sweep of a gain set"),
+    "compare": ("offboard.app.cmd_compare", "our flight log beside PX4's ULog of the same flight"),
 }
 
 

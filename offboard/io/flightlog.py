@@ -21,6 +21,7 @@ then records, each with ``type`` and ``t`` (s, the log's monotonic clock):
 from __future__ import annotations
 
 import json
+import lzma
 import math
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -73,13 +74,25 @@ class FlightLogWriter:
 
 
 def read_flight_log(path: str | Path) -> tuple[dict[str, Any], Iterator[dict[str, Any]]]:
-    """Return (meta, records). Raises FlightLogError naming the file and line on bad input."""
+    """Return (meta, records) of a ``.jsonl`` or ``.jsonl.xz`` log.
+
+    Raises FlightLogError naming the file and line on bad input.
+    """
     p = Path(path)
     try:
-        f = p.open(encoding="utf-8")
+        # a shipped log may be xz-compressed (``*.jsonl.xz``): read it as it is
+        f: IO[str] = (
+            lzma.open(p, "rt", encoding="utf-8")  # noqa: SIM115 (closed by records())
+            if p.suffix == ".xz"
+            else p.open(encoding="utf-8")
+        )
     except OSError as exc:
         raise FlightLogError(f"{p}: cannot open: {exc.strerror}") from exc
-    first = f.readline()
+    try:
+        first = f.readline()
+    except (lzma.LZMAError, EOFError) as exc:
+        f.close()
+        raise FlightLogError(f"{p}: not an xz file ({exc})") from exc
     try:
         meta = json.loads(first)
     except json.JSONDecodeError as exc:

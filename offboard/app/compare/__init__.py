@@ -1,0 +1,1 @@
+"""``offboard compare``: our flight log beside PX4's ULog."""
