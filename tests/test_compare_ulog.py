@@ -86,7 +86,8 @@ def test_setpoint_delay_matches_value_matching_and_is_physical(pair) -> None:
         if dist[j] < 1e-5 and j < t_ours.size:
             lags.append(px4.sp_t[k] - t_ours[j])
     assert len(lags) > 20
-    assert abs(float(np.median(lags)) - d["delay_s"]) < 0.012, (np.median(lags), d)
+    # within one lockstep step of SIH (4 ms) plus a millisecond of the search grid
+    assert abs(float(np.median(lags)) - d["delay_s"]) < 0.005, (np.median(lags), d)
 
 
 def test_estimate_vs_ekf2_rms_matches_the_gcs_logger(pair) -> None:

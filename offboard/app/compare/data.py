@@ -153,6 +153,7 @@ def measure(ours: Ours, px4: Px4, max_delay_s: float) -> dict[str, Any]:
     # roll and pitch only: yaw is a heading convention, not a response
     d = align.estimate_delay(ours.t, ours.euler_r[:, :2], px4.sp_t, px4.sp_euler[:, :2],
                              max_delay_s=max_delay_s)
+    # PX4's attitude setpoint in offboard is a copy of ours; its attitude a response to it
     tr = align.estimate_delay(px4.sp_t, px4.sp_euler[:, :2], px4.att_t, px4.att_euler[:, :2],
                               max_delay_s=max_delay_s)
     per, tot, n = align.rms_error(ours.t, ours.p_L, px4.pos_t, px4.pos_L)

@@ -62,46 +62,51 @@ def overlap(t_a: FloatArray, t_b: FloatArray) -> tuple[float, float]:
 
 @dataclass(frozen=True, slots=True)
 class DelayFit:
-    delay_s: float  # b(t + delay) matches a(t) best
+    delay_s: float  # the receiver's sample at t matches what the sender held at t - delay
     rms_at_delay: float
     rms_at_zero: float
     samples: int
 
 
+def _interp(t_src: FloatArray, x_src: FloatArray, t: FloatArray) -> FloatArray:
+    return np.column_stack([np.interp(t, t_src, x_src[:, j]) for j in range(x_src.shape[1])])
+
+
 def estimate_delay(
-    t_a: FloatArray,
-    x_a: FloatArray,
-    t_b: FloatArray,
-    x_b: FloatArray,
+    t_sent: FloatArray,
+    x_sent: FloatArray,
+    t_recv: FloatArray,
+    x_recv: FloatArray,
     max_delay_s: float = 0.5,
     step_s: float = 0.001,
 ) -> DelayFit:
-    """The shift d in [-max_delay, max_delay] minimising rms(a(t) - b(t + d)) (columns summed).
+    """How long after it was sent a command shows in the receiver's (sparser) log.
 
-    ``x_a`` (n, k) and ``x_b`` (m, k) are sampled at sorted times; b is interpolated linearly.
+    The receiver logs copies of some of the sender's commands. For each shift d in [-max, max]
+    the RMS of x_recv(t) - x_sent(t - d) over the receiver's samples is computed, x_sent
+    interpolated linearly between its (denser) samples: a copy matches exactly only at the
+    instant its command was sent, so the RMS is smallest at d = the latency. Columns (n, k) are
+    summed in the RMS.
     """
     if not (math.isfinite(max_delay_s) and max_delay_s > 0 and math.isfinite(step_s)
             and step_s > 0):
         raise AlignError("max delay and step must be finite and > 0")
-    lo, hi = overlap(t_a, t_b)
-    sel = (t_a >= lo + max_delay_s) & (t_a <= hi - max_delay_s)
+    lo, hi = overlap(t_recv, t_sent)
+    sel = (t_recv >= lo + max_delay_s) & (t_recv <= hi - max_delay_s)
     if np.count_nonzero(sel) < 10:
         raise AlignError("the logs overlap for less than twice the delay searched")
-    ta, xa = t_a[sel], x_a[sel].reshape(np.count_nonzero(sel), -1)
-    xb = x_b.reshape(t_b.size, -1)
+    tr = t_recv[sel]
+    xr = x_recv[sel].reshape(tr.size, -1)
+    xs = x_sent.reshape(t_sent.size, -1)
 
     def rms(d: float) -> float:
-        bi = np.column_stack([np.interp(ta + d, t_b, xb[:, j]) for j in range(xb.shape[1])])
-        return float(np.sqrt(np.mean(np.sum((xa - bi) ** 2, axis=1))))
+        e = xr - _interp(t_sent, xs, tr - d)
+        return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
 
     lags = np.arange(-max_delay_s, max_delay_s + 0.5 * step_s, step_s)
-    coarse = lags[:: max(1, int(round(0.01 / step_s)))]
-    r = np.array([rms(float(d)) for d in coarse])
-    c = float(coarse[int(np.argmin(r))])
-    fine = lags[np.abs(lags - c) <= 0.01 + 1e-12]
-    rf = np.array([rms(float(d)) for d in fine])
-    best = float(fine[int(np.argmin(rf))])
-    return DelayFit(best, float(rf.min()), rms(0.0), int(ta.size))
+    r = np.array([rms(float(d)) for d in lags])
+    i = int(np.argmin(r))
+    return DelayFit(round(float(lags[i]), 9), float(r[i]), rms(0.0), int(tr.size))
 
 
 def rms_error(
