@@ -12,7 +12,7 @@ from offboard.app import cli
 from offboard.app.cmd_identify import from_ulog
 from offboard.config.vehicle import load_vehicle
 from offboard.core.ident import px4_log as pl
-from offboard.io.ulog import Ulog, UlogError, read_ulog
+from offboard.io.ulog import Topic, Ulog, UlogError, read_ulog
 
 DATA = Path(__file__).parent / "data" / "px4-sih"
 NOGUST = DATA / "service-nogust.ulg.xz"
@@ -111,3 +111,30 @@ def test_a_corrupt_ulog_is_a_one_line_error(tmp_path: Path) -> None:
     with pytest.raises(UlogError, match=r"x\.ulg"):
         read_ulog(bad)
     assert cli.main(["identify", "flight", str(bad)]) == 2
+
+
+def test_the_lag_is_sih_s_euler_step() -> None:
+    # SIH: u += dt / tau (u_sp - u) once per step; the continuous lag used must match it exactly
+    m = pl.SihRotorModel(tau_s=0.05, step_s=0.004)
+    t = np.arange(200) * m.step_s
+    sp = np.where(t >= 0.1, 0.7, 0.3)
+    u = np.empty_like(sp)
+    u[0] = sp[0]
+    for k in range(1, t.size):
+        u[k] = u[k - 1] + m.step_s / m.tau_s * (sp[k - 1] - u[k - 1])
+    # the set point held over each step: (t0, sp0), (t1 - eps, sp0), (t1, sp1), (t2 - eps, sp1)...
+    th = np.repeat(t, 2)[1:]
+    th[::2][1:] -= 1e-9
+    th = np.sort(th)
+    held = np.repeat(sp, 2)[:-1]
+    y = pl.first_order_lag(th, held[:, None], m.lag_s())[::2, 0]
+    assert np.max(np.abs(y - u[: y.size])) < 1e-6
+
+
+def test_airborne_needs_the_rotors_to_carry_the_vehicle() -> None:
+    # the land detector may never see a landing (a gust on the ground): idle motors are not flight
+    t = np.arange(0.0, 10.0, 0.1)
+    land = Topic("vehicle_land_detected", np.array([0.0, 1.0]), {"landed": np.array([1.0, 0.0])})
+    u = np.where((t > 3.0) & (t < 6.0), 0.5, 0.02)[:, None] * np.ones((1, 4))
+    air = from_ulog.Airborne(land, t, u, 0.1, -math.inf, math.inf)(t)
+    assert np.all(air == ((t > 3.0) & (t < 6.0)))

@@ -107,6 +107,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     sp.add_argument("--t0", type=float, default=-math.inf, help="start of the span used (s)")
     sp.add_argument("--t1", type=float, default=math.inf, help="end of the span used (s)")
     sp.add_argument("--z-min", type=float, default=0.15, help="airborne above this height (m)")
+    sp.add_argument(
+        "--u-min",
+        type=float,
+        default=0.1,
+        help="ULog only: airborne needs the mean motor command above this (0..1)",
+    )
     sp.add_argument("--window", type=float, default=0.1, help="rate-increment window (s)")
     sp.add_argument("--blocks", type=int, default=10, help="batch-means blocks for the CIs")
     common(sp)
@@ -123,6 +129,8 @@ def _check_flight_options(args: argparse.Namespace) -> None:
         raise ValueError(f"--window must be a finite number > 0 s, got {args.window!r}")
     if args.blocks < 2:
         raise ValueError(f"--blocks must be at least 2, got {args.blocks}")
+    if not (math.isfinite(args.u_min) and 0.0 <= args.u_min < 1.0):
+        raise ValueError(f"--u-min must be in [0, 1), got {args.u_min!r}")
     if not math.isfinite(args.z_min):
         raise ValueError(f"--z-min must be finite, got {args.z_min!r}")
     for name in ("t0", "t1"):

@@ -29,7 +29,7 @@ TOPICS = (
 )
 
 
-def sih_model(log: Ulog) -> pl.SihRotorModel:
+def sih_model(log: Ulog, step_s: float = 0.0) -> pl.SihRotorModel:
     if int(log.parameters.get("SIH_VEHICLE_TYPE", -1.0)) != 0:
         raise fl.FlightDataError(
             f"{log.path}: not an SIH quadrotor (SIH_VEHICLE_TYPE 0): the rotor model is unknown"
@@ -40,34 +40,53 @@ def sih_model(log: Ulog) -> pl.SihRotorModel:
         l_roll_m=log.param("SIH_L_ROLL"),
         l_pitch_m=log.param("SIH_L_PITCH"),
         tau_s=log.parameters.get("SIH_T_TAU", 0.0),
+        step_s=step_s,
     )
 
 
-def airborne(land: Topic, t: np.ndarray, t0: float, t1: float) -> np.ndarray:
-    """PX4's land detector says flying, inside [t0, t1] (s of the log's clock)."""
-    i = np.clip(np.searchsorted(land.t, t, side="right") - 1, 0, land.t.size - 1)
-    flying = land.get("landed")[i] == 0
-    return np.asarray(flying & (t >= land.t[0]) & (t >= t0) & (t <= t1), dtype=bool)
+class Airborne:
+    """Flying: PX4's land detector says so and the rotors carry the vehicle (mean command > u_min).
+
+    The command matters: a vehicle pushed around on the ground (a gust through the landing) can
+    keep the land detector from ever seeing it land, while the floor, not the rotors, carries it;
+    EKF2's height is no help then (it drifts by decimetres on the ground in these logs).
+    """
+
+    def __init__(self, land: Topic, t_u: np.ndarray, u: np.ndarray, u_min: float, t0: float,
+                 t1: float) -> None:
+        self.land, self.t0, self.t1 = land, t0, t1
+        self.t_u, self.u_mean, self.u_min = t_u, u.mean(axis=1), u_min
+
+    @staticmethod
+    def _hold(ts: np.ndarray, x: np.ndarray, t: np.ndarray) -> np.ndarray:
+        return np.asarray(x[np.clip(np.searchsorted(ts, t, side="right") - 1, 0, ts.size - 1)])
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        flying = self._hold(self.land.t, self.land.get("landed"), t) == 0
+        carried = np.interp(t, self.t_u, self.u_mean) > self.u_min
+        inside = (t >= self.land.t[0]) & (t >= self.t0) & (t <= self.t1)
+        return np.asarray(flying & carried & inside, dtype=bool)
 
 
-def identify(log: Ulog, rates: str, window_s: float, blocks: int, t0: float, t1: float
-             ) -> dict[str, Any]:
+def identify(log: Ulog, rates: str, window_s: float, blocks: int, t0: float, t1: float,
+             u_min: float = 0.1) -> dict[str, Any]:
     """All fits on one parsed log; the report of :func:`run_ulog` without the vehicle file."""
-    model = sih_model(log)
-    land = log.topic("vehicle_land_detected")
+    sc = log.topic("sensor_combined")
+    # SIH steps once per IMU sample (lockstep): its lag is an Euler step of that period
+    model = sih_model(log, float(np.median(np.diff(sc.t))))
     am = log.topic("actuator_motors")
     t_u, u = am.t_sample(), am.vec("control[{}]", 4)
-    sc = log.topic("sensor_combined")
+    airborne = Airborne(log.topic("vehicle_land_detected"), t_u, u, u_min, t0, t1)
     mass = pl.identify_mass(
         sc.t, sc.get("accelerometer_m_s2[2]"), t_u, u, model,
-        airborne(land, sc.t, t0, t1), blocks=blocks,
+        airborne(sc.t), blocks=blocks,
     )
     if rates == "auto":
         rates = "groundtruth" if log.has("vehicle_angular_velocity_groundtruth") else "gyro"
     wt = log.topic("vehicle_angular_velocity_groundtruth" if rates == "groundtruth"
                    else "vehicle_angular_velocity")
     t_w, w = wt.t_sample(), wt.vec("xyz[{}]", 3)
-    use = airborne(land, t_w, t0, t1)
+    use = airborne(t_w)
     tau_u = u @ model.torque_matrix().T
     sparse = pl.identify_inertia(t_w, w, t_u, tau_u, model, use, window_s, blocks)
     dense = None
@@ -113,14 +132,14 @@ def identify(log: Ulog, rates: str, window_s: float, blocks: int, t0: float, t1:
 def run_ulog(args: argparse.Namespace) -> int:
     path = Path(args.input)
     log = read_ulog(path, TOPICS)
-    r = identify(log, args.rates, args.window, args.blocks, args.t0, args.t1)
+    r = identify(log, args.rates, args.window, args.blocks, args.t0, args.t1, args.u_min)
     model: pl.SihRotorModel = r["model"]
     mass: pl.MassFit = r["mass"]
     params, prov, _ = load_vehicle_file(args.vehicle)
     text = [
         f"PX4 ULog {path}: SIH rotor model assumed (T_MAX {model.t_max_n:g} N, Q_MAX "
         f"{model.q_max_nm:g} N m, arms {model.l_roll_m:g} / {model.l_pitch_m:g} m, lag "
-        f"{model.tau_s:g} s)",
+        f"{model.tau_s:g} s in {1e3 * model.step_s:.0f} ms steps)",
         f"  thrust: sensor_combined specific force vs T_MAX sum(u), {mass.samples} samples, "
         f"residual rms {mass.residual_rms_m_s2:.3f} m/s^2",
         f"  mass {mass.mass_kg.value:.4f} kg (95 % CI {mass.mass_kg.ci_low:.4f} .. "
@@ -141,7 +160,7 @@ def run_ulog(args: argparse.Namespace) -> int:
         "input": str(path),
         "rotor_model": {"t_max_n": model.t_max_n, "q_max_nm": model.q_max_nm,
                         "l_roll_m": model.l_roll_m, "l_pitch_m": model.l_pitch_m,
-                        "tau_s": model.tau_s},
+                        "tau_s": model.tau_s, "step_s": model.step_s},
         "thrust": {
             "mass_kg": estimate_json(mass.mass_kg),
             "theta_per_kg": estimate_json(mass.theta),

@@ -2,7 +2,9 @@
 
 The rotor model is SIH's own (PX4 v1.16 ``simulator_sih/sih.cpp``, quadrotor): the motor command
 u_i in [0, 1] (``actuator_motors.control[i]``, equal to SIH's ``actuator_outputs_sim`` for
-PWM 1000-2000 and no thrust-model factor) passes a first-order lag of SIH_T_TAU, then
+PWM 1000-2000 and no thrust-model factor) passes SIH's first-order lag, an Euler step per
+simulator step dt (u += dt / SIH_T_TAU (u_sp - u), a continuous lag of -dt / ln(1 - dt / tau)),
+then
 
     T = T_MAX (u0 + u1 + u2 + u3)                 (along -z_FRD)
     tau_x = L_ROLL T_MAX (-u0 + u1 + u2 - u3)
@@ -50,6 +52,13 @@ class SihRotorModel:
     l_roll_m: float = 0.2
     l_pitch_m: float = 0.2
     tau_s: float = 0.05
+    step_s: float = 0.0  # SIH's integration step (its IMU period); 0: the lag as continuous
+
+    def lag_s(self) -> float:
+        """The continuous time constant of SIH's discrete lag (Euler step of ``step_s``)."""
+        if 0.0 < self.step_s < self.tau_s:
+            return -self.step_s / math.log(1.0 - self.step_s / self.tau_s)
+        return self.tau_s
 
     def torque_matrix(self) -> FloatArray:
         """(3, 4): body FRD torques per unit motor command."""
@@ -125,7 +134,7 @@ def identify_mass(
 ) -> MassFit:
     """theta = 1 / m from -a_z^FRD = theta T_MAX sum(lag(u)) on the samples flagged in ``use``."""
     ui = np.column_stack([np.interp(t_acc, t_u, u[:, j]) for j in range(u.shape[1])])
-    thrust = model.t_max_n * first_order_lag(t_acc, ui, model.tau_s).sum(axis=1)
+    thrust = model.t_max_n * first_order_lag(t_acc, ui, model.lag_s()).sum(axis=1)
     x, y = thrust[use], -acc_z_frd[use]
     beta, half, nb = batch_lstsq(y, x[:, None], blocks)
     th = _est(beta[0], half[0], x.size, nb)
@@ -198,7 +207,7 @@ def identify_inertia(
 ) -> InertiaFit:
     """I_i from the torque impulse regressed on the rate increment (module docstring)."""
     ti = np.column_stack([np.interp(t_w, t_tau, tau_frd[:, j]) for j in range(3)])
-    tau = first_order_lag(t_w, ti, model.tau_s)
+    tau = first_order_lag(t_w, ti, model.lag_s())
     t, w, tau = t_w[use], w_frd[use], tau[use]
     if t.size < 8 * blocks:
         raise FlightDataError(f"only {t.size} airborne rate samples in the selected span")
