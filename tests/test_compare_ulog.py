@@ -128,3 +128,12 @@ def test_missing_file_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert cli.main(["compare", str(tmp_path / "no.jsonl"), str(tmp_path / "no.ulg")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no.jsonl" in err[0]
+
+
+def test_a_flight_log_that_is_not_xz_is_one_line(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "f.flightlog.jsonl.xz"
+    bad.write_bytes(b"plain text, not xz")
+    assert cli.main(["compare", str(bad), str(DATA / "service-gust.ulg.xz")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not an xz file" in err[0]
