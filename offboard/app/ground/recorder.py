@@ -24,12 +24,21 @@ from typing import IO, Any
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from offboard.app.ground.fox_messages import DERIVED, FoxBuilder, FoxMessage, stream_schema
+from offboard.app.ground.fox_messages import (
+    DERIVED,
+    POSE_SCHEMA,
+    FoxBuilder,
+    FoxMessage,
+    pose_doc,
+    stream_schema,
+)
 from offboard.io import telemetry as tm
 from offboard.io.telemetry import Message
 
 PROFILE = "offboard"
 POSE_TOPICS = ("pose", "pose_ref")  # Foxglove's 3D panel draws these (frame "lab", ENU)
+_POSE_SCHEMA = POSE_SCHEMA  # the names `offboard compare` writes its MCAP poses with
+_pose = pose_doc
 
 
 def schema_of(stream: str) -> dict[str, Any]:
