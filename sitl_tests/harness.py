@@ -21,6 +21,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from offboard import children
 from offboard.app.service.service import FlightResult, FlightService
 from offboard.app.service.sources import Px4PositionSource
 from offboard.config.service import ServiceConfig, load_service_config
@@ -93,7 +94,7 @@ class Vehicle:
         if camera_port:
             cmd += ["--camera-port", str(camera_port)]
         self.trace_path = trace
-        self.proc = subprocess.Popen(
+        self.proc = children.popen(
             cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
         )
         assert self.proc.stdout is not None
@@ -200,7 +201,7 @@ def start_run(
     scale = speed if speed is not None else (1.0 if REAL_PX4 else SPEED)
     cmd = [sys.executable, "-m", "offboard.app.cli", "run", "--config", str(cfg_path), "--json"]
     cmd += ["--log", str(log), "--time-scale", str(scale), *extra]
-    return subprocess.Popen(
+    return children.popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
     )
 

@@ -15,11 +15,13 @@ ROOT = Path(__file__).resolve().parents[1]
 # layer -> the offboard/vision layers it may import
 ALLOWED: dict[str, set[str]] = {
     "offboard.core": {"offboard.core"},
+    "offboard.children": {"offboard.children"},  # child processes: standard library only
     "offboard.config": {"offboard.core", "offboard.config"},
     "offboard.io": {"offboard.core", "offboard.config", "offboard.io"},
     "vision": {"offboard.core", "offboard.config", "vision"},
     "offboard.sim": {"offboard.core", "offboard.config", "offboard.io", "offboard.sim", "vision"},
-    "offboard.tune": {"offboard.core", "offboard.config", "offboard.sim", "offboard.tune"},
+    "offboard.tune": {"offboard.core", "offboard.config", "offboard.sim", "offboard.tune",
+                      "offboard.children"},
     "offboard.app": {"offboard", "vision"},
 }
 # third-party or stdlib modules that pure maths must not touch

@@ -220,6 +220,7 @@ def demo_flight(
     simulated vehicle's SCHED_FIFO priority (0: normal scheduling)."""
     import dataclasses
 
+    from offboard import children
     from offboard.app.cmd_run import open_telemetry, source_factory
     from offboard.app.service.service import FlightService
 
@@ -259,7 +260,8 @@ def demo_flight(
         f"{'gust' if gust else 'still air'}), "
         + (f"Kinect on port {cam_port}" if cam_port else f"sensing {cfg.camera.source}")
     )
-    veh = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, cwd=REPO)
+    # dies with this process however it dies (children.popen): no vehicle is left flying
+    veh = children.popen(cmd, stdout=subprocess.PIPE, text=True, cwd=REPO)
     ground_station: Ground | None = None
     pub = session = None
     wall0 = time.monotonic()

@@ -9,10 +9,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from typing import Any
 
+from offboard import children
 from offboard.config.gains import load_gains
 from offboard.core.gains import Gains
 from offboard.core.observers import OBSERVERS as REGISTRY
@@ -159,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
         for obs in observers
     ]
     if args.jobs > 1:
-        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        with children.process_pool(args.jobs) as pool:
             runs = list(pool.map(_one, jobs))
     else:
         runs = []

@@ -39,6 +39,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from offboard import children
+
 REPO = Path(__file__).resolve().parents[2]
 CONFIGS = REPO / "mission_configs"
 
@@ -117,7 +119,7 @@ class Worker:
         self._err = open(err_path, "w", encoding="utf-8")  # noqa: SIM115 (closed in wait)
         self.err_path = err_path
         # its own process group: the worker and its simulated vehicle are stopped together
-        self.proc = subprocess.Popen(
+        self.proc = children.popen(
             cmd,
             stdout=subprocess.PIPE,
             stderr=self._err,

@@ -8,11 +8,12 @@ not depend on the executor: tasks carry their own seeds.
 from __future__ import annotations
 
 import concurrent.futures as cf
-import multiprocessing as mp
 import os
 import signal
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol, TypeVar
+
+from offboard.children import process_pool
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -80,9 +81,7 @@ class ProcessExecutor:
         self.workers = workers
         for name in _THREAD_VARS:
             os.environ.setdefault(name, "1")
-        self._pool = cf.ProcessPoolExecutor(
-            max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker
-        )
+        self._pool = process_pool(workers, initializer=_init_worker)
 
     def map(self, fn: Callable[[T], R], tasks: Sequence[T],
             on_done: DoneFn | None = None) -> list[R]:
