@@ -120,7 +120,7 @@ def test_camera_serves_frames_of_the_true_pose_with_simulation_timestamps() -> N
     ("args", "message"),
     [
         (("--param", "NOPE=1"), "unknown parameter 'NOPE'"),
-        (("--speed", "0"), "speed must be > 0"),
+        (("--speed", "0"), "--speed: must be a finite number > 0"),
         (("--link-loss", "3"), "--link-loss"),
         (("--motor-efficiency", "1,2"), "expected 4 numbers"),
         (("--scenario", "no-such-scenario"), "no such scenario"),

@@ -175,8 +175,8 @@ def _pose_from(d: dict[str, Any], where: str) -> Pose:
 
 def _load_yaml(path: Path) -> dict[str, Any]:
     try:
-        data = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError) as exc:
+        data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise CameraFileError(f"{path}: cannot read: {exc}") from exc
     if not isinstance(data, dict):
         raise CameraFileError(f"{path}: expected a mapping at the top level")

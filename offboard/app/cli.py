@@ -11,7 +11,9 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import Any
 
+from offboard.app.args import OptionError, Parser
 from offboard.config.errors import ConfigError
 
 # name -> (module, one-line help)
@@ -41,6 +43,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def subcommand_parser(name: str, module: Any = None) -> Parser:
+    """The parser of ``offboard NAME``: one-line errors (``PROG: --opt: rule``, exit 2), which
+    a subcommand's own subparsers inherit."""
+    module_name, help_text = COMMANDS[name]
+    if module is None:
+        module = importlib.import_module(module_name)
+    sub = Parser(prog=f"offboard {name}", description=help_text)
+    module.add_arguments(sub)
+    return sub
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args_list = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -50,7 +63,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     name = args_list[0]
     if name not in COMMANDS:
         parser.error(f"unknown command {name!r} (choose from {', '.join(COMMANDS)})")
-    module_name, help_text = COMMANDS[name]
+    module_name = COMMANDS[name][0]
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:
@@ -58,12 +71,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"offboard {name}: not available in this build", file=sys.stderr)
             return 2
         raise
-    sub = argparse.ArgumentParser(prog=f"offboard {name}", description=help_text)
-    module.add_arguments(sub)
-    args = sub.parse_args(args_list[1:])
+    args = subcommand_parser(name, module).parse_args(args_list[1:])
     try:
         return int(module.run(args))
-    except ConfigError as exc:
+    except (ConfigError, OptionError) as exc:
         # a bad scenario, gains or config named on the command line, by any subcommand: the
         # error names the file and the field; a traceback would add nothing
         print(f"offboard {name}: {exc}", file=sys.stderr)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -28,6 +29,7 @@ import cv2
 import numpy as np
 import yaml
 
+from offboard.app import args as checks
 from vision.calibration import (
     BoardSpec,
     CalibrationError,
@@ -56,6 +58,8 @@ def _vec(text: str, name: str) -> tuple[float, float, float]:
         raise CalibrationError(f"{name}: {text!r} is not X,Y,Z") from exc
     if len(v) != 3:
         raise CalibrationError(f"{name}: {text!r} needs 3 components")
+    if not all(math.isfinite(c) for c in v):
+        raise CalibrationError(f"{name}: {text!r} must be finite numbers")
     return (v[0], v[1], v[2])
 
 
@@ -66,7 +70,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     src.add_argument("--points", metavar="YAML", help="lab point / pixel pairs")
     src.add_argument("--synthetic", action="store_true", help="self-check on a rendered board")
     p.add_argument("--image", help="colour image (PNG/JPG) from the Kinect")
-    p.add_argument("--square-m", type=float, default=0.08, help="chessboard square size (m)")
+    p.add_argument(
+        "--square-m",
+        type=checks.real(gt=0.0, le=10.0, unit="m"),
+        default=0.08,
+        help="chessboard square size (m)",
+    )
     p.add_argument("--board-origin", default="-0.4,0,0.4", help="lab X,Y,Z of the first corner")
     p.add_argument("--board-x-axis", default="1,0,0", help="lab direction along a row")
     p.add_argument("--board-y-axis", default="0,0,-1", help="lab direction down a column")
@@ -76,7 +85,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=str(DEFAULT_EXTRINSIC_FILE),
         help="initial extrinsic (markers) / reference pose (synthetic)",
     )
-    p.add_argument("--out", help=f"extrinsic file to write (default {DEFAULT_EXTRINSIC_FILE})")
+    p.add_argument(
+        "--out",
+        type=checks.out_file(),
+        help=f"extrinsic file to write (default {DEFAULT_EXTRINSIC_FILE})",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -107,8 +120,8 @@ def _image(args: argparse.Namespace) -> np.ndarray:
 
 def _yaml(path: str) -> dict[str, object]:
     try:
-        data = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError) as exc:
+        data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise CalibrationError(f"{path}: {exc}") from exc
     if not isinstance(data, dict):
         raise CalibrationError(f"{path}: expected a mapping")

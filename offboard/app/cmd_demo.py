@@ -32,13 +32,20 @@ from typing import Any
 
 import numpy as np
 
+from offboard.app import args as checks
+
 REPO = Path(__file__).resolve().parents[2]
 DEMO_CONFIG = REPO / "mission_configs" / "flight" / "demo.yaml"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", default=str(DEMO_CONFIG), help="run config of the service")
-    p.add_argument("--out", default="out/demo", help="directory for the log, truth and plots")
+    p.add_argument(
+        "--out",
+        type=checks.out_dir(),
+        default="out/demo",
+        help="directory for the log, truth and plots",
+    )
     p.add_argument("--no-plot", action="store_true", help="skip the figures")
     p.add_argument("--no-gust", action="store_true", help="fly in still air")
     p.add_argument(
@@ -50,7 +57,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument(
         "--vehicles",
-        type=int,
+        type=checks.count(1, 4),
         default=1,
         metavar="N",
         help="fly N (2-4) vehicles uav1..uavN at once (instances 7.., Zenoh tcp/127.0.0.1:7457..)"

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from offboard.app import args as checks
 from offboard.io.zenoh_link import (
     DEFAULT_ENDPOINT,
     LinkConfig,
@@ -52,17 +53,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="peer (default: connect to the vehicles) or client of a zenohd router",
     )
     p.add_argument("--vehicle", default="all", help="vehicle id, or 'all' (default)")
-    p.add_argument("--record", metavar="FILE", help="record to an MCAP file (Foxglove)")
-    p.add_argument("--web", type=int, metavar="PORT", help="serve the dashboard on 127.0.0.1:PORT")
+    p.add_argument(
+        "--record", type=checks.out_file(), metavar="FILE", help="record to an MCAP file (Foxglove)"
+    )
+    p.add_argument(
+        "--web", type=checks.port(), metavar="PORT", help="serve the dashboard on 127.0.0.1:PORT"
+    )
     p.add_argument("--web-host", default="127.0.0.1", help="address the dashboard binds to")
     p.add_argument("--no-view", action="store_true", help="no terminal view")
-    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.add_argument("--duration", type=checks.duration_s(1e7), help="stop after this many seconds")
     p.add_argument("--auth", metavar="FILE", help="Zenoh credentials (YAML user/password)")
     p.add_argument("--zenoh-config", metavar="FILE", help="a zenoh JSON5 config to start from")
-    p.add_argument("--speed", type=float, default=1.0, help="replay speed (0: as fast as possible)")
+    p.add_argument(
+        "--speed",
+        type=checks.real(ge=0.0, le=1000.0),
+        default=1.0,
+        help="replay speed (0: as fast as possible)",
+    )
     p.add_argument("--publish", metavar="ENDPOINT", help="replay: re-publish, listening here")
     p.add_argument("--listen", default=DEFAULT_ENDPOINT, help="feed: endpoint to listen on")
-    p.add_argument("--vehicles", type=int, default=1, help="feed: number of simulated vehicles")
+    p.add_argument(
+        "--vehicles", type=checks.count(1, 64), default=1, help="feed: number of simulated vehicles"
+    )
     p.add_argument(
         "--accept-commands",
         metavar="DICT",
@@ -70,7 +82,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--timeout",
-        type=float,
+        type=checks.real(gt=0.0, le=3600.0, unit="s"),
         help="send: seconds to wait for the ack (default 3; kill 10: acknowledged once PX4 "
         "reports disarmed, retried through pymavlink if MAVSDK fails)",
     )

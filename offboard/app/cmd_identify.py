@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from offboard.app import args as checks
 from offboard.config.errors import ConfigError
 from offboard.config.paths import resolve
 from offboard.config.vehicle import dump_vehicle, load_vehicle, load_vehicle_provenance
@@ -63,14 +64,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     common(sp)
     sp = sub.add_parser("geometry", help="cylinders and rods -> inertia (eq. 2.35-2.36)")
     sp.add_argument("input", help="geometry YAML (see mission_configs/bench/s500_geometry.yaml)")
-    sp.add_argument("--arms", type=int, help="override n_arms (the thesis prints 1)")
+    sp.add_argument(
+        "--arms", type=checks.count(1, 64), help="override n_arms (the thesis prints 1)"
+    )
     common(sp)
     sp = sub.add_parser("motor", help="dynamometer CSV -> PWM(f), f(tau), b, c (eq. 2.37-2.38)")
     sp.add_argument("input", help="RCbenchmark 1580 CSV export")
-    sp.add_argument("--plot", metavar="DIR", help="write motor_fit.png to DIR")
+    sp.add_argument(
+        "--plot", type=checks.out_dir(), metavar="DIR", help="write motor_fit.png to DIR"
+    )
     sp.add_argument(
         "--pwm-max",
-        type=float,
+        type=checks.real(gt=0.0, le=100_000.0, unit="us"),
         default=2000.0,
         help="ESC maximum: rows at or above are saturated (us)",
     )
@@ -107,17 +112,46 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     sp.add_argument(
         "--inertia", action="store_true", help="with --write: also write the identified inertias"
     )
-    sp.add_argument("--t0", type=float, default=-math.inf, help="start of the span used (s)")
-    sp.add_argument("--t1", type=float, default=math.inf, help="end of the span used (s)")
-    sp.add_argument("--z-min", type=float, default=0.15, help="airborne above this height (m)")
-    sp.add_argument("--window", type=float, default=0.1, help="rate-increment window (s)")
-    sp.add_argument("--blocks", type=int, default=10, help="batch-means blocks for the CIs")
+    sp.add_argument(
+        "--t0",
+        type=checks.real(ge=-1e9, le=1e9, unit="s"),
+        default=-math.inf,
+        help="start of the span used (s)",
+    )
+    sp.add_argument(
+        "--t1",
+        type=checks.real(ge=-1e9, le=1e9, unit="s"),
+        default=math.inf,
+        help="end of the span used (s)",
+    )
+    sp.add_argument(
+        "--z-min",
+        type=checks.real(ge=-100.0, le=100.0, unit="m"),
+        default=0.15,
+        help="airborne above this height (m)",
+    )
+    sp.add_argument(
+        "--window",
+        type=checks.real(gt=0.0, le=60.0, unit="s"),
+        default=0.1,
+        help="rate-increment window (s)",
+    )
+    sp.add_argument(
+        "--blocks", type=checks.count(2, 10_000), default=10, help="batch-means blocks for the CIs"
+    )
     common(sp)
     sp = sub.add_parser("synth-bench", help="write a dynamometer CSV sampled on eq. 2.37-2.38")
-    sp.add_argument("output", help="CSV path")
-    sp.add_argument("--noise", type=float, default=0.02, help="relative noise (0.02 = 2 %%)")
-    sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--repeat", type=int, default=5, help="samples per PWM step")
+    sp.add_argument("output", type=checks.out_file(), help="CSV path")
+    sp.add_argument(
+        "--noise",
+        type=checks.real(ge=0.0, le=1.0),
+        default=0.02,
+        help="relative noise (0.02 = 2 %%)",
+    )
+    sp.add_argument("--seed", type=checks.seed(), default=0)
+    sp.add_argument(
+        "--repeat", type=checks.count(1, 10_000), default=5, help="samples per PWM step"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -190,6 +224,8 @@ def _json_default(o: Any) -> Any:
 def _read_yaml(path: Path, schema: str) -> dict[str, Any]:
     try:
         doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(path, "", f"cannot read: {exc}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         raise ConfigError(

@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from offboard.app import args as checks
 from offboard.app.service.service import FlightResult, FlightService
 from offboard.app.service.sources import Px4PositionSource, VisionBridge
 from offboard.config.errors import ConfigError
@@ -26,17 +27,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", required=True, help="run config (mission_configs/flight/*.yaml)")
     p.add_argument("--mission", help="override the config's mission file")
     p.add_argument("--link", help="override link.url (e.g. udpin://127.0.0.1:14540)")
-    p.add_argument("--frame-port", type=int, help="override camera.frame_port")
-    p.add_argument("--log", help="flight log path (default: LOG_DIR/<UTC time>.jsonl)")
     p.add_argument(
-        "--log-dir", help="override log.dir (the systemd unit: /var/lib/offboard/flights)"
+        "--frame-port", type=checks.port(allow_zero=False), help="override camera.frame_port"
+    )
+    p.add_argument(
+        "--log", type=checks.out_file(), help="flight log path (default: LOG_DIR/<UTC time>.jsonl)"
+    )
+    p.add_argument(
+        "--log-dir",
+        type=checks.out_dir(),
+        help="override log.dir (the systemd unit: /var/lib/offboard/flights)",
     )
     p.add_argument("--no-telemetry", action="store_true", help="do not open a Zenoh session")
     p.add_argument("--json", action="store_true", help="print the flight result as JSON")
-    p.add_argument("--preflight-timeout", type=float, default=15.0, help="s (default 15)")
+    p.add_argument(
+        "--preflight-timeout",
+        type=checks.real(gt=0.0, le=3600.0, unit="s"),
+        default=15.0,
+        help="s (default 15)",
+    )
     p.add_argument(
         "--time-scale",
-        type=float,
+        type=checks.real(gt=0.0, le=100.0),
         default=1.0,
         help="simulated vehicles only: the vehicle runs this many times real time",
     )
@@ -165,6 +177,20 @@ async def fly(cfg: ServiceConfig, args: argparse.Namespace) -> FlightResult:
             session.close()
 
 
+def _frame_server_missing(cfg: ServiceConfig) -> str:
+    """``camera.source: synthetic`` reads frames from a frame server (``offboard sitl --camera``):
+    ask it once before any link opens; the reason it cannot serve, or ''."""
+    if cfg.camera.source != "synthetic":
+        return ""
+    from vision.transport import FrameClient, TransportError
+
+    try:
+        FrameClient(cfg.camera.frame_port).close()
+    except TransportError as exc:
+        return f"{exc} (camera.source synthetic needs offboard sitl --camera running)"
+    return ""
+
+
 def exit_code(res: FlightResult) -> int:
     if not res.landed:
         return 4
@@ -183,6 +209,9 @@ def run(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"offboard run: {exc}", file=sys.stderr)
         return 2
+    missing = _frame_server_missing(cfg)
+    if missing:
+        return checks.fail("offboard run", "camera.frame_port", missing)
     res = asyncio.run(fly(cfg, args))
     summary = {
         "ok": res.ok,

@@ -9,6 +9,7 @@ from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
+from offboard.app import args as checks
 from offboard.app.progress import ProgressBar
 from offboard.config.errors import ConfigError
 from offboard.config.gains import load_gains
@@ -21,17 +22,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="a YAML under mission_configs/scenarios/ or its short name")
     p.add_argument("--controller", help="backstepping | bsmc | smc | pid")
     p.add_argument("--observer", help="none | ndo | sto | kdo")
-    p.add_argument("--rate", type=float, help="outer (position) loop rate, Hz")
-    p.add_argument("--inner-rate", type=float, help="inner (attitude) loop rate, Hz")
-    p.add_argument("--duration", type=float, help="simulated seconds")
+    p.add_argument("--rate", type=checks.rate_hz(), help="outer (position) loop rate, Hz")
+    p.add_argument("--inner-rate", type=checks.rate_hz(), help="inner (attitude) loop rate, Hz")
+    p.add_argument("--duration", type=checks.duration_s(), help="simulated seconds")
     p.add_argument("--sensing", choices=("ideal", "noisy", "kinect"), help="measurement model")
     p.add_argument("--estimator", choices=("imu", "cv"), help="velocity estimator (noisy/kinect)")
     p.add_argument("--gains", help="gains YAML (name under mission_configs/gains/ or path)")
-    p.add_argument("--seed", type=int, help="noise and turbulence seed")
-    p.add_argument("--mass-scale", type=float, help="airframe mass / vehicle-file mass")
+    p.add_argument("--seed", type=checks.seed(), help="noise and turbulence seed")
+    p.add_argument(
+        "--mass-scale", type=checks.real(gt=0.0, le=10.0), help="airframe mass / vehicle-file mass"
+    )
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
-    p.add_argument("--plot", metavar="DIR", help="write thesis-style PNG figures to DIR")
-    p.add_argument("--log", metavar="FILE", help="write a flight log (JSONL)")
+    p.add_argument(
+        "--plot", type=checks.out_dir(), metavar="DIR", help="write thesis-style PNG figures to DIR"
+    )
+    p.add_argument(
+        "--log", type=checks.out_file(), metavar="FILE", help="write a flight log (JSONL)"
+    )
     p.add_argument(
         "--compare", metavar="C/O,C/O", help="run several controller/observer pairs, overlaid"
     )
@@ -59,9 +66,12 @@ def simulate(args: argparse.Namespace) -> tuple[Scenario, list[SimResult]]:
     if args.estimator:
         sensing = replace(sensing, estimator=args.estimator)
     model_error = sc.model_error
-    if args.mass_scale:
+    if args.mass_scale is not None:
         model_error = replace(model_error, mass_scale=args.mass_scale)
     sc = replace(sc, sensing=sensing, model_error=model_error)
+    bad = checks.sim_overrides(args.rate, args.inner_rate, args.duration, sc)
+    if bad is not None:
+        raise checks.OptionError(bad)
     results = []
     pairs = _pairs(args, sc)
     for c, o in pairs:
@@ -163,6 +173,6 @@ def run_command(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     try:
         return run_command(args)
-    except (ConfigError, ValueError, RuntimeError) as exc:
+    except (ConfigError, ValueError, RuntimeError, OSError) as exc:
         print(f"offboard sim: {exc}", file=sys.stderr)
         return 2

@@ -5,12 +5,15 @@ AUTO.LOITER. Exits cleanly on SIGINT/SIGTERM and prints its figures (JSON) with 
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import threading
 from dataclasses import replace
 from pathlib import Path
 from types import FrameType
+
+from offboard.app import args as checks
 
 
 def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
@@ -20,28 +23,59 @@ def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
         raise ValueError(f"{what}: expected {n} comma-separated numbers") from None
     if len(vals) != n:
         raise ValueError(f"{what}: expected {n} numbers, got {len(vals)}")
+    if not all(math.isfinite(v) for v in vals):
+        raise ValueError(f"{what}: expected {n} finite numbers, got {text!r}")
     return vals
+
+
+MAX_INSTANCE = 65535 - 18570  # the highest port an instance binds is 18570 + N
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vehicle", default="s500", help="vehicle file or name (default s500)")
     p.add_argument("--scenario", default=None, help="scenario whose disturbances to apply")
     p.add_argument("--inner", choices=("px4", "smc"), default="px4", help="inner attitude loop")
-    p.add_argument("--inner-rate", type=float, default=250.0, help="inner loop rate (Hz)")
+    p.add_argument(
+        "--inner-rate", type=checks.rate_hz(), default=250.0, help="inner loop rate (Hz)"
+    )
     p.add_argument(
         "--gains", default=None, help="gains YAML for --inner smc (name or path; default thesis)"
     )
-    p.add_argument("--plant-rate", type=float, default=1000.0, help="plant RK4 rate (Hz)")
-    p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second")
-    p.add_argument("--instance", type=int, default=0, help="PX4 instance N: ports offset by N")
-    p.add_argument("--mavlink-port", type=int, default=14540, help="offboard API base port")
-    p.add_argument("--gcs-port", type=int, default=14550, help="ground-station port (0: off)")
+    p.add_argument(
+        "--plant-rate", type=checks.rate_hz(), default=1000.0, help="plant RK4 rate (Hz)"
+    )
+    p.add_argument(
+        "--speed",
+        type=checks.real(gt=0.0, le=1000.0),
+        default=1.0,
+        help="simulated seconds per wall second",
+    )
+    p.add_argument(
+        "--instance",
+        type=checks.integer(ge=0, le=MAX_INSTANCE),
+        default=0,
+        help="PX4 instance N: ports offset by N",
+    )
+    p.add_argument(
+        "--mavlink-port",
+        type=checks.port(allow_zero=False),
+        default=14540,
+        help="offboard API base port",
+    )
+    p.add_argument(
+        "--gcs-port", type=checks.port(), default=14550, help="ground-station port (0: off)"
+    )
     p.add_argument("--host", default="127.0.0.1", help="address to bind and send to (loopback)")
-    p.add_argument("--duration", type=float, default=None, help="stop after S simulated seconds")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--duration",
+        type=checks.real(gt=0.0, le=1e7, unit="s"),
+        default=None,
+        help="stop after S simulated seconds",
+    )
+    p.add_argument("--seed", type=checks.seed(), default=0)
     p.add_argument(
         "--state-dir",
-        type=Path,
+        type=checks.out_dir(),
         default=None,
         help="per-instance parameter storage (default out/sitl/<instance>)",
     )
@@ -61,14 +95,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--accel-bias", default=None, metavar="X,Y,Z", help="fault: accel bias m/s^2")
     p.add_argument("--gyro-bias", default=None, metavar="X,Y,Z", help="fault: gyro bias rad/s")
-    p.add_argument("--link-delay-ms", type=float, default=0.0, help="fault: one-way link delay")
-    p.add_argument("--link-loss", type=float, default=0.0, help="fault: datagram loss 0..1")
+    p.add_argument(
+        "--link-delay-ms",
+        type=checks.real(ge=0.0, le=10_000.0, unit="ms"),
+        default=0.0,
+        help="fault: one-way link delay",
+    )
+    p.add_argument(
+        "--link-loss", type=checks.fraction(), default=0.0, help="fault: datagram loss 0..1"
+    )
     p.add_argument("--camera", action="store_true", help="render and serve the virtual Kinect")
-    p.add_argument("--camera-rate", type=float, default=30.0, help="camera frame rate (Hz)")
-    p.add_argument("--camera-port", type=int, default=0, help="frame transport port (0: any)")
+    p.add_argument(
+        "--camera-rate", type=checks.rate_hz(1000.0), default=30.0, help="camera frame rate (Hz)"
+    )
+    p.add_argument(
+        "--camera-port", type=checks.port(), default=0, help="frame transport port (0: any)"
+    )
     p.add_argument(
         "--takeoff",
-        type=float,
+        type=checks.real(gt=0.0, le=100.0, unit="m"),
         default=None,
         metavar="ALT_M",
         help="take off to ALT_M at boot and hold (demos, benchmarks)",
@@ -115,7 +160,7 @@ def build(args: argparse.Namespace) -> tuple[object, object]:
         faults = replace(faults, gyro_bias_rad_s=(gb[0], gb[1], gb[2]))
     param_file = None
     if not args.no_persist:
-        state_dir = args.state_dir or Path("out") / "sitl" / str(args.instance)
+        state_dir = Path(args.state_dir or Path("out") / "sitl" / str(args.instance))
         param_file = Path(state_dir) / "params.json"
     smc_gains = None
     if args.gains:
@@ -146,9 +191,18 @@ def build(args: argparse.Namespace) -> tuple[object, object]:
 def run(args: argparse.Namespace) -> int:
     from offboard.sim.vehicle.runner import SitlRunner
 
-    if not 0.0 <= args.link_loss <= 1.0:
-        print(f"offboard sitl: --link-loss {args.link_loss}: expected 0..1", file=sys.stderr)
-        return 2
+    if args.plant_rate < args.inner_rate:
+        return checks.fail(
+            "offboard sitl",
+            "--plant-rate",
+            f"must be >= the inner rate ({args.inner_rate:g} Hz), got {args.plant_rate:g}",
+        )
+    if args.mavlink_port + args.instance > 65535:
+        return checks.fail(
+            "offboard sitl",
+            "--instance",
+            f"--mavlink-port {args.mavlink_port} + instance {args.instance} is past port 65535",
+        )
     try:
         cfg, ep = build(args)
     except (ValueError, OSError) as exc:  # bad vehicle/scenario file, bad fault list

@@ -13,6 +13,7 @@ import json
 import sys
 import time
 
+from offboard.app import args as checks
 from offboard.app.progress import ProgressBar
 from offboard.config.gains import load_gains
 from offboard.config.scenario import load_scenario
@@ -34,29 +35,41 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gains", help="gains YAML (default: the scenario's)")
     p.add_argument("--controller", help="default: the scenario's")
     p.add_argument("--observer", help="default: the scenario's")
-    p.add_argument("--samples", type=int, default=200, help="Monte Carlo samples (default 200)")
+    p.add_argument(
+        "--samples", type=checks.count(1), default=200, help="Monte Carlo samples (default 200)"
+    )
     p.add_argument(
         "--sensing",
         choices=("ideal", "noisy", "kinect"),
         default="noisy",
         help="measurement model (default noisy: latency, noise and bias apply)",
     )
-    p.add_argument("--rate", type=float, help="outer loop rate, Hz (default: scenario's)")
-    p.add_argument("--inner-rate", type=float, help="inner loop rate, Hz")
-    p.add_argument("--duration", type=float, help="simulated seconds (default: scenario's)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the uncertainty draws")
+    p.add_argument(
+        "--rate", type=checks.rate_hz(), help="outer loop rate, Hz (default: scenario's)"
+    )
+    p.add_argument("--inner-rate", type=checks.rate_hz(), help="inner loop rate, Hz")
+    p.add_argument(
+        "--duration", type=checks.duration_s(), help="simulated seconds (default: scenario's)"
+    )
+    p.add_argument("--seed", type=checks.seed(), default=0, help="seed of the uncertainty draws")
     p.add_argument(
         "--max-saturation",
-        type=float,
+        type=checks.fraction(),
         default=MAX_SATURATION,
         help="fraction of saturated inner ticks still counted a success "
         f"(default {MAX_SATURATION:g}; 0: strict)",
     )
-    p.add_argument("--workers", type=int, help="local processes (default: the local cores)")
+    p.add_argument(
+        "--workers", type=checks.count(1, 1024), help="local processes (default: the local cores)"
+    )
     p.add_argument("--ray", metavar="ADDRESS", help="run on Ray: auto | local | host:port")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.add_argument("--out", metavar="FILE", help="also write the summary JSON to FILE")
-    p.add_argument("--plot", metavar="FILE", help="write the sweep figure (PNG)")
+    p.add_argument(
+        "--out", type=checks.out_file(), metavar="FILE", help="also write the summary JSON to FILE"
+    )
+    p.add_argument(
+        "--plot", type=checks.out_file(), metavar="FILE", help="write the sweep figure (PNG)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -64,6 +77,9 @@ def run(args: argparse.Namespace) -> int:
         print("offboard sweep: --samples must be >= 1", file=sys.stderr)
         return 2
     sc = load_scenario(args.scenario)
+    bad = checks.sim_overrides(args.rate, args.inner_rate, args.duration, sc)
+    if bad is not None:
+        raise checks.OptionError(bad)
     gains = load_gains(args.gains) if args.gains else sc.gains
     s = SweepSettings(
         scenario=args.scenario,

@@ -13,6 +13,7 @@ from dataclasses import replace
 from typing import Any
 
 from offboard import children
+from offboard.app import args as checks
 from offboard.config.gains import load_gains
 from offboard.core.gains import Gains
 from offboard.core.observers import OBSERVERS as REGISTRY
@@ -23,19 +24,45 @@ from offboard.sim import tables
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--observers", default="ndo,sto,kdo", help="comma-separated observer names")
-    p.add_argument("--rate", type=float, default=1000.0, help="loop rate (both loops), Hz")
-    p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    p.add_argument(
+        "--rate", type=checks.rate_hz(), default=1000.0, help="loop rate (both loops), Hz"
+    )
+    p.add_argument(
+        "--duration", type=checks.duration_s(), help="simulated seconds (default: the scenario's)"
+    )
     p.add_argument("--tables", default="5.1,5.2,5.3,5.4", help="which tables")
     p.add_argument("--gains", help="gains YAML (name under mission_configs/gains/ or path)")
-    p.add_argument("--kdo-window", type=float, help="KDO window length, s")
+    p.add_argument(
+        "--kdo-window", type=checks.real(gt=0.0, le=60.0, unit="s"), help="KDO window length, s"
+    )
     p.add_argument("--sensing", choices=("ideal", "noisy"), default="ideal")
-    p.add_argument("--pos-sigma", type=float, default=0.01, help="noisy: camera sigma, m")
-    p.add_argument("--att-sigma", type=float, default=0.002, help="noisy: attitude sigma, rad")
-    p.add_argument("--camera-rate", type=float, default=30.0, help="noisy: camera rate, Hz")
-    p.add_argument("--seed", type=int, help="noise seed")
-    p.add_argument("--plot", metavar="DIR", default="tables-plots", help="figure directory")
+    p.add_argument(
+        "--pos-sigma",
+        type=checks.real(ge=0.0, le=1.0, unit="m"),
+        default=0.01,
+        help="noisy: camera sigma, m",
+    )
+    p.add_argument(
+        "--att-sigma",
+        type=checks.real(ge=0.0, le=1.0, unit="rad"),
+        default=0.002,
+        help="noisy: attitude sigma, rad",
+    )
+    p.add_argument(
+        "--camera-rate", type=checks.rate_hz(1000.0), default=30.0, help="noisy: camera rate, Hz"
+    )
+    p.add_argument("--seed", type=checks.seed(), help="noise seed")
+    p.add_argument(
+        "--plot",
+        type=checks.out_dir(),
+        metavar="DIR",
+        default="tables-plots",
+        help="figure directory",
+    )
     p.add_argument("--no-plot", action="store_true", help="no figures")
-    p.add_argument("--jobs", type=int, default=1, help="simulations in parallel (processes)")
+    p.add_argument(
+        "--jobs", type=checks.count(1, 256), default=1, help="simulations in parallel (processes)"
+    )
     p.add_argument(
         "--replay-noise",
         metavar="SIGMA,SIGMA",
@@ -146,9 +173,14 @@ def run(args: argparse.Namespace) -> int:
     if not specs:
         print(f"offboard tables: no such table in {args.tables!r}", file=sys.stderr)
         return 2
-    if args.rate <= 0:
-        print("offboard tables: --rate must be > 0", file=sys.stderr)
-        return 2
+    from offboard.config.scenario import load_scenario
+
+    for spec in specs:  # both loops at --rate, as each table's scenario allows
+        bad = checks.sim_overrides(
+            args.rate, args.rate, args.duration, load_scenario(spec.scenario)
+        )
+        if bad is not None:
+            raise checks.OptionError(bad.replace("--inner-rate", "--rate"))
     sensing = _sensing(args)
     gains = _gains(args)
     kdo = _kdo_overrides(args)

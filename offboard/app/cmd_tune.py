@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from offboard.app import args as checks
 from offboard.app.progress import ProgressBar
 from offboard.config.gains import load_gains
 from offboard.config.scenario import load_scenario
@@ -48,40 +49,46 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         choices=("ideal", "noisy", "kinect"),
         help="measurement model of the search (default: scenario's)",
     )
-    p.add_argument("--seeds", type=int, default=2, help="noise seeds per trial (default 2)")
+    p.add_argument(
+        "--seeds", type=checks.count(1, 1000), default=2, help="noise seeds per trial (default 2)"
+    )
     p.add_argument(
         "--variants",
-        type=int,
+        type=checks.count(1, 1000),
         default=1,
         help=f"disturbance variants per trial, 1..{len(VARIANTS)} (default 1)",
     )
     p.add_argument(
         "--startup-seeds",
-        type=int,
+        type=checks.count(0, 1000),
         default=0,
         help="short start-up flights per trial (own noise seeds, from "
         f"{STARTUP_SEED0}): the gust switching on at hover (default 0)",
     )
     p.add_argument(
         "--startup-duration",
-        type=float,
+        type=checks.duration_s(),
         default=3.0,
         help="simulated seconds of a start-up flight (default 3)",
     )
-    p.add_argument("--trials", type=int, default=60, help="completed trials to reach")
+    p.add_argument("--trials", type=checks.count(1), default=60, help="completed trials to reach")
     p.add_argument(
         "--batch",
-        type=int,
+        type=checks.count(1, 1024),
         default=4,
         help="trials asked at once (fixed: results do not depend on --workers)",
     )
-    p.add_argument("--workers", type=int, help="local processes (default: the local cores)")
+    p.add_argument(
+        "--workers", type=checks.count(1, 1024), help="local processes (default: the local cores)"
+    )
     p.add_argument("--ray", metavar="ADDRESS", help="run on Ray: auto | local | host:port")
-    p.add_argument("--out", default="out/tune/gains.yaml", help="gains YAML to write")
+    p.add_argument(
+        "--out", type=checks.out_file(), default="out/tune/gains.yaml", help="gains YAML to write"
+    )
     p.add_argument("--study", help="optuna journal file (default: <out>.study.log)")
     p.add_argument("--study-name", help="study name in the journal (default: from the args)")
     p.add_argument("--sampler", choices=SAMPLERS, default="tpe")
-    p.add_argument("--seed", type=int, default=0, help="sampler seed")
+    p.add_argument("--seed", type=checks.seed(), default=0, help="sampler seed")
     p.add_argument(
         "--structure",
         choices=("critical", "free"),
@@ -102,13 +109,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--span",
-        type=float,
+        type=checks.real(gt=1.0, le=1000.0),
         default=2.0,
         help="the factor of --around (> 1, default 2)",
     )
-    p.add_argument("--rate", type=float, help="outer loop rate, Hz (default: scenario's)")
-    p.add_argument("--inner-rate", type=float, help="inner loop rate, Hz")
-    p.add_argument("--duration", type=float, help="simulated seconds per trial simulation")
+    p.add_argument(
+        "--rate", type=checks.rate_hz(), help="outer loop rate, Hz (default: scenario's)"
+    )
+    p.add_argument("--inner-rate", type=checks.rate_hz(), help="inner loop rate, Hz")
+    p.add_argument(
+        "--duration", type=checks.duration_s(), help="simulated seconds per trial simulation"
+    )
     p.add_argument(
         "--enqueue",
         metavar="GAINS[,GAINS...]",
@@ -119,7 +130,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="thesis",
         help="gains the search starts from and the report compares against (default: thesis)",
     )
-    p.add_argument("--report-seeds", type=int, default=5, help="held-out seeds (0: no report)")
+    p.add_argument(
+        "--report-seeds",
+        type=checks.count(0, 1000),
+        default=5,
+        help="held-out seeds (0: no report)",
+    )
     p.add_argument(
         "--report-sensing",
         choices=("ideal", "noisy", "kinect"),
@@ -127,41 +143,48 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--report-duration",
-        type=float,
+        type=checks.duration_s(),
         help="simulated seconds of the report (default: the scenario's)",
     )
     w = CostWeights()
-    p.add_argument("--w-max", type=float, default=w.w_max, help="weight of the max error")
-    p.add_argument("--w-effort", type=float, default=w.w_effort, help="weight of the effort")
+    p.add_argument(
+        "--w-max", type=checks.real(ge=0.0, le=1e6), default=w.w_max, help="weight of the max error"
+    )
+    p.add_argument(
+        "--w-effort",
+        type=checks.real(ge=0.0, le=1e6),
+        default=w.w_effort,
+        help="weight of the effort",
+    )
     p.add_argument(
         "--w-sat",
-        type=float,
+        type=checks.real(ge=0.0, le=1e6),
         default=w.w_sat,
         help="weight of the saturated fraction of inner ticks",
     )
     p.add_argument(
         "--w-feas",
-        type=float,
+        type=checks.real(ge=0.0, le=1e6),
         default=w.w_feas,
         help="weight of the infeasible fraction of outer ticks",
     )
     p.add_argument(
         "--sat-limit",
-        type=float,
+        type=checks.real(ge=0.0, le=1e6),
         metavar="REL",
         help="constraint: saturated ticks <= REL x trial 0's (the baseline, or the --around "
         "gains; e.g. 1: no more rotor saturation than the thesis gains)",
     )
     p.add_argument(
         "--near-sat-limit",
-        type=float,
+        type=checks.real(ge=0.0, le=1e6),
         metavar="REL",
         help=f"constraint: ticks with a rotor command within {NEAR_SATURATION_N:g} N of a limit "
         "<= REL x trial 0's (the saturation margin: 15-50x the events of saturation)",
     )
     p.add_argument(
         "--margin-limit",
-        type=float,
+        type=checks.real(ge=-1e3, le=1e3, unit="N"),
         metavar="NEWTONS",
         help="constraint: mean over the flights of each flight's rotor-command margin (its "
         "smallest distance of a rotor command to [0, f_max]) >= trial 0's + NEWTONS (0: no "
@@ -247,9 +270,11 @@ def run(args: argparse.Namespace) -> int:
     if not scenarios:
         print("offboard tune: no scenario given", file=sys.stderr)
         return 2
+    for s in scenarios:  # fail early on a bad name, or rates/duration a scenario refuses
+        bad = checks.sim_overrides(args.rate, args.inner_rate, args.duration, load_scenario(s))
+        if bad is not None:
+            raise checks.OptionError(f"{bad} ({s})")
     first = load_scenario(scenarios[0])
-    for s in scenarios[1:]:
-        load_scenario(s)  # fail early on a bad name
     c = args.controller or first.controller
     o = args.observer or first.observer
     if args.seeds < 1:

@@ -105,6 +105,10 @@ def read_yaml(path: str | Path) -> Mapping[str, object]:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(p, "", f"cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        at = exc.object[: exc.start].count(b"\n") + 1
+        bad = f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x})"
+        raise ConfigError(p, f"line {at}", bad, line=at) from None
     try:
         data = yaml.load(text, Loader=_StrictLoader)
     except yaml.MarkedYAMLError as exc:

@@ -73,6 +73,8 @@ class ZenohAuth:
             doc = yaml.safe_load(p.read_text(encoding="utf-8"))
         except OSError as exc:
             raise LinkConfigError(f"{p}: cannot read: {exc.strerror}") from exc
+        except UnicodeDecodeError as exc:
+            raise LinkConfigError(f"{p}: not UTF-8 text ({exc.reason})") from None
         except yaml.YAMLError as exc:
             raise LinkConfigError(f"{p}: bad YAML: {exc}") from exc
         if not isinstance(doc, dict):
