@@ -156,42 +156,122 @@ class _UdpProtocol(asyncio.DatagramProtocol):
 
 
 class _Serial:
-    def __init__(self, device: str, baud: int, on_data: Callable[[bytes], None]) -> None:
+    """A raw tty on the event loop: reads through ``add_reader``; writes never block and never
+    cut a frame. What the UART cannot take now waits in a bounded buffer, written out by an
+    ``add_writer`` callback; a frame that does not fit in it is dropped whole (the stream is
+    setpoints: a newer one follows). A read or write error, or end of file, is a lost device
+    (USB unplugged): reported once through ``on_lost`` and the port closed."""
+
+    MAX_PENDING = 16 * 1024  # bytes: ~0.18 s of line time at 921600 baud
+
+    def __init__(
+        self,
+        device: str,
+        baud: int,
+        on_data: Callable[[bytes], None],
+        on_lost: Callable[[str], None] = lambda _why: None,
+        max_pending: int = MAX_PENDING,
+    ) -> None:
         import termios
         import tty
 
+        self.name = f"serial://{device}:{baud}"
         try:
             self.fd = os.open(device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
         except OSError as exc:
-            raise LinkError(f"serial://{device}:{baud}: cannot open: {exc.strerror}") from exc
-        tty.setraw(self.fd)
-        attrs = termios.tcgetattr(self.fd)
-        attrs[4] = attrs[5] = BAUDS[baud]
-        termios.tcsetattr(self.fd, termios.TCSANOW, attrs)
+            raise LinkError(f"{self.name}: cannot open: {exc.strerror}") from exc
+        try:
+            tty.setraw(self.fd)
+            attrs = termios.tcgetattr(self.fd)
+            attrs[4] = attrs[5] = BAUDS[baud]
+            termios.tcsetattr(self.fd, termios.TCSANOW, attrs)
+        except (OSError, termios.error) as exc:
+            os.close(self.fd)
+            raise LinkError(f"{self.name}: not a serial port: {exc}") from exc
         self.on_data = on_data
+        self.on_lost = on_lost
+        self.max_pending = max_pending
+        self.pending = bytearray()  # the tail of a frame being written, then whole frames
+        self.frames_dropped = 0
+        self.partial_writes = 0
+        self.lost: str | None = None
+        self._writing = False
         self.loop = asyncio.get_running_loop()
         self.loop.add_reader(self.fd, self._readable)
 
     def _readable(self) -> None:
         try:
             data = os.read(self.fd, 4096)
-        except BlockingIOError:
+        except (BlockingIOError, InterruptedError):
             return
-        except OSError:
+        except OSError as exc:
+            self._lose(f"read failed: {exc.strerror or exc}")
             return
-        if data:
-            self.on_data(data)
+        if not data:
+            self._lose("end of file")
+            return
+        self.on_data(data)
 
     def send(self, data: bytes) -> bool:
+        """Queue one or more whole frames; False when they were dropped (buffer full, lost)."""
+        if self.lost is not None:
+            return False
+        if self.pending:
+            if len(self.pending) + len(data) > self.max_pending:
+                self.frames_dropped += 1
+                return False
+            self.pending += data
+            return True
         try:
-            os.write(self.fd, data)
-        except BlockingIOError:
-            return False  # the UART is full: drop rather than block the loop
+            n = os.write(self.fd, data)
+        except (BlockingIOError, InterruptedError):
+            n = 0
+        except OSError as exc:
+            self._lose(f"write failed: {exc.strerror or exc}")
+            return False
+        if n < len(data):
+            self.partial_writes += 1
+            self.pending += data[n:]
+            self._want_writes(True)
         return True
 
-    def close(self) -> None:
+    def _writable(self) -> None:
+        try:
+            n = os.write(self.fd, self.pending)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError as exc:
+            self._lose(f"write failed: {exc.strerror or exc}")
+            return
+        del self.pending[:n]
+        if not self.pending:
+            self._want_writes(False)
+
+    def _want_writes(self, on: bool) -> None:
+        if on and not self._writing:
+            self.loop.add_writer(self.fd, self._writable)
+        elif not on and self._writing:
+            self.loop.remove_writer(self.fd)
+        self._writing = on
+
+    def _lose(self, why: str) -> None:
+        if self.lost is not None:
+            return
+        self.lost = f"{self.name}: {why}"
+        self._release()
+        self.on_lost(self.lost)
+
+    def _release(self) -> None:
+        if self.fd < 0:
+            return
         self.loop.remove_reader(self.fd)
+        self._want_writes(False)
+        self.pending.clear()
         os.close(self.fd)
+        self.fd = -1
+
+    def close(self) -> None:
+        self._release()
 
 
 # --- the link ------------------------------------------------------------------------------------
@@ -239,6 +319,8 @@ class MavlinkLink:
         self._taps: list[tuple[Callable[[bytes], None], frozenset[int]]] = []
         self.params: dict[str, float] = {}  # every PARAM_VALUE seen (PX4 broadcasts changes)
         self._param_waits: dict[str, asyncio.Future[float]] = {}
+        self.lost: str | None = None  # why the device went away (serial: unplugged), or None
+        self._lost_listeners: list[Callable[[str], None]] = []
 
     # --- open / close ---------------------------------------------------------------------------
 
@@ -256,7 +338,7 @@ class MavlinkLink:
                     local_addr=("0.0.0.0", 0),
                 )
             else:
-                self._serial = _Serial(u.device, u.baud, self._on_data)
+                self._serial = _Serial(u.device, u.baud, self._on_data, self._on_lost)
                 return
         except OSError as exc:
             raise LinkError(f"link url {self.url_text!r}: cannot open: {exc.strerror}") from exc
@@ -275,8 +357,22 @@ class MavlinkLink:
 
     @property
     def connected(self) -> bool:
-        """A peer is known (UDP in: PX4 has spoken) and a heartbeat arrived."""
-        return self.heartbeat.count > 0
+        """A peer is known (UDP in: PX4 has spoken), a heartbeat arrived, the device is there."""
+        return self.heartbeat.count > 0 and self.lost is None
+
+    def add_lost_listener(self, fn: Callable[[str], None]) -> None:
+        """Call ``fn(reason)`` once when the device goes away (a serial port unplugged: read or
+        write error, end of file), on the event loop thread. UDP has no such event: a silent
+        PX4 shows as the age of its last heartbeat."""
+        self._lost_listeners.append(fn)
+
+    def _on_lost(self, why: str) -> None:
+        self.lost = why
+        for fn in list(self._lost_listeners):
+            try:
+                fn(why)
+            except Exception:  # a listener's trouble never hides the loss from the others
+                self.rx_errors += 1
 
     def add_listener(self, fn: Callable[[Any, float], None]) -> None:
         """Call ``fn(msg, t)`` for every message received (on the event loop thread)."""

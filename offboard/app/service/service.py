@@ -213,6 +213,12 @@ class FlightService:
             if not by_operator and not self.result_reason:
                 self.result_reason = reason
 
+    def _on_link_lost(self, why: str) -> None:
+        """The PX4 device went away (USB unplugged): nothing reaches PX4 any more, and its
+        offboard-loss failsafe takes over after COM_OF_LOSS_T. Latch LAND and say why."""
+        self.event("link-lost", why, level="error")
+        self.request_land(f"PX4 link lost: {why}", by_operator=False)
+
     def request_kill(self, reason: str) -> None:
         """Emergency motor stop (latched): the stream stops, then a forced disarm."""
         with contextlib.suppress(RuntimeError):  # no loop running: the flag alone
@@ -941,6 +947,7 @@ class FlightService:
         loop = asyncio.get_running_loop()
         await self.link.open()
         self.link.add_listener(self._on_msg)
+        self.link.add_lost_listener(self._on_link_lost)
         self._open_log()
         try:  # MAVSDK's threads start here, before the loop thread raises its priority
             await self.actions.start()
