@@ -130,6 +130,8 @@ def test_every_numeric_option_has_a_rule() -> None:
 @pytest.mark.parametrize(("cmd", "parser", "action"), NUMERIC, ids=IDS)
 def test_defaults_obey_their_rule(cmd: str, parser: Any, action: argparse.Action) -> None:
     d = action.default
+    if not isinstance(action.type, checks.Check):  # test_every_numeric_option_has_a_rule
+        return
     if isinstance(d, int | float) and math.isfinite(d):  # +-inf defaults mean "no bound"
         assert action.type.accepts(d), f"{cmd} {action.option_strings[-1]} default {d}"
 
@@ -218,7 +220,9 @@ def _run_forked(cmd: str, argv: list[str], cwd: Path) -> tuple[str, int | None, 
 
 def _accepted_values(action: argparse.Action) -> list[str]:
     """The edges of the rule (the dangerous accepted values) and a point inside it."""
-    c: checks.Check = action.type  # type: ignore[assignment]
+    c = action.type
+    if not isinstance(c, checks.Check):  # test_every_numeric_option_has_a_rule says so
+        return []
     lo = c.gt if c.gt is not None else c.ge
     out = []
     if c.le is not None:

@@ -30,6 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "identify": ("offboard.app.cmd_identify", "identify inertia, motor curve, flight params"),
     "tune": ("offboard.app.cmd_tune", "search controller and observer gains"),
     "sweep": ("offboard.app.cmd_sweep", "Monte Carlo robustness sweep of a gain set"),
+    "compare": ("offboard.app.cmd_compare", "our flight log beside PX4's ULog of the same flight"),
 }
 
 
@@ -71,7 +72,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"offboard {name}: not available in this build", file=sys.stderr)
             return 2
         raise
-    args = subcommand_parser(name, module).parse_args(args_list[1:])
+    try:
+        args = subcommand_parser(name, module).parse_args(args_list[1:])
+    except SystemExit as exc:  # --help (0) or a bad option (2, its one line already printed)
+        return exc.code if isinstance(exc.code, int) else 2
     try:
         return int(module.run(args))
     except (ConfigError, OptionError) as exc:
