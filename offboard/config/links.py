@@ -4,7 +4,17 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
+
+ZENOH_ENDPOINT_RE = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/.+$")
+
+
+def check_zenoh_endpoint(ep: object, what: str = "endpoint") -> str:
+    """A Zenoh locator ``PROTO/ADDRESS`` (``tcp/127.0.0.1:7447``); LinkError naming it otherwise."""
+    if not isinstance(ep, str) or not ZENOH_ENDPOINT_RE.match(ep):
+        raise LinkError(f"zenoh {what} {ep!r}: expected PROTO/ADDRESS, e.g. tcp/127.0.0.1:7447")
+    return ep
 
 
 class LinkError(ValueError):

@@ -35,7 +35,7 @@ from pathlib import Path
 
 from offboard.config.errors import ConfigError
 from offboard.config.gains import load_gains
-from offboard.config.links import LinkError, parse_url
+from offboard.config.links import LinkError, check_zenoh_endpoint, parse_url
 from offboard.config.mission import load_mission
 from offboard.config.schema import config_errors, read_yaml
 from offboard.config.vehicle import load_vehicle
@@ -163,9 +163,6 @@ def _section(m: Mapping[str, object], key: str, allowed: tuple[str, ...]) -> Map
 
 def _with_mocap(camera: CameraConfig, cam: Mapping[str, object]) -> CameraConfig:
     """camera.key/endpoint/listen/clock/max_age_s: required and checked for source zenoh only."""
-    from offboard.io.zenoh_link import LinkConfig as ZenohLink
-    from offboard.io.zenoh_link import LinkConfigError
-
     source = cam.get("source", "synthetic")
     mocap_keys = ("key", "endpoint", "listen", "clock", "max_age_s")
     if source != "zenoh":
@@ -180,8 +177,8 @@ def _with_mocap(camera: CameraConfig, cam: Mapping[str, object]) -> CameraConfig
         raise SpecError("camera.key", f"{key!r}: a plain Zenoh key, e.g. mocap/s500-1")
     endpoint = get_str(cam, "endpoint", "camera", default="tcp/127.0.0.1:7450")
     try:
-        ZenohLink(connect=(endpoint,))
-    except LinkConfigError as exc:
+        check_zenoh_endpoint(endpoint, "connect endpoint")
+    except LinkError as exc:
         raise SpecError("camera.endpoint", str(exc)) from None
     return dataclasses.replace(
         camera,

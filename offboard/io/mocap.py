@@ -164,7 +164,7 @@ class FixClock:
         latency_s: float = 0.0,
         wall: Callable[[], float] = time.time,
     ) -> None:
-        from offboard.app.service.sources import ClockMap
+        from offboard.core.clock import ClockMap
 
         if mode not in ("synced", "map"):
             raise ValueError(f"mocap clock {mode!r}: expected 'synced' or 'map'")

@@ -29,7 +29,6 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
-import re
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -39,12 +38,13 @@ from typing import Any, Literal
 import yaml
 import zenoh
 
+from offboard.config.links import ZENOH_ENDPOINT_RE
 from offboard.io.zenoh_acl import DEFAULT_OPERATORS, AclError, access_control, read_users
 
 log = logging.getLogger(__name__)
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-_ENDPOINT_RE = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/.+$")
+_ENDPOINT_RE = ZENOH_ENDPOINT_RE
 
 
 class LinkConfigError(ValueError):
