@@ -104,6 +104,11 @@ SENSORS = (
 )
 
 
+# Datagrams read per link and call: a flood (or a backlog after a stall) is read in slices
+# between physics ticks, so the vehicle's clock and streams never wait for the input to end.
+RECEIVE_BATCH = 64
+
+
 class VehicleModel(Protocol):
     """What the endpoint needs of a vehicle (``offboard.sim.vehicle.SimVehicle`` provides it)."""
 
@@ -248,10 +253,12 @@ class UdpLink:
 
     # --- in -------------------------------------------------------------------------------------
 
-    def receive(self) -> list[bytes]:
-        """Datagrams that are due (after the injected delay and loss)."""
+    def receive(self, limit: int = RECEIVE_BATCH) -> list[bytes]:
+        """Datagrams that are due (after the injected delay and loss), at most ``limit`` read
+        from the socket: under a flood the rest waits (or the kernel drops it), the physics
+        does not."""
         out: list[bytes] = []
-        while True:
+        for _ in range(limit):
             try:
                 data, addr = self.sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
@@ -373,11 +380,12 @@ class MavlinkVehicleEndpoint:
 
     # --- receive --------------------------------------------------------------------------------
 
-    def poll(self) -> int:
-        """Read and handle every pending datagram; returns the number of messages handled."""
+    def poll(self, limit: int = RECEIVE_BATCH) -> int:
+        """Read and handle up to ``limit`` pending datagrams per link; returns the number of
+        messages handled."""
         n = 0
         for link in self.links:
-            for data in link.receive():
+            for data in link.receive(limit):
                 for msg in link.parse(data):
                     n += 1
                     try:

@@ -20,8 +20,10 @@ import traceback
 from dataclasses import dataclass, field
 from typing import Any
 
-from offboard.io.mavlink_vehicle import EndpointConfig, MavlinkVehicleEndpoint
+from offboard.io.mavlink_vehicle import RECEIVE_BATCH, EndpointConfig, MavlinkVehicleEndpoint
 from offboard.sim.vehicle.vehicle import SimVehicle, VehicleConfig
+
+RECEIVE_PER_TICK = 32
 
 
 @dataclass
@@ -71,6 +73,9 @@ class SitlRunner:
         self.camera = camera
         self.max_lag_s = max_lag_s
         self.stats = RunStats()
+        # messages taken per tick at most when paced (250 Hz: 8000/s, far above any client's
+        # stream): a flood costs the kernel's drops, not the physics' real time
+        self.receive_per_tick = RECEIVE_PER_TICK
         self.camera_errors = 0
         self._fds = self.endpoint.filenos()
 
@@ -78,8 +83,9 @@ class SitlRunner:
     def ports(self) -> dict[str, int]:
         return self.endpoint.ports
 
-    def tick(self) -> None:
-        self.endpoint.poll()
+    def tick(self, poll: bool = True) -> None:
+        if poll:
+            self.endpoint.poll()
         self.vehicle.step()
         self.endpoint.after_step()
         if self.camera is not None:
@@ -107,24 +113,30 @@ class SitlRunner:
         sim0 = v.t
         wall_start = time.monotonic()
         wall0 = wall_start
+        budget = self.receive_per_tick
         while not stop.is_set():
             if duration_s is not None and v.t - sim0 >= duration_s - 1e-9:
                 break
             deadline = wall0 + (v.t - sim0 + dt) / speed
             now = time.monotonic()
             if now < deadline:
+                wait = min(deadline - now, 0.05)
+                if budget <= 0:  # this tick's share of input is used: the rest waits
+                    time.sleep(wait)
+                    continue
                 try:
-                    ready, _w, _x = select.select(self._fds, [], [], min(deadline - now, 0.05))
+                    ready, _w, _x = select.select(self._fds, [], [], wait)
                 except (OSError, ValueError):
                     break
                 if ready:
-                    self.endpoint.poll()
+                    budget -= max(1, self.endpoint.poll(min(budget, RECEIVE_BATCH)))
                 continue
             if now - deadline > self.max_lag_s:
                 self.stats.lag_events += 1
                 wall0 = now - (v.t - sim0) / speed
+            budget = self.receive_per_tick
             try:
-                self.tick()
+                self.tick(poll=False)
             except Exception:  # a bug must not silence the vehicle: report once, fly on
                 self.stats.internal_errors += 1
                 if self.stats.internal_errors == 1:

@@ -679,7 +679,10 @@ class SimVehicle:
     def step(self) -> None:
         """Advance by one inner-loop period."""
         c = self.commander
+        n_modes = c.mode_changes
         c.update(self.t, self._on_ground(), self.health())
+        if c.mode_changes != n_modes:  # a failsafe switched: hold or land where it is now
+            self._enter_mode()
         sp = self._setpoint()
         if sp is None:
             f_cmd: Vec4 = (0.0, 0.0, 0.0, 0.0)
