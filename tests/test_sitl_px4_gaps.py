@@ -5,18 +5,22 @@ Real UDP on loopback; instances 40-44 (ports 14580-14584 / 14620-14624)."""
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import signal
 import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
+import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.io.mavlink_vehicle import EndpointConfig, PymavlinkPilot
 from offboard.io.px4 import MavResult, Px4Mode
 from offboard.sim.vehicle import VehicleConfig, start_vehicle
+from offboard.sim.vehicle.params import ParamError, ParamStore
 
 
 def test_offboard_loss_failsafe_holds_the_present_position_not_the_offboard_entry_point() -> None:
@@ -132,3 +136,37 @@ def test_a_datagram_flood_does_not_stop_the_physics_or_the_heartbeat() -> None:
         sitl.send_signal(signal.SIGTERM)
         sitl.communicate(timeout=20)
         listener.close()
+
+
+def test_parameters_outside_px4_ranges_are_refused_over_mavlink_and_the_old_value_echoed(
+    tmp_path: Path,
+) -> None:
+    h = start_vehicle(VehicleConfig(), EndpointConfig(instance=42, gcs_port=0), lockstep=True)
+    v = h.vehicle
+    p = PymavlinkPilot(14582, advance=h.advance, clock=lambda: v.t)
+    try:
+        assert p.wait_heartbeat(2.0) is not None
+        for name, bad, is_int in [
+            ("COM_OF_LOSS_T", 1e9, False),
+            ("COM_OF_LOSS_T", -1.0, False),
+            ("MIS_TAKEOFF_ALT", -5.0, False),
+            ("MPC_TILTMAX_AIR", 95.0, False),
+            ("MAV_SYS_ID", 0, True),
+            ("COM_OBL_RC_ACT", 9, True),
+        ]:
+            before = v.params.get(name)
+            assert p.set_param(name, bad, is_int=is_int) == before, name
+            assert v.params.get(name) == before
+            assert p.wait(lambda n=name: any(n in t and "range" in t for t in p.texts), 1.0)
+        assert p.set_param("COM_OF_LOSS_T", 0.5, is_int=False) == 0.5  # in range: taken
+        assert p.set_param("MIS_TAKEOFF_ALT", 0.0, is_int=False) == 0.0  # the bound itself
+    finally:
+        p.close()
+        h.stop()
+    # the command line and a stored file obey the same ranges
+    with pytest.raises(ParamError, match="COM_OF_LOSS_T: 1e\\+09 outside \\[0, 60\\]"):
+        ParamStore(overrides={"COM_OF_LOSS_T": 1e9})
+    stored = tmp_path / "params.json"
+    stored.write_text(json.dumps({"MIS_TAKEOFF_ALT": -5.0, "MPC_XY_CRUISE": 4.0}))
+    ps = ParamStore(stored)
+    assert ps.get("MIS_TAKEOFF_ALT") == 2.5 and ps.get("MPC_XY_CRUISE") == 4.0

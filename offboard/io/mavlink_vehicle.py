@@ -627,9 +627,9 @@ class MavlinkVehicleEndpoint:
         self.requests.append((self.vehicle.t, "param-set", name, src, value))
         try:
             ps.set(name, value)
-        except ValueError:
+        except ValueError:  # out of PX4's range (or not finite): kept, and the kept value echoed
             self.vehicle.counters.rejected_params += 1
-            self._reject_text(f"Parameter {name} value rejected")
+            self.vehicle.say(px4.MAV_SEVERITY_WARNING, f"[pm] {name}: {value:g} out of range")
         for each in self.links:  # PX4 broadcasts the new value
             self._send_param(each, name)
 
