@@ -32,9 +32,11 @@ from typing import Any, Protocol
 from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.core import frames, model
+from offboard.core.geo import GeoOrigin
 from offboard.core.types import Vec3, Vec4
-from offboard.io import px4
+from offboard.io import px4, vehicle_global
 from offboard.io.px4 import MavCmd, MavResult
+from offboard.io.vehicle_mission import MissionServer
 
 ID = mavlink2
 MSG_PROTOCOL_VERSION = 300  # not in pymavlink's dialects: framed by hand below
@@ -53,6 +55,10 @@ ONBOARD_STREAMS: dict[int, float] = {
     ID.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0,
     ID.MAVLINK_MSG_ID_ODOMETRY: 30.0,
     ID.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
+    ID.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 50.0,
+    ID.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0,
+    ID.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    ID.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
 }
 GCS_STREAMS: dict[int, float] = {
     ID.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
@@ -66,12 +72,17 @@ GCS_STREAMS: dict[int, float] = {
     ID.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 5.0,
     ID.MAVLINK_MSG_ID_ODOMETRY: 0.0,
     ID.MAVLINK_MSG_ID_ATTITUDE_TARGET: 2.0,
+    ID.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+    ID.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
+    ID.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    ID.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
 }
 STREAMABLE = set(ONBOARD_STREAMS)
 ON_REQUEST = {
     ID.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
     MSG_PROTOCOL_VERSION,
     ID.MAVLINK_MSG_ID_HOME_POSITION,
+    ID.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
 }
 # Messages a vehicle receives in normal operation and may ignore without counting them.
 BENIGN = {
@@ -87,21 +98,7 @@ BENIGN = {
     "RC_CHANNELS_OVERRIDE",
 }
 
-SENSORS = (
-    px4.SENSOR_3D_GYRO
-    | px4.SENSOR_3D_ACCEL
-    | px4.SENSOR_3D_MAG
-    | px4.SENSOR_ABSOLUTE_PRESSURE
-    | px4.SENSOR_ANGULAR_RATE_CONTROL
-    | px4.SENSOR_ATTITUDE_STABILIZATION
-    | px4.SENSOR_YAW_POSITION
-    | px4.SENSOR_Z_ALTITUDE_CONTROL
-    | px4.SENSOR_XY_POSITION_CONTROL
-    | px4.SENSOR_MOTOR_OUTPUTS
-    | px4.SENSOR_AHRS
-    | px4.SENSOR_BATTERY
-    | px4.SENSOR_PREARM_CHECK
-)
+SENSORS = vehicle_global.BASE_SENSORS
 
 
 # Datagrams read per link and call: a flood (or a backlog after a stall) is read in slices
@@ -146,7 +143,7 @@ class VehicleModel(Protocol):
         v_ned: Vec3 | None = None,
         vel_var: Vec3 = (0.01, 0.01, 0.01),
     ) -> str | None: ...
-    def set_gps_origin(self) -> None: ...
+    def set_gps_origin(self, origin: GeoOrigin | None = None) -> None: ...
     def drain_messages(self) -> list[tuple[int, str]]: ...
     def say(self, severity: int, text: str) -> None: ...
     def position_estimate_L(self) -> tuple[Vec3, Vec3]: ...
@@ -353,6 +350,7 @@ class MavlinkVehicleEndpoint:
         # "command" (what = MAV_CMD, detail = (param1, param2, result)) or "param-read" /
         # "param-set" (what = name); drained by the truth trace of the SITL tests
         self.requests: deque[tuple[float, str, Any, tuple[int, int], Any]] = deque(maxlen=4096)
+        self.missions = MissionServer(vehicle) if hasattr(vehicle, "mission") else None
         self.apply_faults()
 
     def _now(self) -> float:
@@ -477,13 +475,10 @@ class MavlinkVehicleEndpoint:
                 link.send(link.tx.timesync_encode(int(v.t * 1e9), msg.ts1))
         elif mtype == "SET_GPS_GLOBAL_ORIGIN":
             if self._for_us(msg.target_system):
-                v.set_gps_origin()
-                link.send(
-                    link.tx.gps_global_origin_encode(
-                        msg.latitude, msg.longitude, msg.altitude, int(v.t * 1e6)
-                    )
-                )
-        elif mtype in BENIGN:
+                v.set_gps_origin(GeoOrigin(msg.latitude * 1e-7, msg.longitude * 1e-7,
+                                           msg.altitude * 1e-3))
+                self._send_now(ID.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
+        elif mtype in BENIGN or (self.missions is not None and self.missions.handle(link, msg)):
             return
         else:
             c.unknown_messages += 1
@@ -669,6 +664,8 @@ class MavlinkVehicleEndpoint:
         for sev, text in v.drain_messages():
             for link in self.links:
                 link.send(link.tx.statustext_encode(sev, text.encode()[:50]))
+        if self.missions is not None:
+            self.missions.after_step(self.links)
         t = v.t
         for link in self.links:
             for msg_id, interval in link.intervals.items():
@@ -774,8 +771,9 @@ class MavlinkVehicleEndpoint:
             volt, amps, rem = v.battery()
             cn = v.counters
             errors = min(65535, cn.bad_frames + cn.unknown_messages)
+            present, enabled, health = vehicle_global.sensor_bits(v)
             return tx.sys_status_encode(
-                SENSORS, SENSORS, SENSORS, 250, int(volt * 1000), int(amps * 100), rem,
+                present, enabled, health, 250, int(volt * 1000), int(amps * 100), rem,
                 0, errors, 0, 0, 0, 0,
             )
         if msg_id == ID.MAVLINK_MSG_ID_BATTERY_STATUS:
@@ -819,12 +817,10 @@ class MavlinkVehicleEndpoint:
                 caps, sw, sw, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0x26AC, 0x0011,
                 0x5349_4D00 + self.cfg.instance,
             )
-        if msg_id == ID.MAVLINK_MSG_ID_HOME_POSITION:
-            hp = getattr(v, "home_p_L", (0.0, 0.0, 0.0))
-            h = frames.lab_to_ned(hp)
-            return tx.home_position_encode(
-                0, 0, 0, h[0], h[1], h[2], [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, t_us
-            )
+        if msg_id in vehicle_global.MESSAGES:
+            return vehicle_global.build(tx, v, msg_id)
+        if msg_id == ID.MAVLINK_MSG_ID_MISSION_CURRENT:
+            return self.missions.current_message(tx) if self.missions is not None else None
         return None
 
 

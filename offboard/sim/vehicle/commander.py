@@ -43,6 +43,7 @@ SUPPORTED = {
     Px4Mode.OFFBOARD,
     Px4Mode.AUTO_TAKEOFF,
     Px4Mode.AUTO_LOITER,
+    Px4Mode.AUTO_MISSION,
     Px4Mode.AUTO_RTL,
     Px4Mode.AUTO_LAND,
     Px4Mode.TERMINATION,
@@ -57,6 +58,7 @@ class Health:
     global_position_valid: bool = True
     rc_available: bool = False
     offboard_position: bool = False  # the offboard stream is a position/velocity one
+    mission_valid: bool = False  # a mission is stored that passed the feasibility check
 
 
 class Commander:
@@ -103,6 +105,8 @@ class Commander:
             return "no local position"
         if mode in NEEDS_GLOBAL and not h.global_position_valid:
             return "no global position"
+        if mode == Px4Mode.AUTO_MISSION and not h.mission_valid:
+            return "no valid mission"
         if mode in NEEDS_LOCAL and not h.local_position_valid:
             return "no local position"
         if mode in NEEDS_RC and not h.rc_available and mode != Px4Mode.POSCTL:
@@ -131,19 +135,22 @@ class Commander:
         self.failsafe = False
         return MavResult.ACCEPTED
 
+    def arm_check(self, t: float, h: Health) -> str | None:
+        """None when arming would pass now (SYS_STATUS' PREARM_CHECK health), else why not."""
+        if not h.local_position_valid:
+            return "no local position estimate"
+        if self.mode == Px4Mode.POSCTL and not h.rc_available:
+            return "manual control lost"
+        why = self._requirements(self.mode, t, h)
+        return None if why is None else f"{self.mode.name_px4}: {why}"
+
     def arm(self, t: float, h: Health, forced: bool) -> MavResult:
         if self.armed:
             return MavResult.ACCEPTED
         if not forced:
-            if not h.local_position_valid:
-                self.say(2, "Arming denied: no local position estimate")
-                return MavResult.TEMPORARILY_REJECTED
-            if self.mode == Px4Mode.POSCTL and not h.rc_available:
-                self.say(2, "Arming denied: manual control lost")
-                return MavResult.TEMPORARILY_REJECTED
-            why = self._requirements(self.mode, t, h)
+            why = self.arm_check(t, h)
             if why is not None:
-                self.say(2, f"Arming denied: {self.mode.name_px4}: {why}")
+                self.say(2, f"Arming denied: {why}")
                 return MavResult.TEMPORARILY_REJECTED
         self.armed = True
         self.t_armed = t

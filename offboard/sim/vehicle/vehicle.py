@@ -16,6 +16,9 @@ from typing import Any
 import numpy as np
 
 from offboard.core import frames, model
+from offboard.core.geo import PX4_SITL_ORIGIN, GeoOrigin
+from offboard.core.px4_mission import STATE_COMPLETE as MISSION_COMPLETE
+from offboard.core.px4_mission import Mission
 from offboard.core.types import ZERO3, State, Vec3, Vec4, VehicleParams
 from offboard.io.px4 import (
     ATT_IGNORE_ATTITUDE,
@@ -156,6 +159,8 @@ class SimVehicle:
         self.t = 0.0
         self.ticks = 0
         self.gps_origin_set = False
+        self.geo_origin: GeoOrigin | None = None  # from SET_GPS_GLOBAL_ORIGIN
+        self.mission = Mission()
         self.vision_failed = False  # failure injection: SENSOR_VIO OFF
         self.home_p_L: Vec3 = cfg.start_p_L
         self.hold_p_L: Vec3 = cfg.start_p_L
@@ -229,10 +234,11 @@ class SimVehicle:
 
     def health(self) -> Health:
         pos = self.offboard_kind == "position"
+        mission = self.mission.valid
         if not self.ev_enabled:
-            return Health(True, True, False, pos)
+            return Health(True, True, False, pos, mission)
         local = self.t - self._ev_last_t < EV_FRESH_S and self.est.initialised
-        return Health(local, local and self.gps_origin_set, False, pos)
+        return Health(local, local and self.gps_origin_set, False, pos, mission)
 
     def position_estimate_L(self) -> tuple[Vec3, Vec3]:
         """The vehicle's own position and velocity (lab frame), as of the last tick."""
@@ -390,8 +396,20 @@ class SimVehicle:
     def home_amsl_m(self) -> float:
         return 0.0
 
-    def set_gps_origin(self) -> None:
+    @property
+    def gps_present(self) -> bool:
+        """PX4 SITL's GPS (the default); the indoor vehicle (external vision fused) has none."""
+        return not self.ev_enabled
+
+    def origin(self) -> GeoOrigin | None:
+        """Where local NED is on the globe: the GPS's (PX4 SITL's home), or the one set."""
+        if self.gps_present:
+            return PX4_SITL_ORIGIN
+        return self.geo_origin if self.gps_origin_set else None
+
+    def set_gps_origin(self, origin: GeoOrigin | None = None) -> None:
         self.gps_origin_set = True
+        self.geo_origin = origin or PX4_SITL_ORIGIN
         self.say(6, "GPS origin set")
 
     def _enter_mode(self) -> None:
@@ -400,6 +418,8 @@ class SimVehicle:
         self.hold_yaw_L = self._meas_state.euler[2]
         if self.mode == Px4Mode.AUTO_TAKEOFF:
             self.hold_p_L = (p_L[0], p_L[1], self.home_p_L[2] + self.takeoff_alt_m)
+        if self.mode == Px4Mode.AUTO_MISSION:
+            self.mission.start(self.commander.landed)
 
     def set_attitude_target(
         self, q_ned_frd: Vec4, rates_frd: Vec3, thrust: float, type_mask: int, thrust_body: Vec3
@@ -627,6 +647,8 @@ class SimVehicle:
                     return idle
                 return self._pos_control(p_L, v_L, yaw, sp)
             return idle
+        if mode == Px4Mode.AUTO_MISSION:
+            return self._mission_setpoint(p_L, v_L, yaw, idle)
         if mode == Px4Mode.AUTO_TAKEOFF:
             target = self.hold_p_L
             self.pos_ctl.z_vel_max_up = self.params.get("MPC_TKO_SPEED")
@@ -660,15 +682,43 @@ class SimVehicle:
         sp = PositionSetpoint(self.hold_p_L, yaw=self.hold_yaw_L)
         return self._pos_control(p_L, v_L, yaw, sp)
 
+    def _mission_setpoint(
+        self, p_L: Vec3, v_L: Vec3, yaw: float, idle: InnerSetpoint
+    ) -> InnerSetpoint:
+        c = self.commander
+        tg = self.mission.target(
+            self.t, p_L, self.origin(), self.home_p_L, self.params.get("MPC_XY_CRUISE")
+        )
+        if tg.action == "rtl":
+            c._set_mode(Px4Mode.AUTO_RTL)
+            self._enter_mode()
+            return self._setpoint() or idle
+        if tg.action == "land":
+            if c.landed:
+                self.mission.state = MISSION_COMPLETE  # touched down
+                return idle
+            speed = self.params.get("MPC_LAND_SPEED")
+            sp = PositionSetpoint((p_L[0], p_L[1], math.nan), (math.nan, math.nan, -speed),
+                                  yaw=self.hold_yaw_L)
+            return self._pos_control(p_L, v_L, yaw, sp)
+        if c.landed and tg.action == "hold":
+            return idle
+        sp = PositionSetpoint(tg.p, yaw=self.hold_yaw_L)
+        return self._pos_control(p_L, v_L, yaw, sp, xy_speed=tg.speed)
+
     def _rtl_home_reached(self) -> bool:
         p_L, _v = self.position_estimate_L()
         return math.hypot(p_L[0] - self.home_p_L[0], p_L[1] - self.home_p_L[1]) < 0.2
 
-    def _pos_control(self, p: Vec3, v: Vec3, yaw: float, sp: PositionSetpoint) -> InnerSetpoint:
+    def _pos_control(
+        self, p: Vec3, v: Vec3, yaw: float, sp: PositionSetpoint, xy_speed: float = math.nan
+    ) -> InnerSetpoint:
         pc = self.pos_ctl
         pc.xy_vel_max = self.params.get("MPC_XY_VEL_MAX")
         if self.mode in (Px4Mode.AUTO_RTL, Px4Mode.AUTO_LOITER, Px4Mode.AUTO_TAKEOFF):
             pc.xy_vel_max = min(pc.xy_vel_max, self.params.get("MPC_XY_CRUISE"))
+        if math.isfinite(xy_speed) and xy_speed > 0.0:
+            pc.xy_vel_max = min(pc.xy_vel_max, xy_speed)
         pc.z_vel_max_dn = self.params.get("MPC_Z_VEL_MAX_DN")
         if self.mode != Px4Mode.AUTO_TAKEOFF:
             pc.z_vel_max_up = self.params.get("MPC_Z_VEL_MAX_UP")
