@@ -62,30 +62,25 @@ def _check(out: dict[str, Any]) -> None:
     assert abs(n - 4.0) < 1.5 and abs(e - 3.0) < 1.5, (n, e)
 
 
-async def _run(make: Any) -> dict[str, Any]:
+async def _run(make: Any, hover_thrust: float) -> dict[str, Any]:
     drone: Drone = await make()
     out: dict[str, Any] = {}
     try:
-        await asyncio.wait_for(fly_the_examples(drone, drone_hover[0], out), 240.0)
+        await asyncio.wait_for(fly_the_examples(drone, hover_thrust, out), 240.0)
     finally:
         await drone.close()
     return out
-
-
-drone_hover = [0.5]
 
 
 @pytest.mark.sitl
 def test_mavsdk_native_examples(target: tuple[str, float, int]) -> None:
     pytest.importorskip("mavsdk.asyncio")
     url, hover, _n = target
-    drone_hover[0] = hover
-    _check(asyncio.run(_run(lambda: NativeDrone.connect(url))))
+    _check(asyncio.run(_run(lambda: NativeDrone.connect(url), hover)))
 
 
 @pytest.mark.sitl
 def test_mavsdk_grpc_examples(target: tuple[str, float, int]) -> None:
     pytest.importorskip("mavsdk_grpc")
     url, hover, n = target
-    drone_hover[0] = hover
-    _check(asyncio.run(_run(lambda: GrpcDrone.connect(url, 50100 + n))))
+    _check(asyncio.run(_run(lambda: GrpcDrone.connect(url, 50100 + n), hover)))

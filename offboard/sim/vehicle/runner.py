@@ -20,10 +20,12 @@ import traceback
 from dataclasses import dataclass, field
 from typing import Any
 
-from offboard.io.mavlink_vehicle import RECEIVE_BATCH, EndpointConfig, MavlinkVehicleEndpoint
+from offboard.io.mavlink_vehicle import EndpointConfig, MavlinkVehicleEndpoint
 from offboard.sim.vehicle.vehicle import SimVehicle, VehicleConfig
 
 RECEIVE_PER_TICK = 32
+RECEIVE_SHARE = 0.3  # of each tick's period, the most spent reading input
+POLL_SLICE = 8  # datagrams per link between two looks at the clock
 
 
 @dataclass
@@ -76,6 +78,7 @@ class SitlRunner:
         # messages taken per tick at most when paced (250 Hz: 8000/s, far above any client's
         # stream): a flood costs the kernel's drops, not the physics' real time
         self.receive_per_tick = RECEIVE_PER_TICK
+        self.receive_share = RECEIVE_SHARE
         self.camera_errors = 0
         self._fds = self.endpoint.filenos()
 
@@ -114,6 +117,8 @@ class SitlRunner:
         wall_start = time.monotonic()
         wall0 = wall_start
         budget = self.receive_per_tick
+        share_s = self.receive_share * dt / speed  # wall time for input per tick, at most
+        spent_s = 0.0
         while not stop.is_set():
             if duration_s is not None and v.t - sim0 >= duration_s - 1e-9:
                 break
@@ -121,7 +126,7 @@ class SitlRunner:
             now = time.monotonic()
             if now < deadline:
                 wait = min(deadline - now, 0.05)
-                if budget <= 0:  # this tick's share of input is used: the rest waits
+                if budget <= 0 or spent_s >= share_s:  # this tick's input share is used
                     time.sleep(wait)
                     continue
                 try:
@@ -129,12 +134,15 @@ class SitlRunner:
                 except (OSError, ValueError):
                     break
                 if ready:
-                    budget -= max(1, self.endpoint.poll(min(budget, RECEIVE_BATCH)))
+                    w0 = time.perf_counter()
+                    budget -= max(1, self.endpoint.poll(min(budget, POLL_SLICE)))
+                    spent_s += time.perf_counter() - w0
                 continue
             if now - deadline > self.max_lag_s:
                 self.stats.lag_events += 1
                 wall0 = now - (v.t - sim0) / speed
             budget = self.receive_per_tick
+            spent_s = 0.0
             try:
                 self.tick(poll=False)
             except Exception:  # a bug must not silence the vehicle: report once, fly on
