@@ -270,8 +270,9 @@ async def fly_the_examples(drone: Drone, hover_thrust: float, out: dict[str, Any
     await drone.arm()
     await drone.takeoff()
 
-    async def up() -> bool:
-        return await drone.in_air() and (await drone.position_ned())[2] < -1.3
+    async def up() -> bool:  # PX4 reports Hold once the take-off altitude is reached
+        return (await drone.in_air() and await drone.flight_mode() == "HOLD"
+                and (await drone.position_ned())[2] < -1.0)
 
     await until(up, 30.0, "take-off to 1.5 m")
     out["takeoff_d"] = (await drone.position_ned())[2]

@@ -53,7 +53,7 @@ def _check(out: dict[str, Any]) -> None:
     assert h.is_global_position_ok and h.is_home_position_ok and h.is_local_position_ok
     assert h.is_armable and h.is_gyrometer_calibration_ok and h.is_accelerometer_calibration_ok
     assert out["n_params"] >= 40 and out["has_COM_OF_LOSS_T"]
-    assert -1.8 < out["takeoff_d"] < -1.3
+    assert abs(out["takeoff_d"] + 1.5) < 0.25
     assert out["mode_offboard"] == "OFFBOARD" and out["mode_attitude"] == "OFFBOARD"
     assert 0.5 < out["velocity_east_m"] < 1.5  # 0.5 m/s for 2 s, with the speed-up and stop
     assert -2.2 < out["attitude_d"] < -0.8

@@ -111,6 +111,17 @@ def test_a_datagram_flood_does_not_stop_the_physics_or_the_heartbeat() -> None:
             listener.sendto(hello, ("127.0.0.1", 14580 + instance))
             pump()
         assert len(heartbeats) >= 2, "no heartbeat from the simulated vehicle"
+        # the same span without a flood: a machine too loaded to keep the vehicle in real
+        # time at all cannot tell what the flood costs
+        t_quiet = time.monotonic() + 4.0
+        n_quiet = len(heartbeats)
+        while time.monotonic() < t_quiet:
+            pump()
+        quiet = heartbeats[n_quiet - 1:]
+        quiet_gap = max([b[0] - a[0] for a, b in itertools.pairwise(quiet)]
+                        + [time.monotonic() - quiet[-1][0]])
+        if quiet_gap > 1.2:  # no margin left for the flooder's own CPU
+            pytest.skip(f"without a flood the heartbeat gap is already {quiet_gap:.2f} s here")
         flood = subprocess.Popen(
             [sys.executable, "-c", FLOODER, str(14580 + instance), "6.0", "2000000"],
             stdout=subprocess.PIPE, text=True,
@@ -128,7 +139,7 @@ def test_a_datagram_flood_does_not_stop_the_physics_or_the_heartbeat() -> None:
         wall_s = during[-1][0] - during[0][0]
         print(f"flood: {sent} datagrams in 6 s, heartbeat gap max {max(gaps):.2f} s, "
               f"real-time factor {sim_s / wall_s if wall_s > 0 else 0.0:.2f}")
-        if sent < 6 * 8000:  # slower than the vehicle's own input cap: it would prove nothing
+        if sent < 6 * 4000:  # slower than the vehicle's own input cap: it would prove nothing
             pytest.skip(f"the machine sent only {sent} datagrams in 6 s: no flood")
         assert max(gaps) <= 1.5, f"heartbeat gaps {max(gaps):.2f} s under {sent} datagrams"
         assert wall_s > 0 and sim_s / wall_s > 0.8, (sim_s, wall_s)

@@ -20,11 +20,11 @@ import traceback
 from dataclasses import dataclass, field
 from typing import Any
 
-from offboard.io.mavlink_vehicle import EndpointConfig, MavlinkVehicleEndpoint
+from offboard.io.mavlink_vehicle import RECEIVE_BATCH, EndpointConfig, MavlinkVehicleEndpoint
 from offboard.sim.vehicle.vehicle import SimVehicle, VehicleConfig
 
-RECEIVE_PER_TICK = 32
-RECEIVE_SHARE = 0.3  # of each tick's period, the most spent reading input
+RECEIVE_PER_TICK = 16
+RECEIVE_SHARE = 0.2  # of each tick's period, the most spent reading input
 POLL_SLICE = 8  # datagrams per link between two looks at the clock
 
 
@@ -75,7 +75,7 @@ class SitlRunner:
         self.camera = camera
         self.max_lag_s = max_lag_s
         self.stats = RunStats()
-        # messages taken per tick at most when paced (250 Hz: 8000/s, far above any client's
+        # messages taken per tick at most when paced (250 Hz: 4000/s, far above any client's
         # stream): a flood costs the kernel's drops, not the physics' real time
         self.receive_per_tick = RECEIVE_PER_TICK
         self.receive_share = RECEIVE_SHARE
@@ -86,9 +86,8 @@ class SitlRunner:
     def ports(self) -> dict[str, int]:
         return self.endpoint.ports
 
-    def tick(self, poll: bool = True) -> None:
-        if poll:
-            self.endpoint.poll()
+    def tick(self, poll_limit: int = RECEIVE_BATCH) -> None:
+        self.endpoint.poll(poll_limit)
         self.vehicle.step()
         self.endpoint.after_step()
         if self.camera is not None:
@@ -141,10 +140,13 @@ class SitlRunner:
             if now - deadline > self.max_lag_s:
                 self.stats.lag_events += 1
                 wall0 = now - (v.t - sim0) / speed
+            # a tick that read nothing yet reads one slice: a loop running behind its
+            # deadlines (a loaded machine) never waits in select, and must not go deaf
+            deaf = budget == self.receive_per_tick
             budget = self.receive_per_tick
             spent_s = 0.0
             try:
-                self.tick(poll=False)
+                self.tick(POLL_SLICE if deaf else 0)
             except Exception:  # a bug must not silence the vehicle: report once, fly on
                 self.stats.internal_errors += 1
                 if self.stats.internal_errors == 1:
