@@ -32,7 +32,10 @@ def _subparsers(parser: argparse.ArgumentParser) -> list[tuple[str, argparse.Arg
 
 
 def _help_blocks(prog: str, parser: argparse.ArgumentParser, level: int) -> list[str]:
-    blocks = [f"{'#' * level} `{prog}`\n\n```text\n{parser.format_help().rstrip()}\n```\n"]
+    # defaults computed from the checkout's location are shown relative to it, so the page is
+    # the same in every clone
+    text = parser.format_help().rstrip().replace(f"{DOCS.parent}/", "")
+    blocks = [f"{'#' * level} `{prog}`\n\n```text\n{text}\n```\n"]
     for name, sub in _subparsers(parser):
         blocks += _help_blocks(f"{prog} {name}", sub, level + 1)
     return blocks
@@ -86,13 +89,18 @@ def pages() -> dict[str, str]:
     }
 
 
+def _words(text: str) -> list[str]:
+    return text.split()
+
+
 def main(argv: list[str]) -> int:
     check = "--check" in argv
     stale = []
     for rel, text in pages().items():
         path = DOCS / rel
         if check:
-            if not path.exists() or path.read_text(encoding="utf-8") != text:
+            # argparse wraps to the path's length: compare the words, not the line breaks
+            if not path.exists() or _words(path.read_text(encoding="utf-8")) != _words(text):
                 stale.append(rel)
         else:
             path.parent.mkdir(parents=True, exist_ok=True)

@@ -1,10 +1,11 @@
 """``offboard ground``: the ground station.
 
     offboard ground [--connect EP ...] [--vehicle ID|all] [--record FILE] [--web PORT]
-    offboard ground replay FILE [--speed X] [--publish EP] [--web PORT]
+                    [--foxglove PORT]
+    offboard ground replay FILE [--speed X] [--publish EP] [--web PORT] [--foxglove PORT]
     offboard ground send COMMAND [NAME] --vehicle ID --auth FILE [--connect EP]
     offboard ground send kill --yes --vehicle ID --auth FILE     (emergency motor stop)
-    offboard ground feed [--listen EP] [--vehicles N] [--accept-commands DICT]
+    offboard ground feed [--listen EP] [--vehicles N] [--accept-commands DICT] [--operator USER]
 
 ``feed`` runs simulated vehicles that publish telemetry (no flight service needed). Endpoints
 default to ``tcp/127.0.0.1:7447`` (DESIGN section 6); multicast scouting stays off.
@@ -55,6 +56,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--record", metavar="FILE", help="record to an MCAP file (Foxglove)")
     p.add_argument("--web", type=int, metavar="PORT", help="serve the dashboard on 127.0.0.1:PORT")
     p.add_argument("--web-host", default="127.0.0.1", help="address the dashboard binds to")
+    p.add_argument("--foxglove", type=int, metavar="PORT", help="serve Foxglove's WebSocket here")
     p.add_argument("--no-view", action="store_true", help="no terminal view")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--auth", metavar="FILE", help="Zenoh credentials (YAML user/password)")
@@ -67,6 +69,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--accept-commands",
         metavar="DICT",
         help="feed: require auth with this dictionary and answer commands",
+    )
+    p.add_argument(
+        "--operator",
+        action="append",
+        metavar="USER",
+        help="feed: a user of the dictionary who may send commands (repeatable; default ground)",
     )
     p.add_argument(
         "--timeout",
@@ -145,9 +153,11 @@ def run_view(
 
 
 def run_live(args: argparse.Namespace) -> int:
+    from offboard.app.ground.foxglove_live import serve_station
     from offboard.app.ground.station import GroundStation
 
     station = GroundStation(_link(args), args.vehicle, args.record)
+    fox = serve_station(station, args.foxglove, args.web_host)
     station.start()
     stop = _stop_event(args.duration)
     header = f"connect {' '.join(station.link.connect)}" if station.link else ""
@@ -155,6 +165,8 @@ def run_live(args: argparse.Namespace) -> int:
         run_view(station, stop, not args.no_view, args.web, args.web_host, header)
     finally:
         station.close()
+        if fox is not None:
+            fox.close()
     if args.record:
         n = station.recorder.count if station.recorder else 0
         print(f"recorded {n} messages to {args.record}", file=sys.stderr)
@@ -170,7 +182,10 @@ def run_replay(args: argparse.Namespace) -> int:
     if len(args.args) != 1:
         print("offboard ground replay: give one recording FILE", file=sys.stderr)
         return 2
+    from offboard.app.ground.foxglove_live import serve_station
+
     station = GroundStation(None, args.vehicle)
+    fox = serve_station(station, args.foxglove, args.web_host)
     session = open_session(service_link(args.publish, _auth(args))) if args.publish else None
     sinks = (republish(session),) if session is not None else ()
     stop = _stop_event(args.duration)
@@ -199,6 +214,8 @@ def run_replay(args: argparse.Namespace) -> int:
         stop.set()
         if session is not None:
             session.close()
+        if fox is not None:
+            fox.close()
     if "error" in result:
         print(f"offboard ground replay: {result['error']}", file=sys.stderr)
         return 1
@@ -232,11 +249,11 @@ def run_send(args: argparse.Namespace) -> int:
         args.timeout = 10.0 if name == "kill" else 3.0
     link = _link(args)
     with open_session(link) as session:
-        client = CommandClient(session, sender=(link.auth and link.auth.user) or "ground")
+        client = CommandClient(session)
         try:
             client.prepare(args.vehicle)
             time.sleep(0.3)  # let the ack subscription reach the vehicle
-            ack = client.send(args.vehicle, name, arg, timeout_s=args.timeout)
+            ack = client.send(args.vehicle, name, arg, timeout_s=args.timeout, adjust_clock=True)
         except CommandError as exc:
             print(f"offboard ground send: {exc}", file=sys.stderr)
             return 2
@@ -248,6 +265,16 @@ def run_send(args: argparse.Namespace) -> int:
         )
         return 1
     print(f"{args.vehicle}: {name} {'accepted' if ack.ok else 'REFUSED'} {ack.reason}".rstrip())
+    if ack.detail:
+        print(f"  {ack.detail}")
+    off = client.clock_offset_s
+    if abs(off) > 1.0:  # the vehicle judges freshness against its own clock (+-5 s)
+        print(
+            f"warning: {args.vehicle}'s clock is {off:+.2f} s from this one (round trip "
+            f"{client.round_trip_s * 1e3:.0f} ms; a stale command is re-sent once on the "
+            "vehicle's clock): synchronise the clocks (NTP)",
+            file=sys.stderr,
+        )
     return 0 if ack.ok else 1
 
 
@@ -260,7 +287,10 @@ def run_feed(args: argparse.Namespace) -> int:
     auth = _auth(args)
     if args.accept_commands:
         auth = ZenohAuth(
-            auth.user if auth else None, auth.password if auth else None, Path(args.accept_commands)
+            auth.user if auth else None,
+            auth.password if auth else None,
+            Path(args.accept_commands),
+            operators=tuple(args.operator or ("ground",)),
         )
     session = open_session(service_link(args.listen, auth))
     ids = (
