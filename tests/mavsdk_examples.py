@@ -252,6 +252,15 @@ class GrpcDrone(Drone):
         self.sys._stop_mavsdk_server()
 
 
+def _in_mode(drone: Drone, mode: str) -> Callable[[], Awaitable[bool]]:
+    """A mode change is acknowledged before the next HEARTBEAT reports it: wait for that."""
+
+    async def there() -> bool:
+        return await drone.flight_mode() == mode
+
+    return there
+
+
 async def fly_the_examples(drone: Drone, hover_thrust: float, out: dict[str, Any]) -> None:
     """The examples' sequence; ``out`` collects what the test asserts on."""
     # every example: wait for the global position estimate and the home position
@@ -267,6 +276,7 @@ async def fly_the_examples(drone: Drone, hover_thrust: float, out: dict[str, Any
 
     # takeoff_and_land.py
     await drone.set_takeoff_altitude(1.5)
+    out["ground_d"] = (await drone.position_ned())[2]
     await drone.arm()
     await drone.takeoff()
 
@@ -275,12 +285,22 @@ async def fly_the_examples(drone: Drone, hover_thrust: float, out: dict[str, Any
                 and (await drone.position_ned())[2] < -1.0)
 
     await until(up, 30.0, "take-off to 1.5 m")
+
+    # PX4 reports Hold once within NAV_MC_ALT_RAD (0.8 m) of the take-off altitude and climbs on
+    # in Hold: the examples wait (sleep 10) before their next step; wait for the climb to end
+    async def level() -> bool:
+        d0 = (await drone.position_ned())[2]
+        await asyncio.sleep(0.5)
+        return abs((await drone.position_ned())[2] - d0) < 0.03
+
+    await until(level, 20.0, "take-off: climb settled")
     out["takeoff_d"] = (await drone.position_ned())[2]
 
     # offboard_position_ned.py: a set-point first, then start
     n0, e0, d0 = await drone.position_ned()
     await drone.offboard_position(n0, e0, d0, 0.0)
     await drone.offboard_start()
+    await until(_in_mode(drone, "OFFBOARD"), 5.0, "PX4 reporting OFFBOARD")
     out["mode_offboard"] = await drone.flight_mode()
     await drone.offboard_position(n0 + 1.0, e0, -1.5, 0.0)
 
@@ -320,6 +340,7 @@ async def fly_the_examples(drone: Drone, hover_thrust: float, out: dict[str, Any
     await drone.upload_mission(wps, 3.0)
     await drone.arm()
     await drone.start_mission()
+    await until(_in_mode(drone, "MISSION"), 5.0, "PX4 reporting MISSION")
     out["mode_mission"] = await drone.flight_mode()
 
     async def finished() -> bool:

@@ -47,19 +47,28 @@ def target(request: pytest.FixtureRequest) -> Iterator[tuple[str, float, int]]:
         assert proc.returncode == 0, err
 
 
-def _check(out: dict[str, Any]) -> None:
+# Position figures are read off the vehicle's own estimate. Ours is exact to centimetres; real
+# PX4's EKF2 on SIH's default sensors wanders 0.3-0.8 m (mostly height, tests/data/px4-sih), so
+# against PX4 the position checks allow that drift and keep the signs and the modes strict.
+SLACK_M = {"sim": 0.0, "px4": 0.8}
+
+
+def _check(out: dict[str, Any], target: str = "sim") -> None:
     print(f"MAVSDK examples: {out}")
+    slack = SLACK_M[target]
     h = out["health"]
     assert h.is_global_position_ok and h.is_home_position_ok and h.is_local_position_ok
     assert h.is_armable and h.is_gyrometer_calibration_ok and h.is_accelerometer_calibration_ok
     assert out["n_params"] >= 40 and out["has_COM_OF_LOSS_T"]
-    assert abs(out["takeoff_d"] + 1.5) < 0.25
+    # the climb from where the vehicle stood (PX4's EKF2 reads the ground 0.2-0.4 m off zero)
+    assert abs(out["takeoff_d"] - out["ground_d"] + 1.5) < 0.25 + slack
     assert out["mode_offboard"] == "OFFBOARD" and out["mode_attitude"] == "OFFBOARD"
-    assert 0.5 < out["velocity_east_m"] < 1.5  # 0.5 m/s for 2 s, with the speed-up and stop
-    assert -2.2 < out["attitude_d"] < -0.8
+    # 0.5 m/s for 2 s, with the speed-up and stop
+    assert max(0.5 - slack, 0.05) < out["velocity_east_m"] < 1.5 + slack
+    assert -2.2 - slack < out["attitude_d"] < -0.8
     assert out["mode_mission"] == "MISSION"
     n, e = out["mission_end_ne"]
-    assert abs(n - 4.0) < 1.5 and abs(e - 3.0) < 1.5, (n, e)
+    assert abs(n - 4.0) < 1.5 + slack and abs(e - 3.0) < 1.5 + slack, (n, e)
 
 
 async def _run(make: Any, hover_thrust: float) -> dict[str, Any]:
@@ -75,12 +84,13 @@ async def _run(make: Any, hover_thrust: float) -> dict[str, Any]:
 @pytest.mark.sitl
 def test_mavsdk_native_examples(target: tuple[str, float, int]) -> None:
     pytest.importorskip("mavsdk.asyncio")
-    url, hover, _n = target
-    _check(asyncio.run(_run(lambda: NativeDrone.connect(url), hover)))
+    url, hover, n = target
+    _check(asyncio.run(_run(lambda: NativeDrone.connect(url), hover)), "px4" if n == 0 else "sim")
 
 
 @pytest.mark.sitl
 def test_mavsdk_grpc_examples(target: tuple[str, float, int]) -> None:
     pytest.importorskip("mavsdk_grpc")
     url, hover, n = target
-    _check(asyncio.run(_run(lambda: GrpcDrone.connect(url, 50100 + n), hover)))
+    out = asyncio.run(_run(lambda: GrpcDrone.connect(url, 50100 + n), hover))
+    _check(out, "px4" if n == 0 else "sim")
