@@ -16,7 +16,8 @@ class FrameError(ValueError):
 class Frame:
     """One RGB-D capture.
 
-    t: capture time (s, the source's clock; the sim time for synthetic frames).
+    t: capture time (s, the source's clock: the host clock or the sim time for synthetic
+    frames).
     seq: frame counter of the source.
     colour_bgr: (H, W, 3) uint8, BGR as OpenCV.
     depth_mm: (h, w) uint16 optical z in mm, 0 = no reading. In the depth camera's image

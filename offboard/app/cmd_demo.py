@@ -20,6 +20,7 @@ import argparse
 import asyncio
 import json
 import math
+import os
 import signal
 import socket
 import subprocess
@@ -209,7 +210,7 @@ def demo_flight(
     say: Any = None,
     start_xy: tuple[float, float] = (0.0, 0.0),
     ground: bool = True,
-    vehicle_priority: int = 0,
+    vehicle_priority: int | None = None,
 ) -> tuple[dict[str, Any], Ground | None]:
     """Fly ``cfg`` against a simulated vehicle process with its virtual Kinect; return the
     figures (the ``offboard sim`` JSON object plus the service's own) and the ground station.
@@ -217,7 +218,11 @@ def demo_flight(
     ``start_xy``: the vehicle's pad in the lab (m). The virtual Kinect renders only when the
     service reads it (``camera.source: synthetic``). ``ground=False``: no ground station here
     (``offboard demo --vehicles N`` runs one for the whole fleet). ``vehicle_priority``: the
-    simulated vehicle's SCHED_FIFO priority (0: normal scheduling)."""
+    simulated vehicle's SCHED_FIFO priority (0: normal scheduling; None: 10 above the service's
+    loop when the config raises it). The vehicle stands for the Pixhawk and the Kinect, which
+    have CPUs of their own: a browser on the dashboard or a build beside the demo must not starve
+    the physics or the camera the service is tested on. Its renderer runs 5 below the service's
+    loop (above the service's vision worker), so a frame render never delays a control tick."""
     import dataclasses
 
     from offboard.app.cmd_run import open_telemetry, source_factory
@@ -252,8 +257,12 @@ def demo_flight(
     ]
     if gust:
         cmd.append("--gust")
+    if vehicle_priority is None:
+        vehicle_priority = min(cfg.realtime_priority + 10, 99) if cfg.realtime_priority else 0
     if vehicle_priority:
         cmd.append(f"--realtime-priority={vehicle_priority}")
+        if cam_port:
+            cmd.append(f"--camera-priority={max(cfg.realtime_priority - 5, 1)}")
     note(
         f"offboard demo: vehicle (instance {instance}, inner {inner} {inner_rate:g} Hz, "
         f"{'gust' if gust else 'still air'}), "
@@ -282,7 +291,9 @@ def demo_flight(
             f"offboard demo: flying {cfg.mission.name} ({cfg.controller} + {cfg.observer}, "
             f"{cfg.rate_hz:g} Hz) ..."
         )
+        cpu0, fly0 = os.times(), time.monotonic()
         res = asyncio.run(svc.run())
+        cpu1, fly1 = os.times(), time.monotonic()
     finally:
         if pub is not None:
             pub.close()
@@ -324,6 +335,10 @@ def demo_flight(
         "camera_to_setpoint_p99_ms": float(np.percentile(lat, 99)),
         "camera_to_setpoint_p50_ms": float(np.percentile(lat, 50)),
         "camera_fixes": len(svc.fix_latency),
+        # the whole process while the service ran (all its threads; with the ground counter)
+        "service_cpu_percent": 100.0
+        * (cpu1.user + cpu1.system - cpu0.user - cpu0.system)
+        / max(fly1 - fly0, 1e-9),
         "telemetry_received": dict(ground_station.counts) if ground_station is not None else {},
         "vehicle_stats": veh_stats,
         "log": str(log_path),

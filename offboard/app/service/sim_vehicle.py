@@ -21,6 +21,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from typing import IO, Any
 
 import numpy as np
@@ -129,9 +130,18 @@ def main(argv: list[str] | None = None) -> int:
         metavar="N",
         help="SCHED_FIFO priority 1..99 of the vehicle (0: normal scheduling)",
     )
+    p.add_argument(
+        "--camera-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="SCHED_FIFO priority 1..99 of the virtual Kinect's renderer (0: normal scheduling)",
+    )
     a = p.parse_args(argv)
     if not 0 <= a.realtime_priority <= 99:
         p.error(f"--realtime-priority {a.realtime_priority}: 0..99")
+    if not 0 <= a.camera_priority <= 99:
+        p.error(f"--camera-priority {a.camera_priority}: 0..99")
     try:
         sx, sy = (float(v) for v in a.start.split(","))
     except ValueError:
@@ -161,7 +171,13 @@ def main(argv: list[str] | None = None) -> int:
     if a.camera_port:
         from offboard.sim.vehicle.camera import VehicleCamera
 
-        camera = VehicleCamera(port=a.camera_port, seed=a.seed)
+        speed = a.speed
+        camera = VehicleCamera(
+            port=a.camera_port,
+            seed=a.seed,
+            host_clock=lambda: time.monotonic() * speed,  # the service's clock runs at speed x
+            priority=a.camera_priority,
+        )
     out = open(a.trace, "w", encoding="utf-8")  # noqa: SIM115 (closed in finally)
     runner.camera = Tracer(
         out, runner.vehicle, camera, endpoint=runner.endpoint if a.log_requests else None
@@ -172,6 +188,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.realtime_priority:
         # The vehicle stands for the Pixhawk, which has a CPU of its own: a flight service with
         # a real-time priority on the same cores must not starve the physics it is tested on.
+        # the physics waits for the GIL at most this long behind the camera's renderer
+        sys.setswitchinterval(0.0005)
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(a.realtime_priority))
         except (OSError, AttributeError) as exc:
@@ -183,7 +201,10 @@ def main(argv: list[str] | None = None) -> int:
         runner.close()
         out.close()
     # the demo reads this line: a vehicle that fell behind real time is reported, not hidden
-    print(f"stats: {stats.as_json()}", flush=True)
+    line = json.loads(stats.as_json())
+    if camera is not None:
+        line["camera"] = {"rendered": camera.rendered, "dropped": camera.skipped}
+    print(f"stats: {json.dumps(line)}", flush=True)
     return 0
 
 
