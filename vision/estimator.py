@@ -90,6 +90,23 @@ def _mahalanobis2(y: np.ndarray, S: np.ndarray) -> float:
     return float((y.T @ np.linalg.solve(S, y)).item())
 
 
+def _patterns(s: ImuKalmanSpec) -> tuple[np.ndarray, ...]:
+    """The constant parts of the [p, v, b] model: F = I + dt F1 - dt^2/2 F2, B = dt^2/2 B2 +
+    dt B1, Q = dt^4/4 Q4 + dt^3/2 Q3 + dt^2 Q2 + dt Q1 (white acceleration, piecewise constant
+    over dt, plus the bias random walk)."""
+    I3, Z3 = np.eye(3), np.zeros((3, 3))
+    qa = s.accel_sigma_m_s2**2
+    F1 = np.block([[Z3, I3, Z3], [Z3, Z3, -I3], [Z3, Z3, Z3]])
+    F2 = np.block([[Z3, Z3, I3], [Z3, Z3, Z3], [Z3, Z3, Z3]])
+    B1 = np.vstack([Z3, I3, Z3])
+    B2 = np.vstack([I3, Z3, Z3])
+    Q4 = np.block([[qa * I3, Z3, Z3], [Z3, Z3, Z3], [Z3, Z3, Z3]])
+    Q3 = np.block([[Z3, qa * I3, Z3], [qa * I3, Z3, Z3], [Z3, Z3, Z3]])
+    Q2 = np.block([[Z3, Z3, Z3], [Z3, qa * I3, Z3], [Z3, Z3, Z3]])
+    Q1 = np.block([[Z3, Z3, Z3], [Z3, Z3, Z3], [Z3, Z3, s.bias_walk_m_s2_sqrt_s**2 * I3]])
+    return np.eye(9), F1, F2, B1, B2, Q4, Q3, Q2, Q1
+
+
 class ImuKalmanEstimator:
     """IMU-aided, latency-compensated Kalman filter (see the module docstring)."""
 
@@ -101,6 +118,7 @@ class ImuKalmanEstimator:
         kf.R = np.eye(3) * s.pos_sigma_m**2
         self.kf = kf
         self._mats: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._pat: tuple[np.ndarray, ...] | None = None
         # history entries: (t, x, P, a used to reach t from the previous entry)
         self._hist: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque()
         self._t_fix = -math.inf
@@ -213,39 +231,34 @@ class ImuKalmanEstimator:
     # --- internals --------------------------------------------------------------------------
 
     def _matrices(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        key = round(dt, 9)
-        m = self._mats.get(key)
+        """F, B, Q for a step of dt: sums of constant 9x9 patterns times powers of dt (the
+        fixes' and the IMU's receive times jitter, so a cache keyed by dt would always miss)."""
+        m = self._mats.get(dt)
         if m is not None:
             return m
-        s = self.spec
-        I3, Z3 = np.eye(3), np.zeros((3, 3))
+        if self._pat is None:
+            self._pat = _patterns(self.spec)
+        I9, F1, F2, B1, B2, Q4, Q3, Q2, Q1 = self._pat
         h = 0.5 * dt * dt
-        F = np.block([[I3, dt * I3, -h * I3], [Z3, I3, -dt * I3], [Z3, Z3, I3]])
-        B = np.vstack([h * I3, dt * I3, Z3])
-        qa = s.accel_sigma_m_s2**2
-        # discrete white acceleration noise (piecewise constant over dt) plus bias random walk
-        Q = np.block([
-            [0.25 * dt**4 * qa * I3, 0.5 * dt**3 * qa * I3, Z3],
-            [0.5 * dt**3 * qa * I3, dt * dt * qa * I3, Z3],
-            [Z3, Z3, s.bias_walk_m_s2_sqrt_s**2 * dt * I3],
-        ])
+        F = I9 + dt * F1 - h * F2
+        B = h * B2 + dt * B1
+        Q = (0.25 * dt**4) * Q4 + (0.5 * dt**3) * Q3 + (dt * dt) * Q2 + dt * Q1
         if len(self._mats) > 64:
             self._mats.clear()
-        self._mats[key] = (F, B, Q)
+        self._mats[dt] = (F, B, Q)
         return F, B, Q
 
     def _propagate(
         self, x: np.ndarray, P: np.ndarray, dt: float, a: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        kf = self.kf
-        kf.x, kf.P = x, P
         remaining = dt
         while remaining > 1e-12:
             step = min(remaining, self.spec.max_dt_s)
             F, B, Q = self._matrices(step)
-            kf.predict(u=a, B=B, F=F, Q=Q)  # x = F x + B u;  P = F P F' + Q
+            x = F @ x + B @ a  # the Kalman prediction: x = F x + B u;  P = F P F' + Q
+            P = (F @ P) @ F.T + Q
             remaining -= step
-        return kf.x.copy(), kf.P.copy()
+        return x.copy(), P.copy()
 
     def _fuse(
         self, x: np.ndarray, P: np.ndarray, z: np.ndarray, t: float

@@ -119,7 +119,8 @@ def open_telemetry(cfg: ServiceConfig) -> tuple[Any, Any]:
     auth = ZenohAuth.from_file(cfg.commands.credentials) if cfg.commands.credentials else None
     session = open_session(service_link(cfg.telemetry.endpoint, auth=auth))
     pub = TelemetryPublisher(session, cfg.vehicle_id, StreamRates(state_hz=cfg.telemetry.rate_hz))
-    pub.start()
+    # SCHED_FIFO below the loop's (and the vision worker's) when the loop runs real-time
+    pub.start(priority=max(cfg.realtime_priority - 20, 1) if cfg.realtime_priority > 0 else 0)
     return session, pub
 
 

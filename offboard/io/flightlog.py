@@ -20,8 +20,12 @@ then records, each with ``type`` and ``t`` (s, the log's monotonic clock):
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
+import threading
+from collections import deque
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import IO, Any
@@ -43,6 +47,14 @@ def _clean(value: Any) -> Any:
     return value
 
 
+def encode(record: Mapping[str, Any]) -> str:
+    """One record as a JSON line (no newline); non-finite floats as null / "inf" / "-inf"."""
+    try:  # the common case: every float finite, no copy of the record
+        return json.dumps(record, separators=(",", ":"), allow_nan=False)
+    except ValueError:
+        return json.dumps(_clean(record), separators=(",", ":"))
+
+
 class FlightLogWriter:
     """Append-only writer; flushes every ``flush_every`` records so a crash loses little."""
 
@@ -55,7 +67,7 @@ class FlightLogWriter:
         self.write({"type": "meta", "schema": SCHEMA, **meta})
 
     def write(self, record: Mapping[str, Any]) -> None:
-        self._f.write(json.dumps(_clean(record), separators=(",", ":")) + "\n")
+        self._f.write(encode(record) + "\n")
         self._n += 1
         if self._n % self._flush_every == 0:
             self._f.flush()
@@ -103,3 +115,80 @@ def read_flight_log(path: str | Path) -> tuple[dict[str, Any], Iterator[dict[str
                 yield rec
 
     return meta, records()
+
+
+class QueuedFlightLog:
+    """A :class:`FlightLogWriter` behind a bounded queue and a writer thread, for the control
+    loop's thread: ``write`` is one ``deque.append`` (the record must not change afterwards);
+    encoding, writing and flushing happen on the thread, which wakes every ``period_s``.
+
+    Nothing is lost while the writer keeps up; a full queue (``maxlen`` records: minutes of a
+    flight at 100 Hz) drops the NEWEST record, counts it in ``dropped`` and, once there is room
+    again, writes an ``event`` record ``log-dropped`` with the count, so a gap in the log is
+    never silent. ``priority`` > 0: SCHED_FIFO for the thread (see the flight service: a thread
+    that holds the GIL must not be preempted by normal tasks while the loop waits for it)."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        meta: Mapping[str, Any],
+        maxlen: int = 50_000,
+        period_s: float = 0.05,
+        priority: int = 0,
+    ) -> None:
+        self._w = FlightLogWriter(path, meta, flush_every=1 << 30)
+        self.path = self._w.path
+        self._q: deque[Mapping[str, Any]] = deque()
+        self._maxlen = maxlen
+        self._period = period_s
+        self._priority = priority
+        self.dropped = 0
+        self._reported = 0
+        self.written = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="flight-log", daemon=True)
+        self._thread.start()
+
+    def write(self, record: Mapping[str, Any]) -> None:
+        if len(self._q) >= self._maxlen:
+            self.dropped += 1
+            return
+        self._q.append(record)
+
+    def _drain(self) -> None:
+        q, w = self._q, self._w
+        while q:
+            if self.dropped > self._reported:  # room again: say what was lost, in place
+                n = self.dropped
+                w.write({"type": "event", "t": q[0].get("t"), "name": "log-dropped",
+                         "detail": f"{n - self._reported} records dropped (queue full)"})
+                self._reported = n
+            w.write(q.popleft())
+            self.written += 1
+        w._f.flush()
+
+    def _run(self) -> None:
+        if self._priority > 0:
+            with contextlib.suppress(OSError, AttributeError):
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._priority))
+        while not self._stop.wait(self._period):
+            self._drain()
+
+    def close(self) -> None:
+        """Write what is queued, then close the file (idempotent)."""
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        self._thread.join(timeout=10.0)
+        self._drain()
+        if self.dropped > self._reported:
+            self._w.write({"type": "event", "t": None, "name": "log-dropped",
+                           "detail": f"{self.dropped - self._reported} records dropped"})
+            self._reported = self.dropped
+        self._w.close()
+
+    def __enter__(self) -> QueuedFlightLog:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -34,6 +34,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import os
 import threading
 import time
 from collections import deque
@@ -160,6 +161,7 @@ class TelemetryPublisher:
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._priority = 0
         self._counters: dict[str, StreamCounters] = {s: StreamCounters() for s in tm.STREAMS}
         self._dec: dict[str, _Decimator] = {
             s: _Decimator(self.rates.period(s)) for s in tm.STREAMS if s != "events"
@@ -170,9 +172,13 @@ class TelemetryPublisher:
         self._pubs: dict[str, Any] = {}
 
     # ----------------------------------------------------------------- lifecycle
-    def start(self) -> TelemetryPublisher:
+    def start(self, priority: int = 0) -> TelemetryPublisher:
+        """Declare the publishers and start the worker; ``priority`` > 0: SCHED_FIFO for it
+        (below a real-time control loop: a worker preempted by normal tasks while it holds the
+        GIL would stall the loop until the scheduler runs it again)."""
         if self._thread is not None:
             return self
+        self._priority = priority
         prio = {
             "state": ("realtime", True),
             "setpoint": ("data_high", True),
@@ -276,6 +282,9 @@ class TelemetryPublisher:
 
     # ----------------------------------------------------------------- worker
     def _run(self) -> None:
+        if self._priority > 0:
+            with contextlib.suppress(OSError, AttributeError):
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._priority))
         q = self._q
         while True:
             self._wake.wait(0.2)

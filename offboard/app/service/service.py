@@ -63,7 +63,7 @@ from offboard.core.safety import (
     landing_reference,
 )
 from offboard.core.types import ZERO3, State, TrajectoryPoint, Vec3
-from offboard.io.flightlog import FlightLogWriter
+from offboard.io.flightlog import QueuedFlightLog
 from offboard.io.mavlink_link import CommandError, MavlinkLink
 from offboard.io.px4 import LandedState, Px4Mode
 
@@ -182,7 +182,7 @@ class FlightService:
         self.mission_completed = False
         self.events: list[tuple[float, str, str]] = []
         self.log_path = Path(log_path) if log_path is not None else None
-        self.writer: FlightLogWriter | None = None
+        self.writer: QueuedFlightLog | None = None
         self.notifier = Notifier()
         self.loop_stopped_t = math.nan
         self.fix_latency: list[float] = []  # capture -> setpoint of the first tick using it (s)
@@ -593,14 +593,14 @@ class FlightService:
         try:
             from offboard.io.telemetry import HealthSample
 
-            st = self.ticker.stats() if self.ticker.ticks % 50 == 0 else None
+            jit_p99, jit_max = self.ticker.recent_jitter_s()
             hb = self.link.heartbeat.value
             self.telemetry.offer_health(
                 HealthSample(
                     t,
                     loop_rate_hz=self.cfg.rate_hz,
-                    jitter_p99_s=st.jitter_p99_s if st else math.nan,
-                    jitter_max_s=st.jitter_max_s if st else math.nan,
+                    jitter_p99_s=jit_p99,
+                    jitter_max_s=jit_max,
                     overruns=self.ticker.overruns,
                     link_age_s=self.link.heartbeat.age(t),
                     vision_age_s=self.estimate_age(t),
@@ -921,7 +921,8 @@ class FlightService:
         from offboard.config.gains import gains_to_dict
 
         cfg = self.cfg
-        self.writer = FlightLogWriter(
+        # encoding and writing on a thread of its own: nothing blocking on the loop's thread
+        self.writer = QueuedFlightLog(
             self.log_path,
             {
                 "source": "service",
@@ -935,6 +936,7 @@ class FlightService:
                 "config": str(cfg.path),
                 "link": cfg.link.url,
             },
+            priority=max(cfg.realtime_priority - 20, 1) if cfg.realtime_priority > 0 else 0,
         )
 
     async def run(self) -> FlightResult:
@@ -974,8 +976,11 @@ class FlightService:
             await self.actions.aclose()  # MAVSDK torn down before the process may exit
             self.link.close()
             if self.writer is not None:
-                self.writer.close()
-                self.writer = None  # fixes still queued on the loop are not logged
+                writer, self.writer = self.writer, None  # fixes still queued are not logged
+                writer.close()
+                if writer.dropped:
+                    self.event("log-dropped", f"{writer.dropped} flight-log records dropped",
+                               level="warning")
         st = self.ticker.stats()
         landed = not self.armed()
         return FlightResult(

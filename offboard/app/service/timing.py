@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from offboard.core.quantiles import WindowedQuantiles
+
 
 @dataclass(frozen=True, slots=True)
 class TimingStats:
@@ -73,6 +75,10 @@ class Ticker:
         # per tick of the last 100: how late it started past the deadline it missed (0 if none)
         self.recent_stall_s: deque[float] = deque(maxlen=100)
         self.lateness: deque[float] = deque(maxlen=window)
+        # the live figure for the health stream: O(1) per tick, read at any time
+        self.recent = WindowedQuantiles(window=max(int(5 * rate_hz), 1))
+        self._jit: tuple[float, float] = (math.nan, math.nan)
+        self._jit_ticks = -1
         self.last_tick_t = -math.inf
 
     def start(self, t0: float | None = None) -> None:
@@ -116,6 +122,7 @@ class Ticker:
             pass
         t = self.clock()
         self.lateness.append(t - due)
+        self.recent.add(t - due)
         self.ticks += 1
         self.last_tick_t = t
         return self.k, due
@@ -134,7 +141,18 @@ class Ticker:
         none overran)."""
         return max(self.recent_stall_s, default=0.0)
 
+    def recent_jitter_s(self) -> tuple[float, float]:
+        """(p99, max) lateness of the last 5-10 s of ticks (NaN before the first tick): a
+        streaming histogram, cheap enough for every pass of the safety guard; the p99 errs
+        high by less than 5 %; recomputed at most every 25 ticks."""
+        if self._jit_ticks < 0 or self.ticks - self._jit_ticks >= 25:
+            self._jit = (self.recent.quantile(0.99), self.recent.max)
+            self._jit_ticks = self.ticks if self.recent.n else -1
+        return self._jit
+
     def stats(self) -> TimingStats:
+        """Exact figures over the whole window (a numpy pass over up to ``window`` samples):
+        for the end of a run, not for the loop's thread while it flies."""
         lat = np.asarray(self.lateness) if self.lateness else np.zeros(1)
         return TimingStats(
             ticks=self.ticks,
