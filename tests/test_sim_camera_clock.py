@@ -5,6 +5,7 @@ last, until the safety guard landed a vehicle whose camera was fine."""
 
 from __future__ import annotations
 
+import statistics
 import time
 
 import pytest
@@ -42,10 +43,11 @@ def _ages(host_clock: bool) -> list[float]:
 def test_frames_of_a_slow_simulation_stay_fresh_on_the_host_clock() -> None:
     ages = _ages(host_clock=True)
     assert len(ages) >= 20
-    # late by a render and a copy, whatever the simulation's pace (a generous bound for load)
-    assert max(ages[len(ages) // 2 :]) < 0.2, ages
+    # late by a render and a copy, whatever the simulation's pace: the typical age of the last
+    # second is what it was at the start (a median: a machine stall delays a frame or two)
+    assert statistics.median(ages[-len(ages) // 4 :]) < 0.1, ages
 
 
 def test_simulation_time_stamps_age_with_the_lag() -> None:
     ages = _ages(host_clock=False)  # the reason for host stamps: 0.1 s older per second
-    assert len(ages) >= 20 and ages[-1] > 0.25
+    assert len(ages) >= 20 and statistics.median(ages[-len(ages) // 4 :]) > 0.25, ages

@@ -89,6 +89,27 @@ def test_transport_delivers_identical_frames_through_shared_memory(frames: list[
             client.close()
 
 
+def test_a_view_of_the_transport_knows_when_its_slot_is_overwritten(
+    frames: list[Frame],
+) -> None:
+    with FrameServer(slots=3) as server:
+        client = FrameClient(server.port)
+        try:
+            server.publish(frames[0])
+            got = client.read_view(timeout_s=2.0)
+            assert got is not None
+            view, intact = got
+            assert view.seq == frames[0].seq and intact()
+            assert np.array_equal(view.colour_bgr, frames[0].colour_bgr)  # no copy, same pixels
+            del view
+            later = Frame(9.0, 99, frames[0].colour_bgr, frames[0].depth_mm)
+            for f in (frames[1], frames[2], later):  # round-robin: slot 0 is written again
+                server.publish(f)
+            assert not intact()  # a detection on those pixels must be dropped
+        finally:
+            client.close()
+
+
 def test_transport_to_another_process(frames: list[Frame]) -> None:
     with FrameServer() as server:
         code = (

@@ -29,6 +29,7 @@ import select
 import socket
 import struct
 import threading
+from collections.abc import Callable
 from multiprocessing import resource_tracker, shared_memory
 
 import numpy as np
@@ -202,7 +203,7 @@ class FrameClient:
         self.skipped = 0
         self.torn = 0
 
-    def read(self, timeout_s: float = 1.0) -> Frame | None:
+    def _newest_note(self, timeout_s: float) -> tuple[int, int] | None:
         r, _, _ = select.select([self._sock], [], [], timeout_s)
         if not r:
             return None
@@ -220,9 +221,10 @@ class FrameClient:
                     if latest is not None:
                         self.skipped += 1
                     latest = (slot, seq)
-        if latest is None:
-            return None
-        slot, seq = latest
+        return latest
+
+    def _slot(self, slot: int, seq: int) -> tuple[Frame, Callable[[], bool]] | None:
+        """Views of the slot's frame and a check that the slot still holds it."""
         base = slot * self._size
         buf = self._shm.buf
         assert buf is not None
@@ -231,13 +233,38 @@ class FrameClient:
             self.torn += 1
             return None
         nc = int(np.prod(self.colour_shape))
-        col = np.ndarray(self.colour_shape, np.uint8, buf, base + HEADER.size).copy()
-        dep = np.ndarray(self.depth_shape, np.uint16, buf, base + HEADER.size + nc).copy()
-        seq1, _, _, valid1 = HEADER.unpack_from(buf, base)
-        if seq1 != seq or not valid1:
+        col = np.ndarray(self.colour_shape, np.uint8, buf, base + HEADER.size)
+        dep = np.ndarray(self.depth_shape, np.uint16, buf, base + HEADER.size + nc)
+
+        def intact() -> bool:
+            seq1, _, _, valid1 = HEADER.unpack_from(buf, base)
+            return bool(seq1 == seq and valid1)
+
+        return Frame(float(t), int(seq), col, dep, bool(reg)), intact
+
+    def read(self, timeout_s: float = 1.0) -> Frame | None:
+        note = self._newest_note(timeout_s)
+        if note is None:
+            return None
+        got = self._slot(*note)
+        if got is None:
+            return None
+        view, intact = got
+        frame = Frame(view.t, view.seq, view.colour_bgr.copy(), view.depth_mm.copy(),
+                      view.registered)
+        if not intact():
             self.torn += 1
             return None
-        return Frame(float(t), int(seq), col, dep, bool(reg))
+        return frame
+
+    def read_view(self, timeout_s: float = 1.0) -> tuple[Frame, Callable[[], bool]] | None:
+        """The newest frame WITHOUT a copy (its arrays are views of the shared memory) and
+        ``intact()``, true while the server has not started to overwrite it: process the
+        views, then keep the result only if ``intact()`` (a seqlock read: a 1080p colour copy
+        costs milliseconds per frame, the detector reads a small window of it). The views must
+        not outlive the call that processes them. None on timeout or a torn slot."""
+        note = self._newest_note(timeout_s)
+        return None if note is None else self._slot(*note)
 
     def close(self) -> None:
         with contextlib.suppress(OSError):

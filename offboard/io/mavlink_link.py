@@ -524,10 +524,15 @@ class MavlinkLink:
                 self._dispatch(msg, t)
             except Exception:
                 self.rx_errors += 1
+        if not self._taps or not msgs:
+            return
+        ids = [m.get_msgId() for m in msgs]  # once per datagram, whatever the number of taps
         for fn, skip in self._taps:
             try:
                 frames = b"".join(
-                    m.get_msgbuf() for m in msgs if m.get_msgId() >= 0 and m.get_msgId() not in skip
+                    m.get_msgbuf()
+                    for m, i in zip(msgs, ids, strict=True)
+                    if i >= 0 and i not in skip
                 )
                 if frames:
                     fn(frames)

@@ -240,7 +240,8 @@ class TelemetryPublisher:
         n = len(q)
         if n > self._high_water:
             self._high_water = n
-        self._wake.set()
+        if n == 1:  # the worker drains everything queued once woken: one wake-up per batch
+            self._wake.set()
         return True
 
     def offer_state(self, t: float, state: State, *, armed: bool = False, mode: str = "") -> bool:

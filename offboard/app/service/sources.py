@@ -69,6 +69,7 @@ class VisionBridge:
         self.frames = 0
         self.detections = 0
         self.errors = 0
+        self.torn = 0  # frames overwritten while being detected (views of the transport)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -82,9 +83,17 @@ class VisionBridge:
                 with contextlib.suppress(OSError, AttributeError):
                     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.rt_priority))
 
+            # a source that lends views of its frames (the loopback transport) saves a copy of
+            # every 1080p frame: the detection is kept only if the frame was not overwritten
+            read_view = getattr(self.source, "read_view", None)
             while not self._stop.is_set():
+                intact: Callable[[], bool] | None = None
                 try:
-                    frame = self.source.read(0.2)
+                    if read_view is not None:
+                        got = read_view(0.2)
+                        frame, intact = got if got is not None else (None, None)
+                    else:
+                        frame = self.source.read(0.2)
                 except Exception:
                     self.errors += 1
                     continue
@@ -98,6 +107,11 @@ class VisionBridge:
                     det = self.tracker.process(frame, None if pred is None else np.asarray(pred))
                 except Exception:  # a corrupt frame is skipped, never a crash
                     self.errors += 1
+                    continue
+                finally:
+                    frame = None  # drop the views before the next wait
+                if intact is not None and not intact():
+                    self.torn += 1
                     continue
                 if det.ok and det.p_L is not None:
                     self.detections += 1
