@@ -50,6 +50,7 @@ from offboard.app.service.control import (
 )
 from offboard.app.service.px4_checks import INT_PARAMS, check_px4_params
 from offboard.app.service.px4_checks import PARAMS as PX4_PARAMS
+from offboard.app.service.sched import raise_helper_threads
 from offboard.app.service.sdnotify import Notifier, watchdog_period_s
 from offboard.app.service.timing import Ticker
 from offboard.config.service import ServiceConfig
@@ -1000,16 +1001,19 @@ class FlightService:
 
     def _raise_priority(self) -> None:
         """SCHED_FIFO for the event-loop thread (the control loop), after the helper threads
-        (vision bridge, telemetry, Zenoh) exist, so they keep normal scheduling."""
+        (vision bridge, telemetry, Zenoh) exist, so they do not inherit its priority; they get
+        the lowest real-time priority (``sched.raise_helper_threads``)."""
         prio = self.cfg.realtime_priority
         if prio <= 0:
             return
         # A thread waiting for the GIL asks its holder to drop it after this interval (5 ms by
         # default): the loop's wake-up must not wait that long behind the vision worker.
         sys.setswitchinterval(0.0005)
+        # the helpers at the lowest real-time priority: none is preempted holding the GIL
+        helpers = raise_helper_threads(1)
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-            self.event("scheduling", f"SCHED_FIFO priority {prio}")
+            self.event("scheduling", f"SCHED_FIFO priority {prio}; {helpers} helper threads at 1")
         except (OSError, AttributeError) as exc:
             self.event(
                 "scheduling",
