@@ -15,7 +15,7 @@ then records, each with ``type`` and ``t`` (s, the log's monotonic clock):
 - ``vision``: ``t_capture``, ``p_L`` (camera measurement), ``ok``.
 - ``actuators``: ``forces_n`` (per rotor) or ``pwm_us``.
 - ``truth`` (simulation only): ``state``, ``d_p``, ``d_euler``.
-- ``event``: ``name``, ``detail``.
+- ``event``: ``name``, ``detail`` (``log-dropped``: records the writer could not queue).
 """
 
 from __future__ import annotations
