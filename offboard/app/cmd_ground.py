@@ -4,7 +4,7 @@
     offboard ground replay FILE [--speed X] [--publish EP] [--web PORT]
     offboard ground send COMMAND [NAME] --vehicle ID --auth FILE [--connect EP]
     offboard ground send kill --yes --vehicle ID --auth FILE     (emergency motor stop)
-    offboard ground feed [--listen EP] [--vehicles N] [--accept-commands DICT]
+    offboard ground feed [--listen EP] [--vehicles N] [--accept-commands DICT] [--operator USER]
 
 ``feed`` runs simulated vehicles that publish telemetry (no flight service needed). Endpoints
 default to ``tcp/127.0.0.1:7447`` (DESIGN section 6); multicast scouting stays off.
@@ -67,6 +67,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--accept-commands",
         metavar="DICT",
         help="feed: require auth with this dictionary and answer commands",
+    )
+    p.add_argument(
+        "--operator",
+        action="append",
+        metavar="USER",
+        help="feed: a user of the dictionary who may send commands (repeatable; default ground)",
     )
     p.add_argument(
         "--timeout",
@@ -232,11 +238,11 @@ def run_send(args: argparse.Namespace) -> int:
         args.timeout = 10.0 if name == "kill" else 3.0
     link = _link(args)
     with open_session(link) as session:
-        client = CommandClient(session, sender=(link.auth and link.auth.user) or "ground")
+        client = CommandClient(session)
         try:
             client.prepare(args.vehicle)
             time.sleep(0.3)  # let the ack subscription reach the vehicle
-            ack = client.send(args.vehicle, name, arg, timeout_s=args.timeout)
+            ack = client.send(args.vehicle, name, arg, timeout_s=args.timeout, adjust_clock=True)
         except CommandError as exc:
             print(f"offboard ground send: {exc}", file=sys.stderr)
             return 2
@@ -248,6 +254,16 @@ def run_send(args: argparse.Namespace) -> int:
         )
         return 1
     print(f"{args.vehicle}: {name} {'accepted' if ack.ok else 'REFUSED'} {ack.reason}".rstrip())
+    if ack.detail:
+        print(f"  {ack.detail}")
+    off = client.clock_offset_s
+    if abs(off) > 1.0:  # the vehicle judges freshness against its own clock (+-5 s)
+        print(
+            f"warning: {args.vehicle}'s clock is {off:+.2f} s from this one (round trip "
+            f"{client.round_trip_s * 1e3:.0f} ms; a stale command is re-sent once on the "
+            "vehicle's clock): synchronise the clocks (NTP)",
+            file=sys.stderr,
+        )
     return 0 if ack.ok else 1
 
 
@@ -260,7 +276,10 @@ def run_feed(args: argparse.Namespace) -> int:
     auth = _auth(args)
     if args.accept_commands:
         auth = ZenohAuth(
-            auth.user if auth else None, auth.password if auth else None, Path(args.accept_commands)
+            auth.user if auth else None,
+            auth.password if auth else None,
+            Path(args.accept_commands),
+            operators=tuple(args.operator or ("ground",)),
         )
     session = open_session(service_link(args.listen, auth))
     ids = (
