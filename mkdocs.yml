@@ -31,6 +31,7 @@ nav:
   - Operations:
       - PX4: operations/px4.md
       - Command security: operations/command-security.md
+      - Watching a flight: operations/ground-station.md
   - Reference:
       - CLI: reference/cli.md
       - Run config: reference/config.md
