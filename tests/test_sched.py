@@ -3,6 +3,7 @@ normal tasks while it holds the GIL the control loop waits for; real-time thread
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 
@@ -24,6 +25,7 @@ def _can_fifo() -> bool:
 def test_normal_threads_become_fifo_1_and_real_time_threads_keep_their_priority() -> None:
     go, done = threading.Event(), threading.Event()
     tids: dict[str, int] = {}
+    raised: list[int] = []
 
     def helper(name: str, prio: int) -> None:
         tids[name] = threading.get_native_id()
@@ -39,12 +41,16 @@ def test_normal_threads_become_fifo_1_and_real_time_threads_keep_their_priority(
         while len(tids) < 2 or os.sched_getscheduler(tids["rt"]) != os.SCHED_FIFO:
             threading.Event().wait(0.01)
         assert os.sched_getscheduler(tids["plain"]) == os.SCHED_OTHER
-        assert raise_helper_threads(1) >= 2  # the plain helper and this (main) thread
+        raised = raise_helper_threads(1)
+        assert tids["plain"] in raised and threading.get_native_id() in raised
+        assert tids["rt"] not in raised
         assert os.sched_getscheduler(tids["plain"]) == os.SCHED_FIFO
         assert os.sched_getparam(tids["plain"]).sched_priority == 1
         assert os.sched_getparam(tids["rt"]).sched_priority == 40
     finally:
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        for tid in raised:  # the rest of the test session at normal scheduling again
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
         go.set()
         done.set()
         for t in threads:

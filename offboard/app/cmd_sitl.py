@@ -8,7 +8,6 @@ import argparse
 import signal
 import sys
 import threading
-import time
 from dataclasses import replace
 from pathlib import Path
 from types import FrameType
@@ -160,13 +159,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             from offboard.sim.vehicle.camera import VehicleCamera
 
-            speed = args.speed
-            camera = VehicleCamera(
-                args.camera_rate,
-                args.camera_port,
-                args.seed,
-                host_clock=lambda: time.monotonic() * speed,  # as the service's clock runs
-            )
+            camera = VehicleCamera(args.camera_rate, args.camera_port, args.seed)
         except ImportError as exc:
             print(f"offboard sitl: --camera needs the vision package ({exc})", file=sys.stderr)
             return 2

@@ -15,17 +15,17 @@ import os
 from pathlib import Path
 
 
-def raise_helper_threads(priority: int) -> int:
+def raise_helper_threads(priority: int) -> list[int]:
     """SCHED_FIFO ``priority`` for every thread of this process still at normal scheduling (the
-    threads already real-time keep theirs); returns how many were raised."""
-    n = 0
+    threads already real-time keep theirs); returns the thread ids raised."""
+    raised: list[int] = []
     try:
         tids = [int(p.name) for p in Path("/proc/self/task").iterdir()]
     except (OSError, ValueError):
-        return 0
+        return raised
     for tid in tids:
         with contextlib.suppress(OSError, AttributeError):
             if os.sched_getscheduler(tid) in (os.SCHED_OTHER, os.SCHED_BATCH):
                 os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
-                n += 1
-    return n
+                raised.append(tid)
+    return raised

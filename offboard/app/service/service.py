@@ -1010,7 +1010,7 @@ class FlightService:
         # default): the loop's wake-up must not wait that long behind the vision worker.
         sys.setswitchinterval(0.0005)
         # the helpers at the lowest real-time priority: none is preempted holding the GIL
-        helpers = raise_helper_threads(1)
+        helpers = len(raise_helper_threads(1))
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
             self.event("scheduling", f"SCHED_FIFO priority {prio}; {helpers} helper threads at 1")
