@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from offboard.app.service.sources import ClockMap
+from offboard.core.clock import ClockMap
 from offboard.core.types import State
 from offboard.sim.vehicle.camera import VehicleCamera
 from vision.transport import FrameClient

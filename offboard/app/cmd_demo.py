@@ -33,13 +33,20 @@ from typing import Any
 
 import numpy as np
 
+from offboard.app import args as checks
+
 REPO = Path(__file__).resolve().parents[2]
 DEMO_CONFIG = REPO / "mission_configs" / "flight" / "demo.yaml"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", default=str(DEMO_CONFIG), help="run config of the service")
-    p.add_argument("--out", default="out/demo", help="directory for the log, truth and plots")
+    p.add_argument(
+        "--out",
+        type=checks.out_dir(),
+        default="out/demo",
+        help="directory for the log, truth and plots",
+    )
     p.add_argument("--no-plot", action="store_true", help="skip the figures")
     p.add_argument("--no-gust", action="store_true", help="fly in still air")
     p.add_argument(
@@ -51,7 +58,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument(
         "--vehicles",
-        type=int,
+        type=checks.count(1, 4),
         default=1,
         metavar="N",
         help="fly N (2-4) vehicles uav1..uavN at once (instances 7.., Zenoh tcp/127.0.0.1:7457..)"
@@ -225,6 +232,7 @@ def demo_flight(
     loop (above the service's vision worker), so a frame render never delays a control tick."""
     import dataclasses
 
+    from offboard import children
     from offboard.app.cmd_run import open_telemetry, source_factory
     from offboard.app.service.service import FlightService
 
@@ -268,7 +276,8 @@ def demo_flight(
         f"{'gust' if gust else 'still air'}), "
         + (f"Kinect on port {cam_port}" if cam_port else f"sensing {cfg.camera.source}")
     )
-    veh = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, cwd=REPO)
+    # dies with this process however it dies (children.popen): no vehicle is left flying
+    veh = children.popen(cmd, stdout=subprocess.PIPE, text=True, cwd=REPO)
     ground_station: Ground | None = None
     pub = session = None
     wall0 = time.monotonic()
