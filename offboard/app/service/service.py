@@ -50,6 +50,7 @@ from offboard.app.service.control import (
 )
 from offboard.app.service.px4_checks import INT_PARAMS, check_px4_params
 from offboard.app.service.px4_checks import PARAMS as PX4_PARAMS
+from offboard.app.service.sched import raise_helper_threads
 from offboard.app.service.sdnotify import Notifier, watchdog_period_s
 from offboard.app.service.timing import Ticker
 from offboard.config.service import ServiceConfig
@@ -63,7 +64,7 @@ from offboard.core.safety import (
     landing_reference,
 )
 from offboard.core.types import ZERO3, State, TrajectoryPoint, Vec3
-from offboard.io.flightlog import FlightLogWriter
+from offboard.io.flightlog import QueuedFlightLog
 from offboard.io.mavlink_link import CommandError, MavlinkLink
 from offboard.io.px4 import LandedState, Px4Mode
 
@@ -182,7 +183,7 @@ class FlightService:
         self.mission_completed = False
         self.events: list[tuple[float, str, str]] = []
         self.log_path = Path(log_path) if log_path is not None else None
-        self.writer: FlightLogWriter | None = None
+        self.writer: QueuedFlightLog | None = None
         self.notifier = Notifier()
         self.loop_stopped_t = math.nan
         self.fix_latency: list[float] = []  # capture -> setpoint of the first tick using it (s)
@@ -599,14 +600,14 @@ class FlightService:
         try:
             from offboard.io.telemetry import HealthSample
 
-            st = self.ticker.stats() if self.ticker.ticks % 50 == 0 else None
+            jit_p99, jit_max = self.ticker.recent_jitter_s()
             hb = self.link.heartbeat.value
             self.telemetry.offer_health(
                 HealthSample(
                     t,
                     loop_rate_hz=self.cfg.rate_hz,
-                    jitter_p99_s=st.jitter_p99_s if st else math.nan,
-                    jitter_max_s=st.jitter_max_s if st else math.nan,
+                    jitter_p99_s=jit_p99,
+                    jitter_max_s=jit_max,
                     overruns=self.ticker.overruns,
                     link_age_s=self.link.heartbeat.age(t),
                     vision_age_s=self.estimate_age(t),
@@ -927,7 +928,8 @@ class FlightService:
         from offboard.config.gains import gains_to_dict
 
         cfg = self.cfg
-        self.writer = FlightLogWriter(
+        # encoding and writing on a thread of its own: nothing blocking on the loop's thread
+        self.writer = QueuedFlightLog(
             self.log_path,
             {
                 "source": "service",
@@ -941,6 +943,7 @@ class FlightService:
                 "config": str(cfg.path),
                 "link": cfg.link.url,
             },
+            priority=max(cfg.realtime_priority - 20, 1) if cfg.realtime_priority > 0 else 0,
         )
 
     async def run(self) -> FlightResult:
@@ -981,8 +984,11 @@ class FlightService:
             await self.actions.aclose()  # MAVSDK torn down before the process may exit
             self.link.close()
             if self.writer is not None:
-                self.writer.close()
-                self.writer = None  # fixes still queued on the loop are not logged
+                writer, self.writer = self.writer, None  # fixes still queued are not logged
+                writer.close()
+                if writer.dropped:
+                    self.event("log-dropped", f"{writer.dropped} flight-log records dropped",
+                               level="warning")
         st = self.ticker.stats()
         landed = not self.armed()
         return FlightResult(
@@ -1002,16 +1008,19 @@ class FlightService:
 
     def _raise_priority(self) -> None:
         """SCHED_FIFO for the event-loop thread (the control loop), after the helper threads
-        (vision bridge, telemetry, Zenoh) exist, so they keep normal scheduling."""
+        (vision bridge, telemetry, Zenoh) exist, so they do not inherit its priority; they get
+        the lowest real-time priority (``sched.raise_helper_threads``)."""
         prio = self.cfg.realtime_priority
         if prio <= 0:
             return
         # A thread waiting for the GIL asks its holder to drop it after this interval (5 ms by
         # default): the loop's wake-up must not wait that long behind the vision worker.
         sys.setswitchinterval(0.0005)
+        # the helpers at the lowest real-time priority: none is preempted holding the GIL
+        helpers = len(raise_helper_threads(1))
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-            self.event("scheduling", f"SCHED_FIFO priority {prio}")
+            self.event("scheduling", f"SCHED_FIFO priority {prio}; {helpers} helper threads at 1")
         except (OSError, AttributeError) as exc:
             self.event(
                 "scheduling",
