@@ -5,13 +5,14 @@ from __future__ import annotations
 import itertools
 import math
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from offboard.config.errors import ConfigError
 from offboard.config.mission import load_mission
 from offboard.config.service import load_service_config
-from offboard.core.mission import Mission, MissionRunner, Segment, plan
+from offboard.core.mission import DIVERGENCE_S, Mission, MissionRunner, MissionStep, Segment, plan
 from offboard.core.trajectory import Ch5Path, Hover, Line
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -72,10 +73,46 @@ def test_a_perfectly_tracked_mission_runs_every_phase_then_is_done() -> None:
     assert "hover done; start landing" in events
 
 
-def test_tracking_error_beyond_the_tolerance_aborts_naming_the_phase() -> None:
+def fly_with_error(runner: MissionRunner, dt: float, err_at: Any) -> MissionStep | None:
+    """Step ``runner`` with the vehicle ``err_at(t)`` m off its reference along x, until an
+    abort (returned) or the end of the mission (None)."""
+    t = 0.0
+    for _ in range(100_000):
+        p = runner.phase.trajectory.at(min(runner.t_phase + dt, runner.phase.duration_s)).p
+        t += dt
+        step = runner.step(dt, (p[0] + err_at(t), p[1], p[2]))
+        if step.abort:
+            return step
+        if step.done:
+            return None
+    raise AssertionError("the mission never ended")
+
+
+def test_a_diverging_tracking_error_aborts_naming_the_phase() -> None:
     runner = MissionRunner(plan(simple(), (0.0, 0.0, 0.0)))
-    fly(runner, 0.01, 10_000, offset=0.6)
-    assert runner.aborted is not None and runner.aborted.startswith("takeoff: tracking error")
+    step = fly_with_error(runner, 0.01, lambda t: 0.3 * t)  # runs away at 0.3 m/s
+    assert step is not None and step.abort is not None
+    assert step.abort.startswith("takeoff: tracking error diverging"), step.abort
+    # above the 0.5 m tolerance from t = 1.67 s; judged diverging one second later, at 0.8 m
+    assert f"over {DIVERGENCE_S:.1f} s" in step.abort and "-> 0.80" in step.abort, step.abort
+
+
+def test_a_gust_throwing_the_vehicle_far_off_and_recovering_does_not_abort() -> None:
+    # at the gust's onset 0.9 m off (the phase's tolerance is 0.5 m), back within 0.8 s
+    def gust(t: float) -> float:
+        return 0.9 * math.exp(-(((t - 1.5) / 0.4) ** 2))
+
+    runner = MissionRunner(plan(simple(), (0.0, 0.0, 0.0)))
+    assert fly_with_error(runner, 0.01, gust) is None
+    assert runner.finished and runner.aborted is None
+
+
+def test_a_steady_error_above_the_tolerance_is_no_divergence() -> None:
+    runner = MissionRunner(plan(simple(), (0.0, 0.0, 0.0)))
+    step = fly_with_error(runner, 0.01, lambda t: 0.6)
+    # 0.6 m off all the way, not growing: the take-off ends unreached and times out
+    assert step is not None and step.abort is not None
+    assert "from its end point" in step.abort and "diverging" not in step.abort
 
 
 def test_a_phase_waits_for_its_end_tolerance_then_times_out() -> None:

@@ -10,7 +10,13 @@ them with the estimate the controller uses:
   holds: a short vision dropout pauses the mission instead of skipping part of it);
 - a phase ends once its time is up *and* the vehicle is within ``end_tolerance_m`` of its end
   point; it aborts when it cannot get there within ``settle_timeout_s`` or when the tracking
-  error exceeds ``tolerance_m`` during the phase.
+  error *diverges*: above ``tolerance_m`` and still growing after ``divergence_s``.
+
+A large error alone is no reason to abort: a gust's onset throws the vehicle off its reference
+and the observer brings it back within a fraction of a second. What is unsafe is an error that
+keeps growing (the loop has lost the vehicle) and a vehicle near the fence (the safety
+supervisor's geofence lands it, and :func:`fence_violations` keeps every reference a margin
+inside the fence).
 
 No clock: time advances by the ``dt`` the caller passes.
 """
@@ -55,7 +61,8 @@ class Shifted:
 class Segment:
     """One mission segment: a trajectory flown for ``duration_s`` (its own duration when None).
 
-    tolerance_m: largest tracking error allowed during the segment (beyond: abort and land);
+    tolerance_m: tracking error above which the runner watches for divergence (an error above
+        it that still grows after the runner's ``divergence_s`` aborts and lands);
     end_tolerance_m: distance to the end point at which the next segment may start;
     settle_timeout_s: how long after the segment's end the vehicle may take to get there;
     scored: the segment counts for the flight's tracking figures (pos_rms_m, pos_max_m).
@@ -222,14 +229,41 @@ class MissionStep:
     scored: bool = False
 
 
+# An error above the phase's tolerance that has grown over this long is divergence, not a
+# transient: a gust's onset is recovered by the observer well within it.
+DIVERGENCE_S = 1.0
+
+
 @dataclass
 class MissionRunner:
+    """Steps the phases. ``divergence_s``: how long the tracking error must stay above the
+    phase's tolerance, and be larger at the end of that time than at its start, to abort."""
+
     phases: tuple[Phase, ...]
     index: int = 0
     t_phase: float = 0.0
     finished: bool = False
     aborted: str | None = None
+    divergence_s: float = DIVERGENCE_S
     _started: bool = field(default=False, repr=False)
+    _t_run: float = field(default=0.0, repr=False)  # flown time (the runner's own clock, s)
+    _over: list[tuple[float, float]] = field(default_factory=list, repr=False)
+
+    def _diverging(self, err: float, tol: float) -> bool:
+        """Record ``err`` at the runner's time; True when it has been above ``tol`` for
+        ``divergence_s`` and grew over that time."""
+        if not err > tol:
+            self._over.clear()
+            return False
+        t = self._t_run
+        over = self._over
+        over.append((t, err))
+        t_from = t - self.divergence_s
+        if over[0][0] > t_from:  # above the tolerance for less than divergence_s
+            return False
+        while len(over) > 1 and over[1][0] <= t_from:  # keep the sample at t - divergence_s
+            over.pop(0)
+        return err > over[0][1]
 
     @property
     def phase(self) -> Phase:
@@ -249,13 +283,19 @@ class MissionRunner:
             )
         if not hold:
             self.t_phase += dt
+            self._t_run += dt
         t = min(self.t_phase, ph.duration_s)
         ref = ph.trajectory.at(t)
         if hold:
             ref = TrajectoryPoint(p=ref.p, yaw=ref.yaw)
+            self._over.clear()  # the safety supervisor's hold: its own rules apply
         err = math.dist(p_L, ref.p) if all(math.isfinite(c) for c in p_L) else math.inf
-        if err > ph.tolerance_m and not hold:
-            self.aborted = f"{ph.name}: tracking error {err:.3f} m > tolerance {ph.tolerance_m} m"
+        if not hold and self._diverging(err, ph.tolerance_m):
+            t_over = self._t_run - self._over[0][0]
+            self.aborted = (
+                f"{ph.name}: tracking error diverging ({self._over[0][1]:.3f} -> {err:.3f} m "
+                f"over {t_over:.1f} s above tolerance {ph.tolerance_m} m)"
+            )
             return MissionStep(ref, ph.name, self.index, t, False, event, self.aborted, ph.scored)
         if self.t_phase >= ph.duration_s:
             late = self.t_phase - ph.duration_s
