@@ -107,6 +107,27 @@ def test_a_gust_throwing_the_vehicle_far_off_and_recovering_does_not_abort() -> 
     assert runner.finished and runner.aborted is None
 
 
+def test_a_vehicle_lagging_its_climbing_reference_is_no_divergence() -> None:
+    # a slow machine: the vehicle lags the take-off ramp, the error grows past the tolerance
+    # for more than a second, but the vehicle climbs towards its reference all the while
+    runner = MissionRunner(plan(simple(), (0.0, 0.0, 0.0)))
+    runner.step(0.01, (0.0, 0.0, 0.0))
+    for i in range(1, 200):
+        ref = runner.phase.trajectory.at(min(runner.t_phase + 0.01, 2.0)).p
+        lag = 0.51 + 0.2 * i / 200  # 0.51 -> 0.71 m below the reference over the 2 s ramp
+        s = runner.step(0.01, (0.0, 0.0, ref[2] - lag), v_L=(0.0, 0.0, 0.3))
+        assert s.abort is None, s.abort
+    # the same error, the vehicle not climbing (stuck, or blown away): diverging
+    runner = MissionRunner(plan(simple(), (0.0, 0.0, 0.0)))
+    runner.step(0.01, (0.0, 0.0, 0.0))
+    for i in range(1, 200):
+        ref = runner.phase.trajectory.at(min(runner.t_phase + 0.01, 2.0)).p
+        s = runner.step(0.01, (0.0, 0.0, ref[2] - 0.51 - 0.2 * i / 200), v_L=(0.0, 0.0, -0.05))
+        if s.abort:
+            break
+    assert s.abort is not None and "diverging" in s.abort
+
+
 def test_a_steady_error_above_the_tolerance_is_no_divergence() -> None:
     runner = MissionRunner(plan(simple(), (0.0, 0.0, 0.0)))
     step = fly_with_error(runner, 0.01, lambda t: 0.6)

@@ -99,7 +99,11 @@ def replay(
             core.reset(rec.get("thrust_n"))
         elif kind == "tick" and rec.get("ctl"):
             out = core.step(
-                rec["t"], rec["dt"], state_from_record(rec["state"]), ref_from_record(rec["ref"])
+                rec["t"],
+                rec["dt"],
+                state_from_record(rec["state"]),
+                ref_from_record(rec["ref"]),
+                bool(rec.get("gap", False)),
             )
             a, b = _outputs(out), _logged(rec)
             n += 1

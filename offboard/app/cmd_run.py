@@ -2,7 +2,9 @@
 
 The config is validated before anything starts (a bad file prints ``FILE: KEY: RULE`` and exits
 2). Exit codes: 0 landed (mission completed or landed on request), 1 landed after an abort or a
-failsafe, 2 bad config, 3 pre-flight failed (nothing armed), 4 still armed at exit.
+failsafe, 2 bad config (also a mission outside the fence), 3 pre-flight failed (nothing armed by
+this process: also a vehicle found armed, a restart after an unfinished flight), 4 still armed at
+exit. See docs/operations/safety.md.
 """
 
 from __future__ import annotations
@@ -48,12 +50,16 @@ def load(args: argparse.Namespace) -> ServiceConfig:
 
     from offboard.config.links import LinkError, parse_url
     from offboard.config.mission import load_mission
+    from offboard.core.mission import mission_fence_error
 
     cfg = load_service_config(args.config)
     if args.mission:
         cfg = dataclasses.replace(
             cfg, mission=load_mission(args.mission), mission_path=Path(args.mission)
         )
+        out = mission_fence_error(cfg.mission, cfg.safety)
+        if out is not None:
+            raise ConfigError(args.mission, "", out)
     if args.link:
         try:
             parse_url(args.link)
@@ -166,9 +172,12 @@ async def fly(cfg: ServiceConfig, args: argparse.Namespace) -> FlightResult:
 
 
 def exit_code(res: FlightResult) -> int:
+    refused = res.reason.startswith(("pre-flight", "OFFBOARD", "arming"))
+    if refused and not res.took_control:  # never armed it (also: found it armed, a restart)
+        return 3
     if not res.landed:
         return 4
-    if res.reason.startswith("pre-flight") or res.reason.startswith(("OFFBOARD", "arming")):
+    if refused:
         return 3
     return 0 if res.ok else 1
 

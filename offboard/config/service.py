@@ -17,7 +17,8 @@ the dotted key and the rule. Paths inside the file are relative to the file.
     mission: ../missions/ch3-circle.yaml
     safety: {geofence_min_m: [-1, -1, -0.2], geofence_max_m: [1, 1, 2.5], max_tilt_deg: 35,
              thrust_min_n: 0.5, thrust_max_n: 28, hold_after_s: 0.3, land_after_s: 2.0,
-             max_overrun_fraction: 0.05, max_stall_s: 0.25}  # late ticks per tick; one stall
+             max_overrun_fraction: 0.05, max_stall_s: 0.25,  # late ticks per tick; one stall
+             fence_margin_m: 0.1}  # every mission reference and the start keep this inside
     telemetry: {enabled: true, endpoint: "tcp/127.0.0.1:7447", rate_hz: 100}
     commands: {enabled: false, credentials: null}     # authenticated ground commands
     log: {dir: out/flights}
@@ -38,7 +39,7 @@ from offboard.config.schema import config_errors, read_yaml
 from offboard.config.vehicle import load_vehicle
 from offboard.core.controllers import CONTROLLERS
 from offboard.core.gains import Gains
-from offboard.core.mission import Mission
+from offboard.core.mission import Mission, mission_fence_error
 from offboard.core.observers import OBSERVERS
 from offboard.core.safety import SafetyLimits
 from offboard.core.spec import (
@@ -243,6 +244,7 @@ def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
             "landing_speed_m_s",
             "max_overrun_fraction",
             "max_stall_s",
+            "fence_margin_m",
         ),
     )
     d = SafetyLimits()
@@ -250,6 +252,9 @@ def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
         safety = SafetyLimits(
             geofence_min_L=get_vec3(sf, "geofence_min_m", "safety", default=d.geofence_min_L),
             geofence_max_L=get_vec3(sf, "geofence_max_m", "safety", default=d.geofence_max_L),
+            fence_margin_m=get_float(
+                sf, "fence_margin_m", "safety", default=d.fence_margin_m, min=0.0, max=0.5
+            ),
             max_tilt_rad=math.radians(
                 get_float(sf, "max_tilt_deg", "safety", default=35.0, gt=0.0, max=60.0)
             ),
@@ -294,6 +299,9 @@ def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
         mission = load_mission(mission_path)
     except ConfigError as exc:
         raise SpecError("mission", str(exc)) from None
+    out = mission_fence_error(mission, safety)
+    if out is not None:
+        raise SpecError("mission", f"{mission_path}: {out}")
     log_dir = _path(base, lg, "dir", "log", must_exist=False) or Path("out/flights")
     vehicle_path = _path(base, m, "vehicle", "", must_exist=True)
     gains_path = _path(base, m, "gains", "", must_exist=True)

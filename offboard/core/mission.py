@@ -10,7 +10,8 @@ them with the estimate the controller uses:
   holds: a short vision dropout pauses the mission instead of skipping part of it);
 - a phase ends once its time is up *and* the vehicle is within ``end_tolerance_m`` of its end
   point; it aborts when it cannot get there within ``settle_timeout_s`` or when the tracking
-  error *diverges*: above ``tolerance_m`` and still growing after ``divergence_s``.
+  error *diverges*: above ``tolerance_m``, still growing after ``divergence_s``, with the
+  vehicle not closing on its reference over that time.
 
 A large error alone is no reason to abort: a gust's onset throws the vehicle off its reference
 and the observer brings it back within a fraction of a second. What is unsafe is an error that
@@ -29,6 +30,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import numpy.typing as npt
 
+from offboard.core.safety import SafetyLimits, fence_bounds, geofence_reason
 from offboard.core.trajectory import Landing, MinJerk, Takeoff, Trajectory, TrajectorySamples
 from offboard.core.types import TrajectoryPoint, Vec3
 
@@ -198,12 +200,20 @@ def plan(
         )
         end = seg.trajectory.at(seg.length_s)
         here, yaw = end.p, end.yaw
-    if here[2] <= 0.05:
+    # down to the ground the vehicle stood on (its estimate's z there, not z = 0): a real
+    # PX4's estimate reads -0.2 m or so on the ground
+    zg = 0.0 if airborne else z0
+    if not here[2] > zg + 0.05:
         raise ValueError(f"the last segment ends at z = {here[2]:g} m: nothing left to land")
+    landing: Trajectory = Landing(here, mission.landing_s, yaw)
+    if zg != 0.0:
+        landing = Shifted(
+            Landing((here[0], here[1], here[2] - zg), mission.landing_s, yaw), (0.0, 0.0, zg)
+        )
     phases.append(
         Phase(
             "landing",
-            Landing(here, mission.landing_s, yaw),
+            landing,
             mission.landing_s,
             mission.takeoff_tolerance_m,
             1.0,
@@ -212,6 +222,55 @@ def plan(
         )
     )
     return tuple(phases)
+
+
+FENCE_SAMPLE_S = 0.02  # the references are checked against the fence this often (s)
+
+
+def fence_violation(
+    phases: tuple[Phase, ...], limits: SafetyLimits, z_ground: float = 0.0, margin_m: float = 0.0
+) -> str | None:
+    """Where the planned reference first leaves the fence (walls and ceiling moved in by
+    ``margin_m``; the floor judged from ``z_ground``), sampled every ``FENCE_SAMPLE_S`` and at
+    each phase's end: ``"NAME at T s (KIND), (x, y, z) m: geofence: ..."``; None when inside."""
+    for ph in phases:
+        n = max(1, math.ceil(ph.duration_s / FENCE_SAMPLE_S))
+        t = np.linspace(0.0, ph.duration_s, n + 1)
+        pts = np.asarray(ph.trajectory.sample(t).p, dtype=float)
+        lo, hi = fence_bounds(limits, z_ground, margin_m)
+        eps = 1e-9  # a reference on a bound is inside (as in flight)
+        bad = np.flatnonzero(
+            ~np.all((pts >= np.array(lo) - eps) & (pts <= np.array(hi) + eps), axis=1)
+        )
+        if bad.size:
+            i = int(bad[0])
+            p = (float(pts[i, 0]), float(pts[i, 1]), float(pts[i, 2]))
+            where = "(" + ", ".join(f"{c:.2f}" for c in p) + ") m"
+            why = geofence_reason(p, limits, z_ground, margin_m)
+            return f"{ph.name} at {t[i]:.2f} s ({ph.kind}), {where}: {why}"
+    return None
+
+
+def mission_fence_error(mission: Mission, limits: SafetyLimits) -> str | None:
+    """The mission flown from the lab origin against the fence less ``limits.fence_margin_m``
+    (the floor: the ground). The take-off and landing columns stand on the start, which the
+    pre-flight check keeps the margin inside; transfers are straight lines between points
+    checked here, inside the (convex) box."""
+    try:
+        phases = plan(mission, (0.0, 0.0, 0.0), mission.yaw)
+    except ValueError as exc:
+        return str(exc)
+    return fence_violation(phases, limits, 0.0, limits.fence_margin_m)
+
+
+def _closing(p_L: Vec3, v_L: Vec3 | None, ref: TrajectoryPoint) -> float:
+    """How fast the vehicle moves towards its reference point (m/s; 0 when unknown)."""
+    if v_L is None:
+        return 0.0
+    e = (ref.p[0] - p_L[0], ref.p[1] - p_L[1], ref.p[2] - p_L[2])
+    n = math.hypot(*e)
+    c = (v_L[0] * e[0] + v_L[1] * e[1] + v_L[2] * e[2]) / n if n > 0.0 else 0.0
+    return c if math.isfinite(c) else 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -247,30 +306,36 @@ class MissionRunner:
     divergence_s: float = DIVERGENCE_S
     _started: bool = field(default=False, repr=False)
     _t_run: float = field(default=0.0, repr=False)  # flown time (the runner's own clock, s)
-    _over: list[tuple[float, float]] = field(default_factory=list, repr=False)
+    _over: list[tuple[float, float, float]] = field(default_factory=list, repr=False)
 
-    def _diverging(self, err: float, tol: float) -> bool:
-        """Record ``err`` at the runner's time; True when it has been above ``tol`` for
-        ``divergence_s`` and grew over that time."""
+    def _diverging(self, err: float, tol: float, closing: float) -> bool:
+        """Record ``err`` and the speed at which the vehicle closes on its reference at the
+        runner's time; True when the error has been above ``tol`` for ``divergence_s``, grew
+        over that time, and the vehicle was not closing on the reference (mean closing speed
+        <= 0): a vehicle lagging a climbing reference is on its way, one moving away is lost."""
         if not err > tol:
             self._over.clear()
             return False
         t = self._t_run
         over = self._over
-        over.append((t, err))
+        over.append((t, err, closing))
         t_from = t - self.divergence_s
         if over[0][0] > t_from:  # above the tolerance for less than divergence_s
             return False
         while len(over) > 1 and over[1][0] <= t_from:  # keep the sample at t - divergence_s
             over.pop(0)
-        return err > over[0][1]
+        mean_closing = sum(c for _t, _e, c in over) / len(over)
+        return err > over[0][1] and not mean_closing > 0.0
 
     @property
     def phase(self) -> Phase:
         return self.phases[min(self.index, len(self.phases) - 1)]
 
-    def step(self, dt: float, p_L: Vec3, hold: bool = False) -> MissionStep:
-        """Advance by ``dt`` (not while holding) and judge the tolerances at ``p_L``."""
+    def step(
+        self, dt: float, p_L: Vec3, hold: bool = False, v_L: Vec3 | None = None
+    ) -> MissionStep:
+        """Advance by ``dt`` (not while holding) and judge the tolerances at ``p_L``, moving at
+        ``v_L`` (None: unknown, the error's growth alone judges divergence)."""
         ph = self.phase
         event = None
         if not self._started:
@@ -290,7 +355,7 @@ class MissionRunner:
             ref = TrajectoryPoint(p=ref.p, yaw=ref.yaw)
             self._over.clear()  # the safety supervisor's hold: its own rules apply
         err = math.dist(p_L, ref.p) if all(math.isfinite(c) for c in p_L) else math.inf
-        if not hold and self._diverging(err, ph.tolerance_m):
+        if not hold and self._diverging(err, ph.tolerance_m, _closing(p_L, v_L, ref)):
             t_over = self._t_run - self._over[0][0]
             self.aborted = (
                 f"{ph.name}: tracking error diverging ({self._over[0][1]:.3f} -> {err:.3f} m "

@@ -32,8 +32,12 @@ class Action(IntEnum):
 class SafetyLimits:
     """Limits of one flight (config ``safety:``).
 
-    geofence_min_L/max_L: the lab box (m, L frame; DESIGN 7: 2 m x 2 m x 2.5 m by default; the
-    floor bound sits 0.2 m below z = 0 so that estimate noise on the ground is no breach).
+    geofence_min_L/max_L: the lab box (m, L frame; DESIGN 7: 2 m x 2 m x 2.5 m by default). The
+    floor bound is judged against the ground the vehicle took off from (``z_ground``): a real
+    PX4's estimate reads -0.18 to -0.25 m on the ground after boot, and going 0.2 m below
+    where it stood is the breach.
+    fence_margin_m: every mission reference and the start position keep this far inside the
+    walls and the ceiling (checked at load and before arming).
     max_tilt_rad: the largest commanded roll or pitch (rad).
     thrust_min_n/thrust_max_n: collective thrust bounds (N).
     hold_after_s: estimate age (no camera fix fused) beyond which the reference is frozen.
@@ -49,6 +53,7 @@ class SafetyLimits:
 
     geofence_min_L: Vec3 = (-1.0, -1.0, -0.2)  # z: the floor, with room for estimate noise
     geofence_max_L: Vec3 = (1.0, 1.0, 2.5)
+    fence_margin_m: float = 0.1
     max_tilt_rad: float = math.radians(35.0)
     thrust_min_n: float = 0.5
     thrust_max_n: float = 28.0
@@ -67,6 +72,9 @@ class SafetyLimits:
                     f"geofence: min {self.geofence_min_L} must be below max "
                     f"{self.geofence_max_L} on every axis"
                 )
+        half = min((self.geofence_max_L[i] - self.geofence_min_L[i]) / 2.0 for i in range(2))
+        if not 0.0 <= self.fence_margin_m < half:
+            raise ValueError(f"fence_margin_m must be in [0, {half:g}) m (half the fence's width)")
         if not 0.0 < self.max_tilt_rad < math.pi / 2.0:
             raise ValueError("max_tilt_rad must be in (0, pi/2)")
         if not 0.0 <= self.thrust_min_n < self.thrust_max_n:
@@ -116,14 +124,29 @@ def command_is_finite(cmd: AttitudeCommand) -> bool:
     return is_finite3(cmd.euler_r) and math.isfinite(cmd.thrust_n) and math.isfinite(cmd.u_zd)
 
 
-def inside_geofence(p_L: Vec3, limits: SafetyLimits) -> bool:
+def fence_bounds(
+    limits: SafetyLimits, z_ground: float = 0.0, margin_m: float = 0.0
+) -> tuple[Vec3, Vec3]:
+    """(lo, hi) of the fence in the estimate's L frame: the floor below ``z_ground`` (the
+    ground the vehicle took off from, as its estimate reads it), walls and ceiling moved in by
+    ``margin_m``."""
     lo, hi = limits.geofence_min_L, limits.geofence_max_L
+    m = margin_m
+    return (lo[0] + m, lo[1] + m, z_ground + lo[2]), (hi[0] - m, hi[1] - m, hi[2] - m)
+
+
+def inside_geofence(
+    p_L: Vec3, limits: SafetyLimits, z_ground: float = 0.0, margin_m: float = 0.0
+) -> bool:
+    lo, hi = fence_bounds(limits, z_ground, margin_m)
     return all(lo[i] <= p_L[i] <= hi[i] for i in range(3))
 
 
-def geofence_reason(p_L: Vec3, limits: SafetyLimits) -> str:
+def geofence_reason(
+    p_L: Vec3, limits: SafetyLimits, z_ground: float = 0.0, margin_m: float = 0.0
+) -> str:
     """Which axis left the box, for the event text."""
-    lo, hi = limits.geofence_min_L, limits.geofence_max_L
+    lo, hi = fence_bounds(limits, z_ground, margin_m)
     for i, axis in enumerate("xyz"):
         if p_L[i] < lo[i]:
             return f"geofence: {axis} = {p_L[i]:.3f} m < {lo[i]:.3f} m"
@@ -241,7 +264,7 @@ class SafetyInputs:
     u_zd: the last commanded U_zd; land_requested/kill_requested: requests from outside the
     guard (a ground-station command, already authenticated; a mission abort; SIGTERM), with
     ``land_reason`` saying which; in_flight: False on the ground (geofence z below 0 is then
-    fine).
+    fine); z_ground: the estimate's z where the vehicle took off (the floor is judged from it).
     """
 
     t: float
@@ -255,6 +278,7 @@ class SafetyInputs:
     kill_requested: bool = False
     in_flight: bool = True
     land_reason: str = ""
+    z_ground: float = 0.0
 
 
 @dataclass(slots=True)
@@ -293,9 +317,9 @@ class SafetySupervisor:
         if not state_is_finite(inp.state):
             latch = max(latch, Action.LAND)
             reasons.append("estimate not finite")
-        elif inp.in_flight and not inside_geofence(inp.state.p_L, lim):
+        elif inp.in_flight and not inside_geofence(inp.state.p_L, lim, inp.z_ground):
             latch = max(latch, Action.LAND)
-            reasons.append(geofence_reason(inp.state.p_L, lim))
+            reasons.append(geofence_reason(inp.state.p_L, lim, inp.z_ground))
         transient = Action.OK
         stale = staleness_action(inp.estimate_age_s, lim)
         if stale == Action.LAND:

@@ -5,6 +5,7 @@ code on a flight log's recorded inputs and must reproduce every output bit for b
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -54,19 +55,38 @@ class ControlCore:
         self.ctl = make_controller(controller, params, gains.controller)
         self.obs = make_observer(observer, params, gains.observer, "position")
         self.last_thrust_n = params.hover_thrust_n
+        self.last_d_hat: Vec3 = (0.0, 0.0, 0.0)
         self.steps = 0
 
     def reset(self, thrust_n: float | None = None) -> None:
         self.ctl.reset()
         self.obs.reset(self.gains.observer.d0)
         self.last_thrust_n = self.params.hover_thrust_n if thrust_n is None else thrust_n
+        self.last_d_hat = (0.0, 0.0, 0.0)
         self.steps = 0
 
-    def step(self, t: float, dt: float, state: State, ref: TrajectoryPoint) -> TickOutput:
-        """One tick at time t (s) with period dt (s). Never raises on bad numbers: a non-finite
-        command becomes level hover at the reference yaw (``core.safety.limit_command``)."""
+    def _resume(self, t: float, state: State) -> None:
+        """After a gap (the process stalled): the observer goes on from its last estimate at the
+        present state (one without ``resume`` starts again from d0); nothing is integrated
+        across the gap."""
+        resume = getattr(self.obs, "resume", None)
+        d = self.last_d_hat
+        if resume is not None and all(math.isfinite(c) for c in d):
+            resume(Measurement(t, state), d)
+        else:
+            self.obs.reset(self.gains.observer.d0)
+
+    def step(
+        self, t: float, dt: float, state: State, ref: TrajectoryPoint, gap: bool = False
+    ) -> TickOutput:
+        """One tick at time t (s) with period dt (s); ``gap``: ticks were missed before this one
+        (dt is then one period: nothing integrates across the gap). Never raises on bad
+        numbers: a non-finite command becomes level hover at the reference yaw
+        (``core.safety.limit_command``)."""
         p = self.params
         try:
+            if gap:
+                self._resume(t, state)
             d_hat = self.obs.update(dt, Measurement(t, state), AppliedInput(self.last_thrust_n))
             raw = self.ctl.position(dt, state, ref, d_hat)
         except (ArithmeticError, ValueError):
@@ -77,6 +97,7 @@ class ControlCore:
         cmd = lim.cmd
         q = frames.quat_lab_to_ned(frames.quat_from_euler(cmd.euler_r))
         self.last_thrust_n = cmd.thrust_n
+        self.last_d_hat = d_hat
         self.steps += 1
         return TickOutput(raw, lim, d_hat, q, thrust_norm_from_force(p, cmd.thrust_n))
 

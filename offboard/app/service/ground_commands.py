@@ -23,18 +23,15 @@ one assignment (:meth:`FlightService.start_mission`), re-checking the flight sta
 from __future__ import annotations
 
 import asyncio
-import math
 from collections.abc import Awaitable, Callable
 from pathlib import Path
 
 from offboard.app.service.service import FlightService
 from offboard.config.mission import load_mission
-from offboard.core.mission import Mission, Phase, plan
-from offboard.core.safety import SafetyLimits, geofence_reason, inside_geofence
+from offboard.core.mission import Mission, Phase, fence_violation, plan
+from offboard.core.safety import SafetyLimits
 from offboard.core.types import Vec3
 from offboard.io.commands import Command, Verdict
-
-GEOFENCE_SAMPLE_HZ = 20.0
 
 
 def mission_file(directory: Path, name: str) -> Path:
@@ -56,15 +53,8 @@ def load_named_mission(directory: Path, name: str) -> Mission:
 
 
 def leaves_geofence(phases: tuple[Phase, ...], limits: SafetyLimits) -> str | None:
-    """Where the planned reference first leaves the geofence (sampled at 20 Hz), or None."""
-    for ph in phases:
-        n = max(1, math.ceil(ph.duration_s * GEOFENCE_SAMPLE_HZ))
-        for i in range(n + 1):
-            p = ph.trajectory.at(ph.duration_s * i / n).p
-            if not inside_geofence(p, limits):
-                t = ph.duration_s * i / n
-                return f"{ph.name} at {t:.1f} s: {geofence_reason(p, limits)}"
-    return None
+    """Where the planned reference first leaves the geofence, or None."""
+    return fence_violation(phases, limits)
 
 
 def plan_in_air(

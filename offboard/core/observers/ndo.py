@@ -42,6 +42,14 @@ class NDO:
         self._z = None
         self._prev = None
 
+    def resume(self, meas: Measurement, d_hat: Vec3) -> None:
+        """After a gap in the updates (the process stalled): go on from ``d_hat`` at the present
+        state, integrating nothing across the gap (z = d_hat - L x')."""
+        L = self.gain
+        v = meas.state.v_L if self._position else meas.state.euler_rate
+        self._z = [d_hat[0] - L * v[0], d_hat[1] - L * v[1], d_hat[2] - L * v[2]]
+        self._prev = meas.state
+
     def update(self, dt: float, meas: Measurement, applied: AppliedInput) -> Vec3:
         L = self.gain
         st = meas.state
