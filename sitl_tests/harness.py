@@ -74,6 +74,7 @@ class Vehicle:
         inner: str = "px4",
         inner_rate_hz: float = 250.0,
         gcs_port: int = 0,
+        extra: tuple[str, ...] = (),
     ) -> None:
         cmd = [
             sys.executable,
@@ -92,6 +93,7 @@ class Vehicle:
         cmd.append("--log-requests")
         if camera_port:
             cmd += ["--camera-port", str(camera_port)]
+        cmd += list(extra)
         self.trace_path = trace
         self.proc = subprocess.Popen(
             cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
@@ -141,8 +143,10 @@ def vehicle(
     inner: str = "px4",
     inner_rate_hz: float = 250.0,
     gcs_port: int = 0,
+    extra: tuple[str, ...] = (),
 ) -> Iterator[Vehicle | None]:
-    """A simulated vehicle paced at ``speed`` x real time (None when flying real PX4)."""
+    """A simulated vehicle paced at ``speed`` x real time (None when flying real PX4);
+    ``extra``: more ``sim_vehicle`` arguments (``--param``, ``--start``)."""
     if REAL_PX4:
         yield None
         return
@@ -155,6 +159,7 @@ def vehicle(
         inner,
         inner_rate_hz,
         gcs_port,
+        extra,
     )
     try:
         yield v

@@ -4,6 +4,7 @@ loopback (instances 40-59), or against a real PX4 SITL when OFFBOARD_PX4_SITL_UR
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import os
 import signal
 import subprocess
@@ -17,6 +18,7 @@ import pytest
 
 from offboard.app.cmd_replay import replay
 from offboard.app.service.service import FlightResult, FlightService, Mode
+from offboard.config.mission import load_mission
 from offboard.io.flightlog import read_flight_log
 from sitl_tests.harness import (
     REAL_PX4,
@@ -250,7 +252,8 @@ def test_a_geofence_breach_lands(tmp_path: Path) -> None:
         "  - name: out\n    trajectory: {type: min_jerk, p0: [0, 0, 1], p1: [1.6, 0, 1], "
         "duration_s: 6}\n"
     )
-    cfg = run_config(tmp_path, mission, 46)
+    # refused at load (outside the fence): flown here as a vehicle driven out would fly it
+    cfg = dataclasses.replace(run_config(tmp_path, "hover", 46), mission=load_mission(mission))
     with vehicle(46, tmp_path) as h:
         res = fly(make_service(cfg, tmp_path))
     if h is not None:

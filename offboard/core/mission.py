@@ -143,7 +143,11 @@ def _transfer(name: str, p0: Vec3, p1: Vec3, mission: Mission, yaw0: float, yaw1
 
 
 def plan(
-    mission: Mission, p_start_L: Vec3, yaw_start: float | None = None, airborne: bool = False
+    mission: Mission,
+    p_start_L: Vec3,
+    yaw_start: float | None = None,
+    airborne: bool = False,
+    z_ground: float = 0.0,
 ) -> tuple[Phase, ...]:
     """The phases of ``mission`` flown from ``p_start_L`` (the vehicle on the floor). The
     take-off holds ``yaw_start`` (default ``mission.yaw``); transfers turn to each segment's
@@ -151,7 +155,9 @@ def plan(
 
     ``airborne``: the vehicle is already in the air at ``p_start_L`` (a ``start-mission``
     in flight): no take-off; the first phase is a minimum-jerk transfer from ``p_start_L``
-    (at rest) to the first segment's start, which must not be on the floor."""
+    (at rest) to the first segment's start, which must not be on the floor; the landing ends
+    at ``z_ground`` (the ground it took off from). On the floor the landing ends at the start's
+    height."""
     yaw = mission.yaw if yaw_start is None else yaw_start
     x0, y0, z0 = p_start_L
     alt = mission.takeoff_altitude_m
@@ -202,7 +208,7 @@ def plan(
         here, yaw = end.p, end.yaw
     # down to the ground the vehicle stood on (its estimate's z there, not z = 0): a real
     # PX4's estimate reads -0.2 m or so on the ground
-    zg = 0.0 if airborne else z0
+    zg = z_ground if airborne else z0
     if not here[2] > zg + 0.05:
         raise ValueError(f"the last segment ends at z = {here[2]:g} m: nothing left to land")
     landing: Trajectory = Landing(here, mission.landing_s, yaw)

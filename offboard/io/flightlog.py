@@ -54,10 +54,12 @@ class FlightLogWriter:
         self._flush_every = flush_every
         self.write({"type": "meta", "schema": SCHEMA, **meta})
 
-    def write(self, record: Mapping[str, Any]) -> None:
+    def write(self, record: Mapping[str, Any], flush: bool = False) -> None:
+        """Append ``record``; ``flush``: to the file now (a rare record that must survive a
+        crash, or that someone watches the file for)."""
         self._f.write(json.dumps(_clean(record), separators=(",", ":")) + "\n")
         self._n += 1
-        if self._n % self._flush_every == 0:
+        if flush or self._n % self._flush_every == 0:
             self._f.flush()
 
     def close(self) -> None:

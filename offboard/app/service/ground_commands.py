@@ -58,11 +58,12 @@ def leaves_geofence(phases: tuple[Phase, ...], limits: SafetyLimits) -> str | No
 
 
 def plan_in_air(
-    mission: Mission, start: Vec3, yaw: float, limits: SafetyLimits
+    mission: Mission, start: Vec3, yaw: float, limits: SafetyLimits, z_ground: float = 0.0
 ) -> tuple[Phase, ...]:
-    """The phases of ``mission`` flown from ``start`` in the air (ValueError when it cannot)."""
-    phases = plan(mission, start, yaw, airborne=True)
-    out = leaves_geofence(phases, limits)
+    """The phases of ``mission`` flown from ``start`` in the air, landing on ``z_ground`` (the
+    estimate's z where the vehicle took off); ValueError when it cannot."""
+    phases = plan(mission, start, yaw, airborne=True, z_ground=z_ground)
+    out = fence_violation(phases, limits, z_ground)
     if out is not None:
         raise ValueError(f"mission {mission.name!r} leaves the geofence ({out})")
     return phases
@@ -104,7 +105,7 @@ async def start_mission(svc: FlightService, missions_dir: Path, name: str, who: 
         return refused(start)
     p, yaw, gen = start
     try:
-        phases = await asyncio.to_thread(plan_in_air, mission, p, yaw, svc.cfg.safety)
+        phases = await asyncio.to_thread(plan_in_air, mission, p, yaw, svc.cfg.safety, svc.z_ground)
     except ValueError as exc:
         return refused(str(exc))
     ok, how = svc.start_mission(mission, phases, p, gen, who)

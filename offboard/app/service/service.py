@@ -50,6 +50,7 @@ from offboard.app.service.control import (
 )
 from offboard.app.service.px4_checks import INT_PARAMS, check_px4_params
 from offboard.app.service.px4_checks import PARAMS as PX4_PARAMS
+from offboard.app.service.restart import FlightMarker
 from offboard.app.service.sdnotify import Notifier, watchdog_period_s
 from offboard.app.service.timing import Ticker
 from offboard.config.service import ServiceConfig
@@ -59,7 +60,9 @@ from offboard.core.safety import (
     Action,
     SafetyInputs,
     SafetySupervisor,
+    geofence_reason,
     hold_reference,
+    inside_geofence,
     landing_reference,
 )
 from offboard.core.types import ZERO3, State, TrajectoryPoint, Vec3
@@ -75,6 +78,19 @@ OPERATOR_MIN_HEIGHT_M = 0.3
 # a gap in the fixes at that moment (a machine stall) is waited through for this long
 PREFLIGHT_MAX_SPEED_M_S = 0.2
 PREFLIGHT_SETTLE_S = 5.0
+# control ticks further apart than this: a gap (the process stalled). The observer resumes
+# from its last estimate, the mission clock advances one period; tick jitter stays below it
+GAP_S = 0.1
+# after a gap the state estimate re-converges on the fixes buffered meanwhile: the disturbance
+# observer holds its estimate this long, not reading that jump as a force
+EST_SETTLE_S = 0.3
+# PX4 lands (AUTO.LAND) but does not disarm: the vehicle at rest on the ground this long, then
+# a disarm, a forced disarm; the service exits after GIVE_UP_S on the ground however it ends
+GROUND_REST_SPEED_M_S = 0.1
+GROUND_DISARM_AFTER_S = 3.0
+GROUND_FORCE_AFTER_S = 6.0
+GROUND_GIVE_UP_S = 9.0
+TEARDOWN_TIMEOUT_S = 5.0
 
 MSG_ATTITUDE_QUATERNION = 31
 MSG_HIGHRES_IMU = 105
@@ -112,6 +128,7 @@ class FlightResult:
     jitter_max_ms: float
     setpoints_sent: int
     events: list[tuple[float, str, str]]
+    took_control: bool = False  # this process armed the vehicle (or tried to)
 
 
 class PreflightError(RuntimeError):
@@ -192,6 +209,17 @@ class FlightService:
         self.mission_name = cfg.mission.name  # the mission the runner flies
         self.p_takeoff: Vec3 | None = None
         self._operator_gen = 0  # bumped by every accepted hold / start-mission
+        self.took_control = False
+        self._exit_task: asyncio.Future[None] | None = None
+        self.signals = 0
+        self._est_gap = False
+        self._t_last_ctl = math.inf  # service clock of the last control tick
+        self._t_est_gap = -math.inf
+        self._t_est_restart = -math.inf
+        self._resume_core = False
+        self._last_sp: tuple[Any, float, dict[str, Any]] | None = None  # q, thrust, cmd record
+        self.z_ground = 0.0  # the estimate's z where the vehicle stood before take-off
+        self.marker = FlightMarker(cfg.log_dir, cfg.vehicle_id)
 
     # --- events and logging ---------------------------------------------------------------------
 
@@ -200,7 +228,8 @@ class FlightService:
         self.events.append((t, name, detail))
         log.info("event %s: %s", name, detail)
         if self.writer is not None:
-            self.writer.write({"type": "event", "t": t, "name": name, "detail": detail})
+            # flushed: an event survives a crash, and whoever watches the log sees it at once
+            self.writer.write({"type": "event", "t": t, "name": name, "detail": detail}, True)
         if self.telemetry is not None:
             with contextlib.suppress(Exception):
                 self.telemetry.event(name, detail, level=level)
@@ -386,8 +415,13 @@ class FlightService:
             return
         self.last_accel_L = accel_L
         if self.est_ready and t > self.t_pred:
-            self.estimator.predict_imu(t, accel_L)
-            self.t_pred = t
+            stall = self.cfg.safety.max_stall_s
+            # the service itself stalled (no control tick either), not a late vehicle
+            if t - self.t_pred > stall and t - self._t_last_ctl > stall and not self._est_gap:
+                self._start_est_gap(t)
+            elif not self._est_gap:
+                self.estimator.predict_imu(t, accel_L)
+                self.t_pred = t
         if self.writer is not None:
             self.writer.write(
                 {
@@ -405,9 +439,14 @@ class FlightService:
         if self.done.is_set() or not all(math.isfinite(c) for c in p_L):
             return
         ok = True
-        if not self.est_ready:
+        if not self.est_ready or self._est_gap:
+            if self._est_gap:
+                self.event("estimator", "restarted at a fix after a gap in the IMU samples")
             self.estimator.reset(t_capture, p_L)
             self.est_ready = True
+            if self._est_gap:  # the observer holds its estimate while the new one converges
+                self._t_est_restart = self.clock()
+            self._est_gap = False
             self.t_pred = t_capture
         else:
             if t_capture > self.t_pred:
@@ -449,6 +488,10 @@ class FlightService:
             )
 
     def state_at(self, t: float) -> State:
+        """The estimate at ``t``; after a gap, until the estimator restarts, the last one before
+        it (never extrapolated across the gap)."""
+        if self._est_gap:
+            t = min(t, self.t_pred)
         p, v, _stale = self.estimator.estimate(t) if self.est_ready else (ZERO3, ZERO3, True)
         euler, rate = self.attitude_L()
         return State(p, v, euler, rate)
@@ -490,6 +533,21 @@ class FlightService:
                     {"type": "tick", "t": t, "k": k, "mode": mode.value, "thrust_norm": thr}
                 )
             return
+        # ticks were missed (a stall, wherever it stopped the process: the time since the last
+        # control tick tells): nothing integrates across the gap
+        period = self.ticker.period
+        gap = max(dt, t - self._t_last_ctl) > GAP_S
+        self._t_last_ctl = t
+        if gap:
+            dt = period
+            self._t_est_restart = t
+            if t - self.t_pred > self.cfg.safety.max_stall_s and not self._est_gap:
+                self._start_est_gap(t)
+        if self._est_gap and self._resend_last(t, k, mode):
+            return
+        if t - self._t_est_restart < EST_SETTLE_S:  # the restarted estimate still converges
+            self._resume_core = True
+        gap, self._resume_core = self._resume_core, False
         state = self.state_at(t)
         action = self.supervisor.action
         phase = ""
@@ -498,13 +556,15 @@ class FlightService:
             if math.isnan(self.land_t0):
                 self.land_t0 = t
                 self.land_p0 = state.p_L
-            ref = landing_reference(self.land_p0, self.yaw_hold, self.land_t0, t, self.cfg.safety)
+            ref = landing_reference(
+                self.land_p0, self.yaw_hold, self.land_t0, t, self.cfg.safety, self.z_ground
+            )
             phase = "landing"
         elif self.operator_hold is not None:  # the ground's hold: the mission clock stops
             ref, phase = self.operator_hold, "operator-hold"
         else:
             assert self.runner is not None
-            step = self.runner.step(dt, state.p_L, hold=action == Action.HOLD)
+            step = self.runner.step(dt, state.p_L, hold=action == Action.HOLD, v_L=state.v_L)
             ref, phase, scored = step.ref, step.phase, step.scored
             if step.event:
                 self.event("mission", step.event)
@@ -515,8 +575,9 @@ class FlightService:
                 self.mission_completed = True
                 self.mode = Mode.TOUCHDOWN
         self.yaw_hold = ref.yaw
-        out = self.core.step(t, dt, state, ref)
+        out = self.core.step(t, dt, state, ref, gap)
         self.link.send_attitude_target(out.q_ned_frd, out.thrust_norm)
+        self._last_sp = (out.q_ned_frd, out.thrust_norm, cmd_record(out.limited.cmd))
         if not math.isnan(self._fix_pending_t):
             self.fix_latency.append(self.clock() - self._fix_pending_t)
             self._fix_pending_t = math.nan
@@ -531,6 +592,7 @@ class FlightService:
                     "t_px4": t_px4,
                     "k": k,
                     "dt": dt,
+                    "gap": gap,
                     "mode": mode.value,
                     "ctl": True,
                     "phase": phase,
@@ -546,6 +608,41 @@ class FlightService:
             )
         if self.telemetry is not None:
             self._offer_telemetry(t, state, ref, out)
+
+    def _start_est_gap(self, t: float) -> None:
+        """A gap in the IMU samples (the process stalled): the estimate is not predicted across
+        it; the estimator restarts at the next fix."""
+        self._est_gap = True
+        self._t_est_gap = t
+
+    def _resend_last(self, t: float, k: int, mode: Mode) -> bool:
+        """After a gap, until a fix restarts the estimator (at most ``hold_after_s``): the last
+        setpoint sent before the gap again, nothing computed from a state not yet known. Past
+        that the estimator restarts where it was, at rest, and the usual rules apply (a stale
+        estimate holds, then lands). False when the tick is to be computed."""
+        if self._last_sp is None or t - self._t_est_gap >= self.cfg.safety.hold_after_s:
+            p, _v, _stale = self.estimator.estimate(self.t_pred)
+            self.estimator.reset(t, p)
+            self.t_pred = t
+            self._t_est_restart = t
+            self._est_gap = False
+            self.event("estimator", "no fix after a gap: restarted where it was, at rest")
+            return False
+        q, thr, cmd = self._last_sp
+        self.link.send_attitude_target(q, thr)
+        if self.writer is not None:
+            self.writer.write(
+                {
+                    "type": "tick",
+                    "t": t,
+                    "k": k,
+                    "mode": mode.value,
+                    "resent": True,
+                    "cmd": cmd,
+                    "thrust_norm": thr,
+                }
+            )
+        return True
 
     def _offer_telemetry(self, t: float, state: State, ref: TrajectoryPoint, out: Any) -> None:
         from offboard.core.types import DisturbanceEstimate
@@ -576,6 +673,7 @@ class FlightService:
                     land_reason=self.land_requested or "",
                     kill_requested=self.kill_requested,
                     in_flight=self.mode == Mode.FLYING,
+                    z_ground=self.z_ground,
                 )
                 self.supervisor.assess(inp)
                 for ev in self.supervisor.take_events():
@@ -711,8 +809,9 @@ class FlightService:
         await self._wait(
             settled,
             timeout_s,
-            lambda: f"estimate not converged (speed {math.hypot(*seen[1]):.2f} m/s, "
-            f"stale {seen[2]})",
+            lambda: (
+                f"estimate not converged (speed {math.hypot(*seen[1]):.2f} m/s, stale {seen[2]})"
+            ),
         )
         p = seen[0]
         return (float(p[0]), float(p[1]), float(p[2])), self.clock() - t0
@@ -747,6 +846,13 @@ class FlightService:
         p, waited = await self._settle_estimate(min(PREFLIGHT_SETTLE_S, self.preflight_timeout_s))
         if self.armed():
             raise PreflightError("pre-flight: PX4 is already armed; refusing to take over")
+        lim = self.cfg.safety
+        if not inside_geofence(p, lim, p[2], lim.fence_margin_m):
+            raise PreflightError(
+                f"pre-flight: the start {fmt_p(p)} is closer to the fence than "
+                f"fence_margin_m {lim.fence_margin_m:g} m "
+                f"({geofence_reason(p, lim, p[2], lim.fence_margin_m)})"
+            )
         settle = f" (the estimate settled after {waited:.2f} s more)" if waited > 0.05 else ""
         self.event("preflight", f"ok: start at {tuple(round(c, 3) for c in p)}{settle}")
         return p
@@ -765,6 +871,8 @@ class FlightService:
     async def _enter_offboard_and_arm(self) -> None:
         if self.kill_requested:
             raise PreflightError("pre-flight: killed before arming")
+        if self.done.is_set():
+            raise PreflightError("pre-flight: stopped before arming")
         self.mode = Mode.IDLE
         await asyncio.sleep(1.0)  # PX4 wants the stream before OFFBOARD
         for attempt in range(5):
@@ -779,6 +887,14 @@ class FlightService:
         for attempt in range(5):
             if self.kill_requested:
                 raise PreflightError("pre-flight: killed before arming")
+            if self.done.is_set():
+                raise PreflightError("pre-flight: stopped before arming")
+            if not self.took_control:
+                self.took_control = True
+                try:  # a restart will know a flight was on
+                    self.marker.write(self.log_path)
+                except OSError as exc:
+                    self.event("restart-marker", f"not written: {exc}", level="warning")
             try:
                 via = await self.actions.arm()
                 break
@@ -793,6 +909,7 @@ class FlightService:
         try:
             p0 = await self._preflight()
             self.p_takeoff = p0
+            self.z_ground = p0[2]
             yaw0 = self.attitude_L()[0][2]  # take off holding the present heading
             self.runner = MissionRunner(plan(self.cfg.mission, p0, yaw0))
             self.yaw_hold = yaw0
@@ -815,9 +932,11 @@ class FlightService:
         except PreflightError as exc:
             self.result_reason = str(exc)
             self.event("abort", str(exc), level="error")
-            self.mode = Mode.DONE if not self.armed() else self.mode
-            if self.armed():
+            if self.took_control and self.armed():  # armed by this process: bring it down
+                self.mode = Mode.TOUCHDOWN  # on the ground: idle stream, then disarm
                 await self._supervise()
+            else:  # never took the vehicle: nothing to supervise, exit now
+                self.mode = Mode.DONE
         finally:
             self.done.set()
 
@@ -827,9 +946,12 @@ class FlightService:
         kill_tried = False
         t_touch = math.nan
         disarm_tries = 0
+        t_rest = math.nan  # PX4 lands: since when the vehicle has been at rest on the ground
         while True:
             await asyncio.sleep(0.05)
             t = self.clock()
+            if self.done.is_set():  # a signal left the rest to PX4
+                return
             if (self.kill_requested or self.supervisor.action == Action.KILL) and not kill_tried:
                 kill_tried = True
                 stopped, _how = await self._start_kill(
@@ -879,10 +1001,38 @@ class FlightService:
                     with contextlib.suppress(CommandError):
                         via = await self.actions.disarm(force=True)
                         self.event("disarm", f"forced disarm on the ground (through {via})")
+                if t - t_touch > GROUND_GIVE_UP_S:
+                    self._give_up("on the ground")
+                    return
             if self.mode == Mode.PX4_LANDING and not self.armed():
                 self.mode = Mode.DONE
                 self.event("disarmed", "PX4 landed")
                 return
+            if self.mode == Mode.PX4_LANDING:
+                # PX4's land detector may never fire (a drifting estimate): at rest on the
+                # ground, disarm, then force it, then exit however it ends
+                s = self.state_at(t)
+                low = s.p_L[2] < self.z_ground + 0.15
+                px4_ground = self.link.landed_state.value == LandedState.ON_GROUND
+                if (px4_ground or low) and math.hypot(*s.v_L) < GROUND_REST_SPEED_M_S:
+                    t_rest = t if math.isnan(t_rest) else t_rest
+                else:
+                    t_rest = math.nan
+                    disarm_tries = 0
+                rest = t - t_rest if not math.isnan(t_rest) else 0.0
+                if rest > GROUND_DISARM_AFTER_S and disarm_tries == 0:
+                    disarm_tries = 1
+                    with contextlib.suppress(CommandError):
+                        via = await self.actions.disarm()
+                        self.event("disarm", f"PX4 landed but stayed armed: disarm ({via})")
+                if rest > GROUND_FORCE_AFTER_S and disarm_tries == 1 and low:
+                    disarm_tries = 2
+                    with contextlib.suppress(CommandError):
+                        via = await self.actions.disarm(force=True)
+                        self.event("disarm", f"forced disarm on the ground (through {via})")
+                if rest > GROUND_GIVE_UP_S:
+                    self._give_up("at rest on the ground after PX4's landing")
+                    return
             if self.mode == Mode.FLYING and self.armed() is False:
                 self.mode = Mode.DONE
                 self.event("disarmed", "PX4 disarmed in flight", level="error")
@@ -904,6 +1054,11 @@ class FlightService:
                 if not px4_land_tried:  # PX4's failsafe may only hold: make sure it lands
                     px4_land_tried = True
                     await self._px4_land_without_stream("PX4's failsafe")
+
+    def _give_up(self, where: str) -> None:
+        self.mode = Mode.DONE
+        self.event("exit", f"PX4 still armed {where}: the service exits", level="error")
+        self.result_reason = self.result_reason or f"PX4 still armed {where}"
 
     async def _px4_land_without_stream(self, after: str) -> None:
         """Ask PX4 to land when the stream is already off; a refusal leaves PX4's failsafe."""
@@ -942,6 +1097,11 @@ class FlightService:
         await self.link.open()
         self.link.add_listener(self._on_msg)
         self._open_log()
+        restart = self.marker.found()
+        if restart is not None:  # never arm on a restart after an unfinished flight
+            self.result_reason = f"pre-flight: {restart}"
+            self.event("abort", self.result_reason, level="error")
+            self.done.set()
         try:  # MAVSDK's threads start here, before the loop thread raises its priority
             await self.actions.start()
         except MavsdkRequired as exc:
@@ -971,7 +1131,12 @@ class FlightService:
                     loop.remove_signal_handler(sig)
             if self.source is not None:
                 self.source.stop()
-            await self.actions.aclose()  # MAVSDK torn down before the process may exit
+            try:  # MAVSDK torn down before the process may exit
+                await asyncio.wait_for(self.actions.aclose(), TEARDOWN_TIMEOUT_S)
+            except (TimeoutError, Exception) as exc:
+                self.event("exit", f"MAVSDK teardown: {exc!r}", level="warning")
+            if self.took_control and not self.armed():
+                self.marker.clear()  # ended disarmed: the next start is no restart
             self.link.close()
             if self.writer is not None:
                 self.writer.close()
@@ -991,6 +1156,7 @@ class FlightService:
             jitter_max_ms=st.jitter_max_s * 1e3,
             setpoints_sent=self.link.setpoints_sent,
             events=list(self.events),
+            took_control=self.took_control,
         )
 
     def _raise_priority(self) -> None:
@@ -1013,13 +1179,42 @@ class FlightService:
             )
 
     def _on_signal(self, sig: int) -> None:
+        """SIGTERM / SIGINT in every phase: on the ground exit now; in the air land first (a
+        second signal leaves the landing to PX4 and exits); while PX4 lands exit now."""
         name = signal.Signals(sig).name
-        if self.mode in (Mode.FLYING, Mode.LANDING):
+        self.signals += 1
+        mode = self.mode
+        if mode == Mode.FLYING and self.signals == 1:
             self.request_land(f"{name}: landing before exit")
-        elif self.mode in (Mode.WAITING, Mode.IDLE) and not self.armed():
-            self.event("exit", f"{name} on the ground")
-            self.mode = Mode.DONE
-            self.done.set()
+            return
+        if mode in (Mode.FLYING, Mode.LANDING) and self.signals == 1:
+            self.event("exit", f"{name}: exiting once landed (another signal: PX4 lands)")
+            return
+        if mode in (Mode.FLYING, Mode.LANDING):
+            self.event("exit", f"{name} again: PX4 lands (NAV_LAND), the service exits")
+            self.mode = Mode.PX4_LANDING  # not one more setpoint
+            self._exit_task = asyncio.ensure_future(self._px4_land_without_stream(name))
+            self._exit_task.add_done_callback(lambda _t: self.done.set())
+            return
+        if mode in (Mode.IDLE, Mode.TOUCHDOWN) and self.armed():  # on the ground: disarm first
+            self.event("exit", f"{name} while armed on the ground: disarming")
+            self.mode = Mode.TOUCHDOWN
+            self._exit_task = asyncio.ensure_future(self._disarm_then_exit())
+            return
+        self.event(
+            "exit", f"{name} in {mode.value}" + (" (PX4 lands)" if mode == Mode.PX4_LANDING else "")
+        )
+        self.mode = Mode.DONE
+        self.done.set()
+
+    async def _disarm_then_exit(self) -> None:
+        with contextlib.suppress(Exception):
+            await asyncio.wait_for(self.actions.disarm(), 3.0)
+        if self.armed():
+            with contextlib.suppress(Exception):
+                await asyncio.wait_for(self.actions.disarm(force=True), 3.0)
+        self.mode = Mode.DONE
+        self.done.set()
 
 
 def fmt_p(p: Vec3) -> str:

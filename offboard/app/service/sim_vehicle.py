@@ -129,7 +129,21 @@ def main(argv: list[str] | None = None) -> int:
         metavar="N",
         help="SCHED_FIFO priority 1..99 of the vehicle (0: normal scheduling)",
     )
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="set a PX4 parameter before start (e.g. COM_DISARM_LAND=-1); repeatable",
+    )
     a = p.parse_args(argv)
+    params: list[tuple[str, float]] = []
+    for item in a.param:
+        name, _, value = item.partition("=")
+        try:
+            params.append((name.strip(), float(value)))
+        except ValueError:
+            p.error(f"--param {item!r}: expected NAME=VALUE, e.g. COM_DISARM_LAND=-1")
     if not 0 <= a.realtime_priority <= 99:
         p.error(f"--realtime-priority {a.realtime_priority}: 0..99")
     try:
@@ -157,6 +171,11 @@ def main(argv: list[str] | None = None) -> int:
     runner = SitlRunner(cfg, EndpointConfig(instance=a.instance, gcs_port=a.gcs_port), a.speed)
     if dist is not None:
         dist.vehicle = runner.vehicle
+    for name, value in params:
+        try:
+            runner.vehicle.params.set(name, value, persist=False)
+        except ValueError as exc:
+            p.error(f"--param {name}: {exc}")
     camera = None
     if a.camera_port:
         from offboard.sim.vehicle.camera import VehicleCamera
