@@ -301,3 +301,31 @@ def test_a_second_signal_while_px4_lands_exits_and_px4_lands(tmp_path: Path) -> 
     assert rc in (0, 4), err  # 4: PX4 was still landing, armed, when the service left
     assert after < EXIT_WITHIN_S, f"exited {after:.1f} s after the second signal"
     assert abs(h.final()["p_L"][2]) < 0.05
+
+
+# --- the floor against an estimate that reads below zero on the ground ---------------------------
+
+
+def test_an_estimate_reading_025_m_below_zero_on_the_ground_still_flies_and_lands(
+    tmp_path: Path,
+) -> None:
+    """A real PX4's local z reads -0.18 to -0.25 m on the ground after boot: every fix the
+    service gets is shifted by -0.25 m (the lab fence, floor -0.2 m). The mission flies, and
+    lands on that ground."""
+    from sitl_tests.harness import fly, make_service
+
+    cfg = run_config(tmp_path, "hover", 69)
+    with vehicle(69, tmp_path) as h:
+        assert h is not None
+        svc = make_service(cfg, tmp_path)
+        inner = svc.on_fix
+
+        def low(t: float, p: Any, t_rx: float | None = None) -> None:
+            inner(t, (p[0], p[1], p[2] - 0.25), t_rx)
+
+        svc.on_fix = low  # type: ignore[method-assign,assignment]
+        res = fly(svc)
+    assert res.ok and res.mission_completed and res.landed, res.reason
+    assert svc.z_ground == pytest.approx(-0.25, abs=0.03)
+    assert not h.final()["armed"] and abs(h.final()["p_L"][2]) < 0.05
+    assert max(s["p_L"][2] for s in h.trace()) > 1.1  # 1 m above the (lower) estimated ground

@@ -244,7 +244,7 @@ def fence_violation(
         t = np.linspace(0.0, ph.duration_s, n + 1)
         pts = np.asarray(ph.trajectory.sample(t).p, dtype=float)
         lo, hi = fence_bounds(limits, z_ground, margin_m)
-        eps = 1e-9  # a reference on a bound is inside (as in flight)
+        eps = 1e-3  # within a millimetre of a bound is on it: the point named is clearly out
         bad = np.flatnonzero(
             ~np.all((pts >= np.array(lo) - eps) & (pts <= np.array(hi) + eps), axis=1)
         )
