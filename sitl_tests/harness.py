@@ -21,6 +21,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from offboard import children
 from offboard.app.service.service import FlightResult, FlightService
 from offboard.app.service.sources import Px4PositionSource
 from offboard.config.service import ServiceConfig, load_service_config
@@ -74,6 +75,8 @@ class Vehicle:
         inner: str = "px4",
         inner_rate_hz: float = 250.0,
         gcs_port: int = 0,
+        truth_port: int = 0,
+        realtime_priority: int = 0,
         extra: tuple[str, ...] = (),
     ) -> None:
         cmd = [
@@ -93,9 +96,13 @@ class Vehicle:
         cmd.append("--log-requests")
         if camera_port:
             cmd += ["--camera-port", str(camera_port)]
+        if truth_port:
+            cmd += ["--truth-port", str(truth_port)]  # the true pose for a mocap replay
+        if realtime_priority:
+            cmd += ["--realtime-priority", str(realtime_priority)]
         cmd += list(extra)
         self.trace_path = trace
-        self.proc = subprocess.Popen(
+        self.proc = children.popen(
             cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
         )
         assert self.proc.stdout is not None
@@ -143,6 +150,8 @@ def vehicle(
     inner: str = "px4",
     inner_rate_hz: float = 250.0,
     gcs_port: int = 0,
+    truth_port: int = 0,
+    realtime_priority: int = 0,
     extra: tuple[str, ...] = (),
 ) -> Iterator[Vehicle | None]:
     """A simulated vehicle paced at ``speed`` x real time (None when flying real PX4);
@@ -159,6 +168,8 @@ def vehicle(
         inner,
         inner_rate_hz,
         gcs_port,
+        truth_port,
+        realtime_priority,
         extra,
     )
     try:
@@ -205,7 +216,7 @@ def start_run(
     scale = speed if speed is not None else (1.0 if REAL_PX4 else SPEED)
     cmd = [sys.executable, "-m", "offboard.app.cli", "run", "--config", str(cfg_path), "--json"]
     cmd += ["--log", str(log), "--time-scale", str(scale), *extra]
-    return subprocess.Popen(
+    return children.popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
     )
 
