@@ -36,6 +36,7 @@ nav:
       - Command security: operations/command-security.md
       - Child processes and signals: operations/processes.md
       - Serial link: operations/serial-link.md
+      - What aborts a flight: operations/safety.md
   - Reference:
       - CLI: reference/cli.md
       - CLI errors: reference/cli-errors.md
