@@ -37,6 +37,7 @@ nav:
       - Child processes and signals: operations/processes.md
       - Serial link: operations/serial-link.md
       - Watching a flight: operations/ground-station.md
+      - What aborts a flight: operations/safety.md
   - Reference:
       - CLI: reference/cli.md
       - CLI errors: reference/cli-errors.md

@@ -77,6 +77,7 @@ class Vehicle:
         gcs_port: int = 0,
         truth_port: int = 0,
         realtime_priority: int = 0,
+        extra: tuple[str, ...] = (),
     ) -> None:
         cmd = [
             sys.executable,
@@ -99,6 +100,7 @@ class Vehicle:
             cmd += ["--truth-port", str(truth_port)]  # the true pose for a mocap replay
         if realtime_priority:
             cmd += ["--realtime-priority", str(realtime_priority)]
+        cmd += list(extra)
         self.trace_path = trace
         self.proc = children.popen(
             cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
@@ -150,8 +152,10 @@ def vehicle(
     gcs_port: int = 0,
     truth_port: int = 0,
     realtime_priority: int = 0,
+    extra: tuple[str, ...] = (),
 ) -> Iterator[Vehicle | None]:
-    """A simulated vehicle paced at ``speed`` x real time (None when flying real PX4)."""
+    """A simulated vehicle paced at ``speed`` x real time (None when flying real PX4);
+    ``extra``: more ``sim_vehicle`` arguments (``--param``, ``--start``)."""
     if REAL_PX4:
         yield None
         return
@@ -166,6 +170,7 @@ def vehicle(
         gcs_port,
         truth_port,
         realtime_priority,
+        extra,
     )
     try:
         yield v

@@ -5,13 +5,14 @@ from __future__ import annotations
 import itertools
 import math
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from offboard.config.errors import ConfigError
 from offboard.config.mission import load_mission
 from offboard.config.service import load_service_config
-from offboard.core.mission import Mission, MissionRunner, Segment, plan
+from offboard.core.mission import DIVERGENCE_S, Mission, MissionRunner, MissionStep, Segment, plan
 from offboard.core.trajectory import Ch5Path, Hover, Line
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -72,10 +73,67 @@ def test_a_perfectly_tracked_mission_runs_every_phase_then_is_done() -> None:
     assert "hover done; start landing" in events
 
 
-def test_tracking_error_beyond_the_tolerance_aborts_naming_the_phase() -> None:
+def fly_with_error(runner: MissionRunner, dt: float, err_at: Any) -> MissionStep | None:
+    """Step ``runner`` with the vehicle ``err_at(t)`` m off its reference along x, until an
+    abort (returned) or the end of the mission (None)."""
+    t = 0.0
+    for _ in range(100_000):
+        p = runner.phase.trajectory.at(min(runner.t_phase + dt, runner.phase.duration_s)).p
+        t += dt
+        step = runner.step(dt, (p[0] + err_at(t), p[1], p[2]))
+        if step.abort:
+            return step
+        if step.done:
+            return None
+    raise AssertionError("the mission never ended")
+
+
+def test_a_diverging_tracking_error_aborts_naming_the_phase() -> None:
     runner = MissionRunner(plan(simple(), (0.0, 0.0, 0.0)))
-    fly(runner, 0.01, 10_000, offset=0.6)
-    assert runner.aborted is not None and runner.aborted.startswith("takeoff: tracking error")
+    step = fly_with_error(runner, 0.01, lambda t: 0.3 * t)  # runs away at 0.3 m/s
+    assert step is not None and step.abort is not None
+    assert step.abort.startswith("takeoff: tracking error diverging"), step.abort
+    # above the 0.5 m tolerance from t = 1.67 s; judged diverging one second later, at 0.8 m
+    assert f"over {DIVERGENCE_S:.1f} s" in step.abort and "-> 0.80" in step.abort, step.abort
+
+
+def test_a_gust_throwing_the_vehicle_far_off_and_recovering_does_not_abort() -> None:
+    # at the gust's onset 0.9 m off (the phase's tolerance is 0.5 m), back within 0.8 s
+    def gust(t: float) -> float:
+        return 0.9 * math.exp(-(((t - 1.5) / 0.4) ** 2))
+
+    runner = MissionRunner(plan(simple(), (0.0, 0.0, 0.0)))
+    assert fly_with_error(runner, 0.01, gust) is None
+    assert runner.finished and runner.aborted is None
+
+
+def test_a_vehicle_lagging_its_climbing_reference_is_no_divergence() -> None:
+    # a slow machine: the vehicle lags the take-off ramp, the error grows past the tolerance
+    # for more than a second, but the vehicle climbs towards its reference all the while
+    runner = MissionRunner(plan(simple(), (0.0, 0.0, 0.0)))
+    runner.step(0.01, (0.0, 0.0, 0.0))
+    for i in range(1, 200):
+        ref = runner.phase.trajectory.at(min(runner.t_phase + 0.01, 2.0)).p
+        lag = 0.51 + 0.2 * i / 200  # 0.51 -> 0.71 m below the reference over the 2 s ramp
+        s = runner.step(0.01, (0.0, 0.0, ref[2] - lag), v_L=(0.0, 0.0, 0.3))
+        assert s.abort is None, s.abort
+    # the same error, the vehicle not climbing (stuck, or blown away): diverging
+    runner = MissionRunner(plan(simple(), (0.0, 0.0, 0.0)))
+    runner.step(0.01, (0.0, 0.0, 0.0))
+    for i in range(1, 200):
+        ref = runner.phase.trajectory.at(min(runner.t_phase + 0.01, 2.0)).p
+        s = runner.step(0.01, (0.0, 0.0, ref[2] - 0.51 - 0.2 * i / 200), v_L=(0.0, 0.0, -0.05))
+        if s.abort:
+            break
+    assert s.abort is not None and "diverging" in s.abort
+
+
+def test_a_steady_error_above_the_tolerance_is_no_divergence() -> None:
+    runner = MissionRunner(plan(simple(), (0.0, 0.0, 0.0)))
+    step = fly_with_error(runner, 0.01, lambda t: 0.6)
+    # 0.6 m off all the way, not growing: the take-off ends unreached and times out
+    assert step is not None and step.abort is not None
+    assert "from its end point" in step.abort and "diverging" not in step.abort
 
 
 def test_a_phase_waits_for_its_end_tolerance_then_times_out() -> None:

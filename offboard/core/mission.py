@@ -10,7 +10,14 @@ them with the estimate the controller uses:
   holds: a short vision dropout pauses the mission instead of skipping part of it);
 - a phase ends once its time is up *and* the vehicle is within ``end_tolerance_m`` of its end
   point; it aborts when it cannot get there within ``settle_timeout_s`` or when the tracking
-  error exceeds ``tolerance_m`` during the phase.
+  error *diverges*: above ``tolerance_m``, still growing after ``divergence_s``, with the
+  vehicle not closing on its reference over that time.
+
+A large error alone is no reason to abort: a gust's onset throws the vehicle off its reference
+and the observer brings it back within a fraction of a second. What is unsafe is an error that
+keeps growing (the loop has lost the vehicle) and a vehicle near the fence (the safety
+supervisor's geofence lands it, and :func:`fence_violations` keeps every reference a margin
+inside the fence).
 
 No clock: time advances by the ``dt`` the caller passes.
 """
@@ -23,6 +30,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import numpy.typing as npt
 
+from offboard.core.safety import SafetyLimits, fence_bounds, geofence_reason
 from offboard.core.trajectory import Landing, MinJerk, Takeoff, Trajectory, TrajectorySamples
 from offboard.core.types import TrajectoryPoint, Vec3
 
@@ -55,7 +63,8 @@ class Shifted:
 class Segment:
     """One mission segment: a trajectory flown for ``duration_s`` (its own duration when None).
 
-    tolerance_m: largest tracking error allowed during the segment (beyond: abort and land);
+    tolerance_m: tracking error above which the runner watches for divergence (an error above
+        it that still grows after the runner's ``divergence_s`` aborts and lands);
     end_tolerance_m: distance to the end point at which the next segment may start;
     settle_timeout_s: how long after the segment's end the vehicle may take to get there;
     scored: the segment counts for the flight's tracking figures (pos_rms_m, pos_max_m).
@@ -134,7 +143,11 @@ def _transfer(name: str, p0: Vec3, p1: Vec3, mission: Mission, yaw0: float, yaw1
 
 
 def plan(
-    mission: Mission, p_start_L: Vec3, yaw_start: float | None = None, airborne: bool = False
+    mission: Mission,
+    p_start_L: Vec3,
+    yaw_start: float | None = None,
+    airborne: bool = False,
+    z_ground: float = 0.0,
 ) -> tuple[Phase, ...]:
     """The phases of ``mission`` flown from ``p_start_L`` (the vehicle on the floor). The
     take-off holds ``yaw_start`` (default ``mission.yaw``); transfers turn to each segment's
@@ -142,7 +155,9 @@ def plan(
 
     ``airborne``: the vehicle is already in the air at ``p_start_L`` (a ``start-mission``
     in flight): no take-off; the first phase is a minimum-jerk transfer from ``p_start_L``
-    (at rest) to the first segment's start, which must not be on the floor."""
+    (at rest) to the first segment's start, which must not be on the floor; the landing ends
+    at ``z_ground`` (the ground it took off from). On the floor the landing ends at the start's
+    height."""
     yaw = mission.yaw if yaw_start is None else yaw_start
     x0, y0, z0 = p_start_L
     alt = mission.takeoff_altitude_m
@@ -191,12 +206,20 @@ def plan(
         )
         end = seg.trajectory.at(seg.length_s)
         here, yaw = end.p, end.yaw
-    if here[2] <= 0.05:
+    # down to the ground the vehicle stood on (its estimate's z there, not z = 0): a real
+    # PX4's estimate reads -0.2 m or so on the ground
+    zg = z_ground if airborne else z0
+    if not here[2] > zg + 0.05:
         raise ValueError(f"the last segment ends at z = {here[2]:g} m: nothing left to land")
+    landing: Trajectory = Landing(here, mission.landing_s, yaw)
+    if zg != 0.0:
+        landing = Shifted(
+            Landing((here[0], here[1], here[2] - zg), mission.landing_s, yaw), (0.0, 0.0, zg)
+        )
     phases.append(
         Phase(
             "landing",
-            Landing(here, mission.landing_s, yaw),
+            landing,
             mission.landing_s,
             mission.takeoff_tolerance_m,
             1.0,
@@ -205,6 +228,55 @@ def plan(
         )
     )
     return tuple(phases)
+
+
+FENCE_SAMPLE_S = 0.02  # the references are checked against the fence this often (s)
+
+
+def fence_violation(
+    phases: tuple[Phase, ...], limits: SafetyLimits, z_ground: float = 0.0, margin_m: float = 0.0
+) -> str | None:
+    """Where the planned reference first leaves the fence (walls and ceiling moved in by
+    ``margin_m``; the floor judged from ``z_ground``), sampled every ``FENCE_SAMPLE_S`` and at
+    each phase's end: ``"NAME at T s (KIND), (x, y, z) m: geofence: ..."``; None when inside."""
+    for ph in phases:
+        n = max(1, math.ceil(ph.duration_s / FENCE_SAMPLE_S))
+        t = np.linspace(0.0, ph.duration_s, n + 1)
+        pts = np.asarray(ph.trajectory.sample(t).p, dtype=float)
+        lo, hi = fence_bounds(limits, z_ground, margin_m)
+        eps = 1e-3  # within a millimetre of a bound is on it: the point named is clearly out
+        bad = np.flatnonzero(
+            ~np.all((pts >= np.array(lo) - eps) & (pts <= np.array(hi) + eps), axis=1)
+        )
+        if bad.size:
+            i = int(bad[0])
+            p = (float(pts[i, 0]), float(pts[i, 1]), float(pts[i, 2]))
+            where = "(" + ", ".join(f"{c:.2f}" for c in p) + ") m"
+            why = geofence_reason(p, limits, z_ground, margin_m)
+            return f"{ph.name} at {t[i]:.2f} s ({ph.kind}), {where}: {why}"
+    return None
+
+
+def mission_fence_error(mission: Mission, limits: SafetyLimits) -> str | None:
+    """The mission flown from the lab origin against the fence less ``limits.fence_margin_m``
+    (the floor: the ground). The take-off and landing columns stand on the start, which the
+    pre-flight check keeps the margin inside; transfers are straight lines between points
+    checked here, inside the (convex) box."""
+    try:
+        phases = plan(mission, (0.0, 0.0, 0.0), mission.yaw)
+    except ValueError as exc:
+        return str(exc)
+    return fence_violation(phases, limits, 0.0, limits.fence_margin_m)
+
+
+def _closing(p_L: Vec3, v_L: Vec3 | None, ref: TrajectoryPoint) -> float:
+    """How fast the vehicle moves towards its reference point (m/s; 0 when unknown)."""
+    if v_L is None:
+        return 0.0
+    e = (ref.p[0] - p_L[0], ref.p[1] - p_L[1], ref.p[2] - p_L[2])
+    n = math.hypot(*e)
+    c = (v_L[0] * e[0] + v_L[1] * e[1] + v_L[2] * e[2]) / n if n > 0.0 else 0.0
+    return c if math.isfinite(c) else 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -222,21 +294,54 @@ class MissionStep:
     scored: bool = False
 
 
+# An error above the phase's tolerance that has grown over this long is divergence, not a
+# transient: a gust's onset is recovered by the observer well within it.
+DIVERGENCE_S = 1.0
+
+
 @dataclass
 class MissionRunner:
+    """Steps the phases. ``divergence_s``: how long the tracking error must stay above the
+    phase's tolerance, and be larger at the end of that time than at its start, to abort."""
+
     phases: tuple[Phase, ...]
     index: int = 0
     t_phase: float = 0.0
     finished: bool = False
     aborted: str | None = None
+    divergence_s: float = DIVERGENCE_S
     _started: bool = field(default=False, repr=False)
+    _t_run: float = field(default=0.0, repr=False)  # flown time (the runner's own clock, s)
+    _over: list[tuple[float, float, float]] = field(default_factory=list, repr=False)
+
+    def _diverging(self, err: float, tol: float, closing: float) -> bool:
+        """Record ``err`` and the speed at which the vehicle closes on its reference at the
+        runner's time; True when the error has been above ``tol`` for ``divergence_s``, grew
+        over that time, and the vehicle was not closing on the reference (mean closing speed
+        <= 0): a vehicle lagging a climbing reference is on its way, one moving away is lost."""
+        if not err > tol:
+            self._over.clear()
+            return False
+        t = self._t_run
+        over = self._over
+        over.append((t, err, closing))
+        t_from = t - self.divergence_s
+        if over[0][0] > t_from:  # above the tolerance for less than divergence_s
+            return False
+        while len(over) > 1 and over[1][0] <= t_from:  # keep the sample at t - divergence_s
+            over.pop(0)
+        mean_closing = sum(c for _t, _e, c in over) / len(over)
+        return err > over[0][1] and not mean_closing > 0.0
 
     @property
     def phase(self) -> Phase:
         return self.phases[min(self.index, len(self.phases) - 1)]
 
-    def step(self, dt: float, p_L: Vec3, hold: bool = False) -> MissionStep:
-        """Advance by ``dt`` (not while holding) and judge the tolerances at ``p_L``."""
+    def step(
+        self, dt: float, p_L: Vec3, hold: bool = False, v_L: Vec3 | None = None
+    ) -> MissionStep:
+        """Advance by ``dt`` (not while holding) and judge the tolerances at ``p_L``, moving at
+        ``v_L`` (None: unknown, the error's growth alone judges divergence)."""
         ph = self.phase
         event = None
         if not self._started:
@@ -249,13 +354,19 @@ class MissionRunner:
             )
         if not hold:
             self.t_phase += dt
+            self._t_run += dt
         t = min(self.t_phase, ph.duration_s)
         ref = ph.trajectory.at(t)
         if hold:
             ref = TrajectoryPoint(p=ref.p, yaw=ref.yaw)
+            self._over.clear()  # the safety supervisor's hold: its own rules apply
         err = math.dist(p_L, ref.p) if all(math.isfinite(c) for c in p_L) else math.inf
-        if err > ph.tolerance_m and not hold:
-            self.aborted = f"{ph.name}: tracking error {err:.3f} m > tolerance {ph.tolerance_m} m"
+        if not hold and self._diverging(err, ph.tolerance_m, _closing(p_L, v_L, ref)):
+            t_over = self._t_run - self._over[0][0]
+            self.aborted = (
+                f"{ph.name}: tracking error diverging ({self._over[0][1]:.3f} -> {err:.3f} m "
+                f"over {t_over:.1f} s above tolerance {ph.tolerance_m} m)"
+            )
             return MissionStep(ref, ph.name, self.index, t, False, event, self.aborted, ph.scored)
         if self.t_phase >= ph.duration_s:
             late = self.t_phase - ph.duration_s

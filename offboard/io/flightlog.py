@@ -67,10 +67,12 @@ class FlightLogWriter:
         self._flush_every = flush_every
         self.write({"type": "meta", "schema": SCHEMA, **meta})
 
-    def write(self, record: Mapping[str, Any]) -> None:
+    def write(self, record: Mapping[str, Any], flush: bool = False) -> None:
+        """Append ``record``; ``flush``: to the file now (a rare record that must survive a
+        crash, or that someone watches the file for)."""
         self._f.write(encode(record) + "\n")
         self._n += 1
-        if self._n % self._flush_every == 0:
+        if flush or self._n % self._flush_every == 0:
             self._f.flush()
 
     def close(self) -> None:
@@ -159,14 +161,18 @@ class QueuedFlightLog:
         self._reported = 0
         self.written = 0
         self._stop = threading.Event()
+        self._wake = threading.Event()
         self._thread = threading.Thread(target=self._run, name="flight-log", daemon=True)
         self._thread.start()
 
-    def write(self, record: Mapping[str, Any]) -> None:
+    def write(self, record: Mapping[str, Any], flush: bool = False) -> None:
+        """Queue ``record``; ``flush``: wake the writer now (an event someone watches for)."""
         if len(self._q) >= self._maxlen:
             self.dropped += 1
             return
         self._q.append(record)
+        if flush:
+            self._wake.set()
 
     def _drain(self) -> None:
         q, w = self._q, self._w
@@ -184,7 +190,9 @@ class QueuedFlightLog:
         if self._priority > 0:
             with contextlib.suppress(OSError, AttributeError):
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._priority))
-        while not self._stop.wait(self._period):
+        while not self._stop.is_set():
+            self._wake.wait(self._period)
+            self._wake.clear()
             self._drain()
 
     def close(self) -> None:
@@ -192,6 +200,7 @@ class QueuedFlightLog:
         if self._stop.is_set():
             return
         self._stop.set()
+        self._wake.set()
         self._thread.join(timeout=10.0)
         self._drain()
         if self.dropped > self._reported:

@@ -23,18 +23,15 @@ one assignment (:meth:`FlightService.start_mission`), re-checking the flight sta
 from __future__ import annotations
 
 import asyncio
-import math
 from collections.abc import Awaitable, Callable
 from pathlib import Path
 
 from offboard.app.service.service import FlightService
 from offboard.config.mission import load_mission
-from offboard.core.mission import Mission, Phase, plan
-from offboard.core.safety import SafetyLimits, geofence_reason, inside_geofence
+from offboard.core.mission import Mission, Phase, fence_violation, plan
+from offboard.core.safety import SafetyLimits
 from offboard.core.types import Vec3
 from offboard.io.commands import Command, Verdict
-
-GEOFENCE_SAMPLE_HZ = 20.0
 
 
 def mission_file(directory: Path, name: str) -> Path:
@@ -56,23 +53,17 @@ def load_named_mission(directory: Path, name: str) -> Mission:
 
 
 def leaves_geofence(phases: tuple[Phase, ...], limits: SafetyLimits) -> str | None:
-    """Where the planned reference first leaves the geofence (sampled at 20 Hz), or None."""
-    for ph in phases:
-        n = max(1, math.ceil(ph.duration_s * GEOFENCE_SAMPLE_HZ))
-        for i in range(n + 1):
-            p = ph.trajectory.at(ph.duration_s * i / n).p
-            if not inside_geofence(p, limits):
-                t = ph.duration_s * i / n
-                return f"{ph.name} at {t:.1f} s: {geofence_reason(p, limits)}"
-    return None
+    """Where the planned reference first leaves the geofence, or None."""
+    return fence_violation(phases, limits)
 
 
 def plan_in_air(
-    mission: Mission, start: Vec3, yaw: float, limits: SafetyLimits
+    mission: Mission, start: Vec3, yaw: float, limits: SafetyLimits, z_ground: float = 0.0
 ) -> tuple[Phase, ...]:
-    """The phases of ``mission`` flown from ``start`` in the air (ValueError when it cannot)."""
-    phases = plan(mission, start, yaw, airborne=True)
-    out = leaves_geofence(phases, limits)
+    """The phases of ``mission`` flown from ``start`` in the air, landing on ``z_ground`` (the
+    estimate's z where the vehicle took off); ValueError when it cannot."""
+    phases = plan(mission, start, yaw, airborne=True, z_ground=z_ground)
+    out = fence_violation(phases, limits, z_ground)
     if out is not None:
         raise ValueError(f"mission {mission.name!r} leaves the geofence ({out})")
     return phases
@@ -114,7 +105,7 @@ async def start_mission(svc: FlightService, missions_dir: Path, name: str, who: 
         return refused(start)
     p, yaw, gen = start
     try:
-        phases = await asyncio.to_thread(plan_in_air, mission, p, yaw, svc.cfg.safety)
+        phases = await asyncio.to_thread(plan_in_air, mission, p, yaw, svc.cfg.safety, svc.z_ground)
     except ValueError as exc:
         return refused(str(exc))
     ok, how = svc.start_mission(mission, phases, p, gen, who)
