@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 from offboard.core import frames, model
 from offboard.core.gains import Gains
@@ -175,11 +176,14 @@ class InnerLoop:
         gains: Px4AttitudeGains | None = None,
         observer: str = "ndo",
         smc_gains: Gains | None = None,
+        attitude: Any = None,
     ) -> None:
+        """``attitude``: a controller with ``Px4AttitudeControl``'s interface to use instead (a
+        realism profile's PX4 factory cascade)."""
         self.params = params
         self.kind = kind
         self.dt = 1.0 / rate_hz
-        self.px4 = Px4AttitudeControl(params, gains)
+        self.px4: Any = attitude if attitude is not None else Px4AttitudeControl(params, gains)
         self.g = self.px4.g
         n_delay = max(0, int(round(self.g.delay_s / self.dt)))
         self._line: deque[InnerSetpoint] = deque(maxlen=n_delay + 1)

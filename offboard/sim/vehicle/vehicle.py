@@ -100,6 +100,11 @@ class VehicleConfig:
     gyro_bias_rad_s: Vec3 = ZERO3
     battery_cells: int = 4
     battery_capacity_mah: float = 5000.0
+    # realism profile hooks (``offboard.sim.vehicle.profiles``): per-axis IMU noise (ImuNoise),
+    # an EKF-like local position error (EkfLikeConfig), the inner attitude controller's factory
+    imu_noise: Any = None
+    estimate_error: Any = None
+    attitude: Any = None
 
 
 @dataclass(slots=True)
@@ -144,7 +149,13 @@ class SimVehicle:
         self._pool: list[float] = []
         self._pool_i = 0
         self.plant = Plant(self.vp)
-        self.inner = InnerLoop(self.vp, cfg.inner_rate_hz, cfg.inner, smc_gains=cfg.gains)
+        self.inner = InnerLoop(
+            self.vp,
+            cfg.inner_rate_hz,
+            cfg.inner,
+            smc_gains=cfg.gains,
+            attitude=cfg.attitude(self.vp) if cfg.attitude is not None else None,
+        )
         self.pos_ctl = Px4PositionControl(self.vp)
         self.dt = 1.0 / cfg.inner_rate_hz
         self.plant_per_inner = max(1, int(round(cfg.plant_rate_hz / cfg.inner_rate_hz)))
@@ -176,6 +187,14 @@ class SimVehicle:
         self._meas_state = State()
         self._meas_omega: Vec3 = ZERO3
         self._gt_noisy: tuple[Vec3, Vec3] = (cfg.start_p_L, ZERO3)
+        self._est_err: Any = None
+        if cfg.estimate_error is not None:
+            from offboard.sim.vehicle.ekf_like import EkfLikeError
+
+            self._est_err = EkfLikeError(cfg.estimate_error, cfg.seed)
+        bind = getattr(cfg.disturbance, "bind", None)
+        if bind is not None:
+            bind(self)  # a state-dependent disturbance (a profile's drag) reads the plant
         self.reset()
 
     # --- setup ----------------------------------------------------------------------------------
@@ -245,6 +264,12 @@ class SimVehicle:
         x = self.plant.x
         g = self._gauss
         sp, sv = self.cfg.pos_sigma_m, self.cfg.vel_sigma_m_s
+        if self._est_err is not None:  # a profile's EKF-like drift instead of white noise
+            e, ev = self._est_err.step(self.dt, self.commander.armed)
+            return (
+                (x[0] + e[0] + g(0, sp), x[1] + e[1] + g(0, sp), x[2] + e[2] + g(0, sp)),
+                (x[3] + ev[0] + g(0, sv), x[4] + ev[1] + g(0, sv), x[5] + ev[2] + g(0, sv)),
+            )
         return (
             (x[0] + g(0, sp), x[1] + g(0, sp), x[2] + g(0, sp)),
             (x[3] + g(0, sv), x[4] + g(0, sv), x[5] + g(0, sv)),
@@ -564,10 +589,15 @@ class SimVehicle:
         gb = self.cfg.gyro_bias_rad_s
         fb = self.faults.gyro_bias_rad_s
         sg = self.cfg.gyro_sigma_rad_s
+        s = self.cfg.accel_sigma_m_s2
+        sa3: Vec3 = (s, s, s)
+        sg3: Vec3 = (sg, sg, sg)
+        if self.cfg.imu_noise is not None:  # per FRD axis; the magnitudes are the same in FLU
+            sa3, sg3 = self.cfg.imu_noise.sigmas(self.commander.armed)
         omega = (
-            omega_true[0] + gb[0] + fb[0] + g(0, sg),
-            omega_true[1] + gb[1] + fb[1] + g(0, sg),
-            omega_true[2] + gb[2] + fb[2] + g(0, sg),
+            omega_true[0] + gb[0] + fb[0] + g(0, sg3[0]),
+            omega_true[1] + gb[1] + fb[1] + g(0, sg3[1]),
+            omega_true[2] + gb[2] + fb[2] + g(0, sg3[2]),
         )
         self._meas_state = State(
             (x[0], x[1], x[2]), (x[3], x[4], x[5]), euler, model.euler_rates_from_body(euler, omega)
@@ -581,11 +611,10 @@ class SimVehicle:
         f_B = frames.apply(frames.transpose(R), f_L)
         ab = self.cfg.accel_bias_m_s2
         af = self.faults.accel_bias_m_s2
-        s = self.cfg.accel_sigma_m_s2
         f_meas = (
-            f_B[0] + ab[0] + af[0] + g(0, s),
-            f_B[1] + ab[1] + af[1] + g(0, s),
-            f_B[2] + ab[2] + af[2] + g(0, s),
+            f_B[0] + ab[0] + af[0] + g(0, sa3[0]),
+            f_B[1] + ab[1] + af[1] + g(0, sa3[1]),
+            f_B[2] + ab[2] + af[2] + g(0, sa3[2]),
         )
         self.imu = ImuSample(self.t, frames.flu_to_frd(f_meas), frames.flu_to_frd(omega))
         self._gt_noisy = self._ground_truth_noisy()
