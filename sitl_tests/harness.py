@@ -30,6 +30,9 @@ ROOT = HERE.parent
 MISSIONS = ROOT / "mission_configs" / "missions"
 REAL_PX4 = os.environ.get("OFFBOARD_PX4_SITL_URL")
 SPEED = float(os.environ.get("OFFBOARD_SITL_SPEED", "1.0"))  # real time: honest timing
+# the simulated vehicle's realism profile for every test (px4-sih: PX4 SIH's airframe, IMU,
+# EKF-like drifting estimate and factory attitude cascade)
+PROFILE = os.environ.get("OFFBOARD_SITL_PROFILE", "default")
 
 
 def run_config(tmp: Path, mission: str | Path, instance: int, **safety: Any) -> ServiceConfig:
@@ -74,6 +77,7 @@ class Vehicle:
         inner: str = "px4",
         inner_rate_hz: float = 250.0,
         gcs_port: int = 0,
+        profile: str = PROFILE,
     ) -> None:
         cmd = [
             sys.executable,
@@ -89,7 +93,7 @@ class Vehicle:
         if gust:
             cmd.append("--gust")
         cmd += ["--inner", inner, "--inner-rate", str(inner_rate_hz), "--gcs-port", str(gcs_port)]
-        cmd.append("--log-requests")
+        cmd += ["--profile", profile, "--log-requests"]
         if camera_port:
             cmd += ["--camera-port", str(camera_port)]
         self.trace_path = trace
@@ -141,8 +145,10 @@ def vehicle(
     inner: str = "px4",
     inner_rate_hz: float = 250.0,
     gcs_port: int = 0,
+    profile: str = PROFILE,
 ) -> Iterator[Vehicle | None]:
-    """A simulated vehicle paced at ``speed`` x real time (None when flying real PX4)."""
+    """A simulated vehicle paced at ``speed`` x real time (None when flying real PX4);
+    ``profile``: its realism profile (default: ``OFFBOARD_SITL_PROFILE`` or "default")."""
     if REAL_PX4:
         yield None
         return
@@ -155,6 +161,7 @@ def vehicle(
         inner,
         inner_rate_hz,
         gcs_port,
+        profile,
     )
     try:
         yield v

@@ -143,3 +143,30 @@ def test_unknown_profile_is_a_clear_error() -> None:
 
     with pytest.raises(ValueError, match="unknown vehicle profile 'sih'"):
         apply_profile(VehicleConfig(), "sih")
+
+
+def test_sitl_profile_option_builds_the_sih_vehicle() -> None:
+    import argparse
+
+    from offboard.app import cmd_sitl
+
+    p = argparse.ArgumentParser()
+    cmd_sitl.add_arguments(p)
+    cfg, _ep = cmd_sitl.build(p.parse_args(["--profile", "px4-sih", "--no-persist"]))
+    assert cfg.params.mass_kg == 1.0 and cfg.params.name == "px4-sih"
+    assert cfg.estimate_error is not None and cfg.imu_noise is not None
+    cfg0, _ = cmd_sitl.build(p.parse_args(["--no-persist"]))
+    assert cfg0.params.name == "s500" and cfg0.estimate_error is None
+    with pytest.raises(SystemExit):
+        p.parse_args(["--profile", "gazebo"])
+
+
+def test_ekf_like_error_is_smooth_enough_to_fuse_with_an_imu() -> None:
+    from offboard.sim.vehicle.ekf_like import EkfLikeConfig, EkfLikeError
+
+    e = EkfLikeError(EkfLikeConfig(), seed=7)
+    dt = 0.004
+    vs = np.array([e.step(dt, True)[1] for _ in range(20000)])
+    acc = np.diff(vs, axis=0) / dt
+    # the error's own acceleration stays well under the IMU's noise (0.25-0.85 m/s^2)
+    assert float(acc.std(axis=0).max()) < 0.2

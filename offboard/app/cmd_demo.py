@@ -49,6 +49,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument(
+        "--profile",
+        choices=("default", "px4-sih"),
+        default="default",
+        help="the simulated vehicle's realism profile (px4-sih: PX4 SIH's airframe, IMU and "
+        "EKF-like estimate, PX4's factory attitude cascade; the gust from 0.5 m)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="the simulated vehicle's noise seed")
+    p.add_argument(
         "--vehicles",
         type=int,
         default=1,
@@ -150,7 +158,13 @@ def figures(log: Path, trace: dict[str, np.ndarray], from_s: float = 5.0) -> dic
             ref.append(r["ref"]["p"])
             est.append(r["state"]["p_L"])
     if not t:
-        return {"pos_rms_m": None, "pos_max_m": None, "est_pos_rms_m": None, "scored_s": 0.0}
+        return {
+            "pos_rms_m": None,
+            "pos_max_m": None,
+            "est_pos_rms_m": None,
+            "own_pos_rms_m": None,
+            "scored_s": 0.0,
+        }
     T = np.asarray(t) - t[0]
     TP = np.asarray(tp)
     truth = np.stack([np.interp(TP, trace["t"], trace["p"][:, i]) for i in range(3)], axis=1)
@@ -159,6 +173,9 @@ def figures(log: Path, trace: dict[str, np.ndarray], from_s: float = 5.0) -> dic
     sel = from_s <= T
     e_est = np.linalg.norm(np.asarray(est)[sel] - truth[sel], axis=1)
     out["est_pos_rms_m"] = float(np.sqrt(np.mean(e_est**2))) if len(e_est) else None
+    # the service's own view: its estimate against the reference (what it can correct)
+    e_own = np.linalg.norm(np.asarray(est)[sel] - np.asarray(ref)[sel], axis=1)
+    out["own_pos_rms_m"] = float(np.sqrt(np.mean(e_own**2))) if len(e_own) else None
     out["scored_s"] = float(T[-1])
     out["_series"] = {"t": T, "truth": truth, "ref": np.asarray(ref), "est": np.asarray(est)}
     return out
@@ -210,6 +227,8 @@ def demo_flight(
     start_xy: tuple[float, float] = (0.0, 0.0),
     ground: bool = True,
     vehicle_priority: int = 0,
+    profile: str = "default",
+    seed: int = 0,
 ) -> tuple[dict[str, Any], Ground | None]:
     """Fly ``cfg`` against a simulated vehicle process with its virtual Kinect; return the
     figures (the ``offboard sim`` JSON object plus the service's own) and the ground station.
@@ -217,7 +236,8 @@ def demo_flight(
     ``start_xy``: the vehicle's pad in the lab (m). The virtual Kinect renders only when the
     service reads it (``camera.source: synthetic``). ``ground=False``: no ground station here
     (``offboard demo --vehicles N`` runs one for the whole fleet). ``vehicle_priority``: the
-    simulated vehicle's SCHED_FIFO priority (0: normal scheduling)."""
+    simulated vehicle's SCHED_FIFO priority (0: normal scheduling). ``profile``: the vehicle's
+    realism profile (``px4-sih`` flies PX4's factory cascade at 250 Hz whatever ``inner``)."""
     import dataclasses
 
     from offboard.app.cmd_run import open_telemetry, source_factory
@@ -232,6 +252,8 @@ def demo_flight(
     cfg = dataclasses.replace(cfg, camera=dataclasses.replace(cfg.camera, frame_port=cam_port))
     trace_path = out_dir / "truth.jsonl"
     log_path = out_dir / "flight.jsonl"
+    if profile == "px4-sih":
+        inner = "px4"
     inner_rate = 500.0 if inner == "smc" else 250.0
     instance = cfg.link.target_system - 1
     cmd = [
@@ -249,13 +271,18 @@ def demo_flight(
         inner,
         "--inner-rate",
         str(inner_rate),
+        "--profile",
+        profile,
+        "--seed",
+        str(seed),
     ]
     if gust:
         cmd.append("--gust")
     if vehicle_priority:
         cmd.append(f"--realtime-priority={vehicle_priority}")
     note(
-        f"offboard demo: vehicle (instance {instance}, inner {inner} {inner_rate:g} Hz, "
+        f"offboard demo: vehicle (instance {instance}, profile {profile}, "
+        f"inner {inner} {inner_rate:g} Hz, "
         f"{'gust' if gust else 'still air'}), "
         + (f"Kinect on port {cam_port}" if cam_port else f"sensing {cfg.camera.source}")
     )
@@ -300,6 +327,8 @@ def demo_flight(
     sim_s = float(trace["t"][-1]) if len(trace["t"]) else 0.0
     metrics: dict[str, Any] = {
         "scenario": "ch3-circle-gust" if gust else cfg.mission.name,
+        "profile": profile,
+        "seed": seed,
         "controller": cfg.controller,
         "observer": cfg.observer,
         "rate_hz": cfg.rate_hz,
@@ -313,6 +342,7 @@ def demo_flight(
         "pos_rms_m": fig["pos_rms_m"],
         "pos_max_m": fig["pos_max_m"],
         "est_pos_rms_m": fig["est_pos_rms_m"],
+        "own_pos_rms_m": fig["own_pos_rms_m"],
         "diverged": False,
         "landed": bool(res.landed and len(trace["armed"]) and not trace["armed"][-1]),
         "mission_completed": res.mission_completed,
@@ -357,6 +387,8 @@ def run(args: argparse.Namespace) -> int:
             inner=args.inner,
             plot=not args.no_plot,
             say=say,
+            profile=args.profile,
+            seed=args.seed,
         )
     except RuntimeError as exc:
         print(str(exc), file=sys.stderr)

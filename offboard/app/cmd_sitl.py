@@ -27,6 +27,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vehicle", default="s500", help="vehicle file or name (default s500)")
     p.add_argument("--scenario", default=None, help="scenario whose disturbances to apply")
     p.add_argument("--inner", choices=("px4", "smc"), default="px4", help="inner attitude loop")
+    p.add_argument(
+        "--profile",
+        choices=("default", "px4-sih"),
+        default="default",
+        help="realism profile: px4-sih flies PX4 SIH's airframe (1.0 kg, drag), its IMU noise, an"
+        " EKF2-like drifting local position and PX4's factory attitude cascade",
+    )
     p.add_argument("--inner-rate", type=float, default=250.0, help="inner loop rate (Hz)")
     p.add_argument(
         "--gains", default=None, help="gains YAML for --inner smc (name or path; default thesis)"
@@ -134,6 +141,9 @@ def build(args: argparse.Namespace) -> tuple[object, object]:
         param_file=param_file,
         param_overrides=overrides,
     )
+    from offboard.sim.vehicle.profiles import apply_profile
+
+    cfg = apply_profile(cfg, args.profile)
     ep = EndpointConfig(
         instance=args.instance,
         mavlink_port=args.mavlink_port,
@@ -197,7 +207,8 @@ def run(args: argparse.Namespace) -> int:
         f"offboard sitl: instance {args.instance}, system id {runner.endpoint.system_id}, "
         f"offboard link {args.host}:{ports['offboard']} -> {args.mavlink_port + args.instance}"
         + (f", GCS link {ports['gcs']} -> {args.gcs_port}" if "gcs" in ports else "")
-        + f", speed {args.speed:g}x, inner {args.inner}{extra}",
+        + f", speed {args.speed:g}x, inner {runner.vehicle.cfg.inner}, profile {args.profile}"
+        + extra,
         file=sys.stderr,
         flush=True,
     )

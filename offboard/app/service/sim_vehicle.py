@@ -9,7 +9,8 @@ The trace has one JSON line per change of mode/armed and one every 20 ms of simu
 offboard setpoint the vehicle took); with ``--log-requests`` also one line per command or
 parameter request with its sender: ``{"t", "req": "command"|"param-read"|"param-set", "what",
 "src": [sys, comp], "detail"}``. ``--gust`` applies the chapter-3 gust (section 3.8) from
-the moment the vehicle climbs above 0.8 m (near the end of its take-off). Prints ``ready`` once
+the moment the vehicle climbs above 0.8 m (near the end of its take-off; with ``--profile px4-sih``
+above 0.5 m, as on the recorded PX4 SIH flights). Prints ``ready`` once
 its sockets are open; exits cleanly on SIGTERM.
 """
 
@@ -115,6 +116,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--gcs-port", type=int, default=0, help="ground-station port (0: none)")
     p.add_argument("--inner-rate", type=float, default=250.0, help="inner loop rate (Hz)")
     p.add_argument(
+        "--profile",
+        choices=("default", "px4-sih"),
+        default="default",
+        help="realism profile (px4-sih: PX4 SIH's airframe, IMU, EKF-like estimate, PX4 factory"
+        " attitude cascade; the gust from 0.5 m above the take-off height)",
+    )
+    p.add_argument(
         "--log-requests",
         action="store_true",
         help="trace every command and parameter request with its sender (system, component)",
@@ -138,6 +146,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--start {a.start!r}: expected X,Y in metres, e.g. 0.5,-0.4")
 
     from offboard.io.mavlink_vehicle import EndpointConfig
+    from offboard.sim.vehicle.profiles import apply_profile, sih_vehicle
     from offboard.sim.vehicle.runner import SitlRunner
     from offboard.sim.vehicle.vehicle import VehicleConfig
 
@@ -146,7 +155,10 @@ def main(argv: list[str] | None = None) -> int:
         from offboard.config.vehicle import load_vehicle
         from offboard.core.disturbances import Gust
 
-        dist = AirborneOnly(Gust(load_vehicle("s500").mass_kg))
+        if a.profile == "px4-sih":  # as on the recorded flights: 0.5 m above take-off height
+            dist = AirborneOnly(Gust(sih_vehicle().mass_kg), z_on_m=0.5)
+        else:
+            dist = AirborneOnly(Gust(load_vehicle("s500").mass_kg))
     cfg = VehicleConfig(
         disturbance=dist,
         seed=a.seed,
@@ -154,6 +166,7 @@ def main(argv: list[str] | None = None) -> int:
         inner_rate_hz=a.inner_rate,
         start_p_L=(sx, sy, 0.0),
     )
+    cfg = apply_profile(cfg, a.profile)
     runner = SitlRunner(cfg, EndpointConfig(instance=a.instance, gcs_port=a.gcs_port), a.speed)
     if dist is not None:
         dist.vehicle = runner.vehicle

@@ -3,8 +3,10 @@ GPS, baro and IMU, without external vision): truth plus a slowly wandering error
 statistics are those of the recorded flights' estimate-vs-ground-truth.
 
 Per lab axis: an Ornstein-Uhlenbeck process o (time constant tau, stationary sigma) around a mean
-m, seen through a first-order smoother (tau_s) so that position error e and velocity error
-de/dt = (o - e) / tau_s are continuous; plus, horizontally, a constant bias drawn at boot.
+m, seen through two first-order smoothers in series (tau_s each): o -> e1 -> e, so that the
+position error e, its velocity error de/dt = (e1 - e) / tau_s and its acceleration stay smooth
+(an estimate whose error jerked would disagree with the IMU that a client fuses it with); plus,
+horizontally, a constant bias drawn at boot.
 Before the first arming the vertical mean is the on-ground offset z0 (baro and EKF2 settle
 above the floor after boot); from arming it is zero and the error wanders from there.
 """
@@ -23,14 +25,14 @@ from offboard.core.types import Vec3
 class EkfLikeConfig:
     """Error statistics (lab frame; z up: a positive z error reads the vehicle too high)."""
 
-    sigma_xy_m: float = 0.14
-    tau_xy_s: float = 4.0
+    sigma_xy_m: float = 0.15
+    tau_xy_s: float = 3.5
     # constant horizontal bias per boot (lab x East, y North): the recorded flights' north error
     # sat at -0.29, -0.17, +0.04 m, the east one near zero
     bias_mean_m: tuple[float, float] = (0.0, -0.14)
     bias_sigma_m: tuple[float, float] = (0.04, 0.12)
-    sigma_z_m: float = 0.42
-    tau_z_s: float = 5.5
+    sigma_z_m: float = 0.46
+    tau_z_s: float = 6.5
     smooth_s: float = 1.0
     ground_z_m: float = 0.27  # NED -0.27 m at arming
     ground_z_sigma_m: float = 0.04
@@ -53,6 +55,7 @@ class EkfLikeError:
         self.z0 = float(cfg.ground_z_m + r.normal(0.0, cfg.ground_z_sigma_m))
         self.flying = False
         self._o = [0.0, 0.0, 0.0]
+        self._e1 = [0.0, 0.0, 0.0]
         self._e = [0.0, 0.0, 0.0]
         self._pool: list[float] = []
         self._k = 0
@@ -79,8 +82,10 @@ class EkfLikeError:
                 mean = self.z0 if i == 2 else 0.0
             a = math.exp(-dt / tau)
             self._o[i] = mean + a * (self._o[i] - mean) + sigma * math.sqrt(1.0 - a * a) * self._n()
-            v[i] = (self._o[i] - self._e[i]) / c.smooth_s
-            self._e[i] += (1.0 - math.exp(-dt / c.smooth_s)) * (self._o[i] - self._e[i])
+            k = 1.0 - math.exp(-dt / c.smooth_s)
+            self._e1[i] += k * (self._o[i] - self._e1[i])
+            self._e[i] += k * (self._e1[i] - self._e[i])
+            v[i] = (self._e1[i] - self._e[i]) / c.smooth_s
         b = self.bias
         return (
             (self._e[0] + b[0], self._e[1] + b[1], self._e[2] + b[2]),
