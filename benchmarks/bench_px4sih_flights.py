@@ -7,8 +7,10 @@ gust (from 0.5 m above the take-off height) on seeds 1-5, three ways:
   on the service's own estimate against the reference;
 - ``pid``: the same as ``px4`` with the PX4-style position controller (``pid``, no observer).
 
-Flights run one after the other (each is a real-time flight with its own processes), under
-``nice``. ``python -m benchmarks.bench_px4sih_flights [--seeds 1,2,3,4,5] [--which kinect,px4,pid]
+Flights run one after the other (each is a real-time flight with its own processes; run the
+script under ``nice``), the simulated vehicle at SCHED_FIFO 60 so that a loaded machine does not
+starve the stand-in for the Pixhawk's own CPU.
+``python -m benchmarks.bench_px4sih_flights [--seeds 1,2,3,4,5] [--which kinect,px4,pid]
 [--out out/px4sih]`` flies and prints the side-by-side table; results are kept per flight in
 OUT/<which>-<seed>.json, so ``--report`` prints the table from what was flown.
 """
@@ -18,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -32,16 +33,17 @@ CONFIGS = {
 }
 SEEDS = (1, 2, 3, 4, 5)
 OUT = ROOT / "out" / "px4sih"
+# the vehicle stands for the Pixhawk's own CPU: above the service's loop (50), as the fleet demo
+VEHICLE_PRIORITY = 60
 
 
 def fly(which: str, seed: int, out: Path) -> dict[str, Any]:
     cmd = [
         sys.executable, "-m", "offboard.app.cli", "demo", "--profile", "px4-sih", "--json",
         "--no-plot", "--seed", str(seed), "--config", str(CONFIGS[which]),
-        "--out", str(out / f"{which}-{seed}"),
+        "--out", str(out / f"{which}-{seed}"), "--vehicle-priority", str(VEHICLE_PRIORITY),
     ]
-    p = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT,
-                       preexec_fn=lambda: os.nice(10))
+    p = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
     res: dict[str, Any] = json.loads(lines[-1]) if lines else {"error": p.stderr[-500:]}
     (out / f"{which}-{seed}.json").write_text(json.dumps(res))

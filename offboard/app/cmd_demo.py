@@ -57,6 +57,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="the simulated vehicle's noise seed")
     p.add_argument(
+        "--vehicle-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="SCHED_FIFO priority 1..99 of the simulated vehicle (it stands for the Pixhawk's own"
+        " CPU: on a loaded machine it must not starve; 0: normal scheduling)",
+    )
+    p.add_argument(
         "--vehicles",
         type=int,
         default=1,
@@ -366,6 +374,9 @@ def demo_flight(
 def run(args: argparse.Namespace) -> int:
     if args.vehicles != 1:
         return _run_fleet(args)
+    if not 0 <= args.vehicle_priority <= 99:
+        print(f"offboard demo: --vehicle-priority {args.vehicle_priority}: 0..99", file=sys.stderr)
+        return 2
     from offboard.config.errors import ConfigError
     from offboard.config.service import load_service_config
 
@@ -389,6 +400,7 @@ def run(args: argparse.Namespace) -> int:
             say=say,
             profile=args.profile,
             seed=args.seed,
+            vehicle_priority=args.vehicle_priority,
         )
     except RuntimeError as exc:
         print(str(exc), file=sys.stderr)
