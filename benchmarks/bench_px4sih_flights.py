@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -118,7 +119,11 @@ def report(out: Path, seeds: tuple[int, ...]) -> list[dict[str, Any]]:
 
 
 def run() -> list[dict[str, Any]]:
-    """``python -m benchmarks px4sih_flights``: fly everything, then report."""
+    """``python -m benchmarks px4sih_flights``: fly everything, then report. With
+    ``PX4SIH_FLIGHTS_DIR`` set, report the flights already flown there instead."""
+    done = os.environ.get("PX4SIH_FLIGHTS_DIR")
+    if done:
+        return report(Path(done), SEEDS)
     OUT.mkdir(parents=True, exist_ok=True)
     for w in CONFIGS:
         for s in SEEDS:

@@ -13,7 +13,7 @@ estimator: {name: imu}
 controller: {name: pid}
 observer: {name: none}
 loop: {rate_hz: 100, realtime_priority: 50}
-mission: ../missions/ch3-circle.yaml
+mission: ../missions/ch3-circle-wide.yaml   # the whole circle: only the fence aborts
 safety:
   geofence_min_m: [-3.0, -3.0, -1.0]
   geofence_max_m: [3.0, 3.0, 3.0]
