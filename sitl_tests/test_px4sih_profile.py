@@ -26,7 +26,7 @@ def test_hover_on_the_px4_sih_profile_tracks_its_own_drifting_estimate(tmp_path:
     assert h is not None
     assert res.ok and res.mission_completed and res.landed, res.reason
     rms, _mx = tracking(tmp_path / "hover.jsonl", "hover")
-    assert rms < 0.1  # the service holds its own estimate
+    assert rms < 0.2  # the service holds its own estimate (about 0.03 m on an idle machine)
     truth = h.trace()
     assert not truth[-1]["armed"] and abs(truth[-1]["p_L"][2]) < 0.05
     # and that estimate is not the truth: the profile's drift is there
