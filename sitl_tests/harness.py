@@ -78,6 +78,7 @@ class Vehicle:
         inner_rate_hz: float = 250.0,
         gcs_port: int = 0,
         profile: str = PROFILE,
+        extra: tuple[str, ...] = (),
     ) -> None:
         cmd = [
             sys.executable,
@@ -96,6 +97,7 @@ class Vehicle:
         cmd += ["--profile", profile, "--log-requests"]
         if camera_port:
             cmd += ["--camera-port", str(camera_port)]
+        cmd += list(extra)
         self.trace_path = trace
         self.proc = subprocess.Popen(
             cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
@@ -146,9 +148,11 @@ def vehicle(
     inner_rate_hz: float = 250.0,
     gcs_port: int = 0,
     profile: str = PROFILE,
+    extra: tuple[str, ...] = (),
 ) -> Iterator[Vehicle | None]:
     """A simulated vehicle paced at ``speed`` x real time (None when flying real PX4);
-    ``profile``: its realism profile (default: ``OFFBOARD_SITL_PROFILE`` or "default")."""
+    ``profile``: its realism profile (default: ``OFFBOARD_SITL_PROFILE`` or "default");
+    ``extra``: more ``sim_vehicle`` arguments (``--param``, ``--start``)."""
     if REAL_PX4:
         yield None
         return
@@ -162,6 +166,7 @@ def vehicle(
         inner_rate_hz,
         gcs_port,
         profile,
+        extra,
     )
     try:
         yield v
