@@ -28,11 +28,17 @@ nav:
       - Telemetry and ground station: guide/ground.md
       - Identification: guide/identify.md
       - Tuning and sweeps: guide/tuning.md
+  - Tools:
+      - Motion capture: tools/mocap.md
+      - Live Foxglove: tools/foxglove.md
   - Operations:
       - PX4: operations/px4.md
       - Command security: operations/command-security.md
+      - Child processes and signals: operations/processes.md
+      - Serial link: operations/serial-link.md
   - Reference:
       - CLI: reference/cli.md
+      - CLI errors: reference/cli-errors.md
       - Run config: reference/config.md
       - Telemetry v1: reference/telemetry.md
       - Flight log v1: reference/flightlog.md

@@ -21,6 +21,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from offboard import children
 from offboard.app.service.service import FlightResult, FlightService
 from offboard.app.service.sources import Px4PositionSource
 from offboard.config.service import ServiceConfig, load_service_config
@@ -79,6 +80,8 @@ class Vehicle:
         gcs_port: int = 0,
         profile: str = PROFILE,
         extra: tuple[str, ...] = (),
+        truth_port: int = 0,
+        realtime_priority: int = 0,
     ) -> None:
         cmd = [
             sys.executable,
@@ -98,8 +101,12 @@ class Vehicle:
         if camera_port:
             cmd += ["--camera-port", str(camera_port)]
         cmd += list(extra)
+        if truth_port:
+            cmd += ["--truth-port", str(truth_port)]  # the true pose for a mocap replay
+        if realtime_priority:
+            cmd += ["--realtime-priority", str(realtime_priority)]
         self.trace_path = trace
-        self.proc = subprocess.Popen(
+        self.proc = children.popen(
             cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
         )
         assert self.proc.stdout is not None
@@ -149,6 +156,8 @@ def vehicle(
     gcs_port: int = 0,
     profile: str = PROFILE,
     extra: tuple[str, ...] = (),
+    truth_port: int = 0,
+    realtime_priority: int = 0,
 ) -> Iterator[Vehicle | None]:
     """A simulated vehicle paced at ``speed`` x real time (None when flying real PX4);
     ``profile``: its realism profile (default: ``OFFBOARD_SITL_PROFILE`` or "default");
@@ -167,6 +176,8 @@ def vehicle(
         gcs_port,
         profile,
         extra,
+        truth_port,
+        realtime_priority,
     )
     try:
         yield v
@@ -212,7 +223,7 @@ def start_run(
     scale = speed if speed is not None else (1.0 if REAL_PX4 else SPEED)
     cmd = [sys.executable, "-m", "offboard.app.cli", "run", "--config", str(cfg_path), "--json"]
     cmd += ["--log", str(log), "--time-scale", str(scale), *extra]
-    return subprocess.Popen(
+    return children.popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
     )
 

@@ -11,7 +11,9 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import Any
 
+from offboard.app.args import OptionError, Parser
 from offboard.config.errors import ConfigError
 
 # name -> (module, one-line help)
@@ -29,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "tune": ("offboard.app.cmd_tune", "search controller and observer gains"),
     "sweep": ("offboard.app.cmd_sweep", "Monte Carlo robustness sweep of a gain set"),
     "compare": ("offboard.app.cmd_compare", "our flight log beside PX4's ULog of the same flight"),
+    "mocap": ("offboard.app.cmd_mocap", "motion-capture bridge: replay fixes on Zenoh"),
 }
 
 
@@ -42,6 +45,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def subcommand_parser(name: str, module: Any = None) -> Parser:
+    """The parser of ``offboard NAME``: one-line errors (``PROG: --opt: rule``, exit 2), which
+    a subcommand's own subparsers inherit."""
+    module_name, help_text = COMMANDS[name]
+    if module is None:
+        module = importlib.import_module(module_name)
+    sub = Parser(prog=f"offboard {name}", description=help_text)
+    module.add_arguments(sub)
+    return sub
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args_list = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -51,7 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     name = args_list[0]
     if name not in COMMANDS:
         parser.error(f"unknown command {name!r} (choose from {', '.join(COMMANDS)})")
-    module_name, help_text = COMMANDS[name]
+    module_name = COMMANDS[name][0]
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:
@@ -59,12 +73,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"offboard {name}: not available in this build", file=sys.stderr)
             return 2
         raise
-    sub = argparse.ArgumentParser(prog=f"offboard {name}", description=help_text)
-    module.add_arguments(sub)
-    args = sub.parse_args(args_list[1:])
+    try:
+        args = subcommand_parser(name, module).parse_args(args_list[1:])
+    except SystemExit as exc:  # --help (0) or a bad option (2, its one line already printed)
+        return exc.code if isinstance(exc.code, int) else 2
     try:
         return int(module.run(args))
-    except ConfigError as exc:
+    except (ConfigError, OptionError) as exc:
         # a bad scenario, gains or config named on the command line, by any subcommand: the
         # error names the file and the field; a traceback would add nothing
         print(f"offboard {name}: {exc}", file=sys.stderr)

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from offboard.app import args as checks
 from offboard.core.ident.align import AlignError
 from offboard.io.flightlog import FlightLogError
 from offboard.io.ulog import UlogError
@@ -23,9 +24,11 @@ from offboard.io.ulog import UlogError
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("flight_log", help="our flight log (offboard.flightlog/1, .jsonl or .jsonl.xz)")
     p.add_argument("ulog", help="PX4's ULog of the same flight (.ulg or .ulg.xz)")
-    p.add_argument("--plot", metavar="DIR", help="write compare.png to DIR")
-    p.add_argument("--mcap", metavar="PATH", help="write both sides to one MCAP for Foxglove")
-    p.add_argument("--max-delay", type=float, default=0.5,
+    p.add_argument("--plot", type=checks.out_dir(), metavar="DIR",
+                   help="write compare.png to DIR")
+    p.add_argument("--mcap", type=checks.out_file(), metavar="PATH",
+                   help="write both sides to one MCAP for Foxglove")
+    p.add_argument("--max-delay", type=checks.real(gt=0.0, le=5.0, unit="s"), default=0.5,
                    help="largest setpoint delay searched, either sign (s; default 0.5)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
 

@@ -20,8 +20,12 @@ import traceback
 from dataclasses import dataclass, field
 from typing import Any
 
-from offboard.io.mavlink_vehicle import EndpointConfig, MavlinkVehicleEndpoint
+from offboard.io.mavlink_vehicle import RECEIVE_BATCH, EndpointConfig, MavlinkVehicleEndpoint
 from offboard.sim.vehicle.vehicle import SimVehicle, VehicleConfig
+
+RECEIVE_PER_TICK = 16
+RECEIVE_SHARE = 0.2  # of each tick's period, the most spent reading input
+POLL_SLICE = 8  # datagrams per link between two looks at the clock
 
 
 @dataclass
@@ -71,6 +75,10 @@ class SitlRunner:
         self.camera = camera
         self.max_lag_s = max_lag_s
         self.stats = RunStats()
+        # messages taken per tick at most when paced (250 Hz: 4000/s, far above any client's
+        # stream): a flood costs the kernel's drops, not the physics' real time
+        self.receive_per_tick = RECEIVE_PER_TICK
+        self.receive_share = RECEIVE_SHARE
         self.camera_errors = 0
         self._fds = self.endpoint.filenos()
 
@@ -78,8 +86,8 @@ class SitlRunner:
     def ports(self) -> dict[str, int]:
         return self.endpoint.ports
 
-    def tick(self) -> None:
-        self.endpoint.poll()
+    def tick(self, poll_limit: int = RECEIVE_BATCH) -> None:
+        self.endpoint.poll(poll_limit)
         self.vehicle.step()
         self.endpoint.after_step()
         if self.camera is not None:
@@ -107,24 +115,38 @@ class SitlRunner:
         sim0 = v.t
         wall_start = time.monotonic()
         wall0 = wall_start
+        budget = self.receive_per_tick
+        share_s = self.receive_share * dt / speed  # wall time for input per tick, at most
+        spent_s = 0.0
         while not stop.is_set():
             if duration_s is not None and v.t - sim0 >= duration_s - 1e-9:
                 break
             deadline = wall0 + (v.t - sim0 + dt) / speed
             now = time.monotonic()
             if now < deadline:
+                wait = min(deadline - now, 0.05)
+                if budget <= 0 or spent_s >= share_s:  # this tick's input share is used
+                    time.sleep(wait)
+                    continue
                 try:
-                    ready, _w, _x = select.select(self._fds, [], [], min(deadline - now, 0.05))
+                    ready, _w, _x = select.select(self._fds, [], [], wait)
                 except (OSError, ValueError):
                     break
                 if ready:
-                    self.endpoint.poll()
+                    w0 = time.perf_counter()
+                    budget -= max(1, self.endpoint.poll(min(budget, POLL_SLICE)))
+                    spent_s += time.perf_counter() - w0
                 continue
             if now - deadline > self.max_lag_s:
                 self.stats.lag_events += 1
                 wall0 = now - (v.t - sim0) / speed
+            # a tick that read nothing yet reads one slice: a loop running behind its
+            # deadlines (a loaded machine) never waits in select, and must not go deaf
+            deaf = budget == self.receive_per_tick
+            budget = self.receive_per_tick
+            spent_s = 0.0
             try:
-                self.tick()
+                self.tick(POLL_SLICE if deaf else 0)
             except Exception:  # a bug must not silence the vehicle: report once, fly on
                 self.stats.internal_errors += 1
                 if self.stats.internal_errors == 1:
