@@ -62,10 +62,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="the simulated vehicle's realism profile (px4-sih: PX4 SIH's airframe, IMU and "
         "EKF-like estimate, PX4's factory attitude cascade; the gust from 0.5 m)",
     )
-    p.add_argument("--seed", type=int, default=0, help="the simulated vehicle's noise seed")
+    p.add_argument(
+        "--seed", type=checks.seed(), default=0, help="the simulated vehicle's noise seed"
+    )
     p.add_argument(
         "--vehicle-priority",
-        type=int,
+        type=checks.integer(ge=0, le=99),
         default=0,
         metavar="N",
         help="SCHED_FIFO priority 1..99 of the simulated vehicle (it stands for the Pixhawk's own"
@@ -383,9 +385,6 @@ def demo_flight(
 def run(args: argparse.Namespace) -> int:
     if args.vehicles != 1:
         return _run_fleet(args)
-    if not 0 <= args.vehicle_priority <= 99:
-        print(f"offboard demo: --vehicle-priority {args.vehicle_priority}: 0..99", file=sys.stderr)
-        return 2
     from offboard.config.errors import ConfigError
     from offboard.config.service import load_service_config
 
