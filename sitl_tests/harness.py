@@ -31,6 +31,9 @@ ROOT = HERE.parent
 MISSIONS = ROOT / "mission_configs" / "missions"
 REAL_PX4 = os.environ.get("OFFBOARD_PX4_SITL_URL")
 SPEED = float(os.environ.get("OFFBOARD_SITL_SPEED", "1.0"))  # real time: honest timing
+# the simulated vehicle's realism profile for every test (px4-sih: PX4 SIH's airframe, IMU,
+# EKF-like drifting estimate and factory attitude cascade)
+PROFILE = os.environ.get("OFFBOARD_SITL_PROFILE", "default")
 
 
 def run_config(tmp: Path, mission: str | Path, instance: int, **safety: Any) -> ServiceConfig:
@@ -75,9 +78,10 @@ class Vehicle:
         inner: str = "px4",
         inner_rate_hz: float = 250.0,
         gcs_port: int = 0,
+        profile: str = PROFILE,
+        extra: tuple[str, ...] = (),
         truth_port: int = 0,
         realtime_priority: int = 0,
-        extra: tuple[str, ...] = (),
     ) -> None:
         cmd = [
             sys.executable,
@@ -93,7 +97,7 @@ class Vehicle:
         if gust:
             cmd.append("--gust")
         cmd += ["--inner", inner, "--inner-rate", str(inner_rate_hz), "--gcs-port", str(gcs_port)]
-        cmd.append("--log-requests")
+        cmd += ["--profile", profile, "--log-requests"]
         if camera_port:
             cmd += ["--camera-port", str(camera_port)]
         if truth_port:
@@ -150,11 +154,13 @@ def vehicle(
     inner: str = "px4",
     inner_rate_hz: float = 250.0,
     gcs_port: int = 0,
+    profile: str = PROFILE,
+    extra: tuple[str, ...] = (),
     truth_port: int = 0,
     realtime_priority: int = 0,
-    extra: tuple[str, ...] = (),
 ) -> Iterator[Vehicle | None]:
     """A simulated vehicle paced at ``speed`` x real time (None when flying real PX4);
+    ``profile``: its realism profile (default: ``OFFBOARD_SITL_PROFILE`` or "default");
     ``extra``: more ``sim_vehicle`` arguments (``--param``, ``--start``)."""
     if REAL_PX4:
         yield None
@@ -168,9 +174,10 @@ def vehicle(
         inner,
         inner_rate_hz,
         gcs_port,
+        profile,
+        extra,
         truth_port,
         realtime_priority,
-        extra,
     )
     try:
         yield v
