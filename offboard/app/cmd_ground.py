@@ -61,7 +61,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--web", type=checks.port(), metavar="PORT", help="serve the dashboard on 127.0.0.1:PORT"
     )
     p.add_argument("--web-host", default="127.0.0.1", help="address the dashboard binds to")
-    p.add_argument("--foxglove", type=int, metavar="PORT", help="serve Foxglove's WebSocket here")
+    p.add_argument(
+        "--foxglove",
+        type=checks.port(),
+        metavar="PORT",
+        help="serve Foxglove's WebSocket here",
+    )
     p.add_argument("--no-view", action="store_true", help="no terminal view")
     p.add_argument("--duration", type=checks.duration_s(1e7), help="stop after this many seconds")
     p.add_argument("--auth", metavar="FILE", help="Zenoh credentials (YAML user/password)")

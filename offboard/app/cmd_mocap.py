@@ -32,6 +32,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
+from offboard.app import args as checks
 from offboard.io.mocap import FixError, MocapFix, encode_fix, fix_from_mapping
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7450"
@@ -240,16 +241,41 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--key", default="mocap/s500-1", help="Zenoh key (default mocap/s500-1)")
     r.add_argument("--listen", default=None, metavar="EP", help=f"default {DEFAULT_ENDPOINT}")
     r.add_argument("--connect", default=None, metavar="EP", help="connect instead of listening")
-    r.add_argument("--noise-m", type=float, default=0.0, help="position noise, 1 sigma (m)")
-    r.add_argument("--latency-s", type=float, default=0.0, help="capture-to-publish delay (s)")
-    r.add_argument("--rate-hz", type=float, default=100.0, help="sitl: fixes per second")
-    r.add_argument("--speed", type=float, default=1.0, help="simulated/recorded s per wall s")
+    r.add_argument(
+        "--noise-m",
+        type=checks.real(ge=0.0, le=1.0, unit="m"),
+        default=0.0,
+        help="position noise, 1 sigma (m)",
+    )
+    r.add_argument(
+        "--latency-s",
+        type=checks.real(ge=0.0, le=2.0, unit="s"),
+        default=0.0,
+        help="capture-to-publish delay (s)",
+    )
+    r.add_argument(
+        "--rate-hz",
+        type=checks.rate_hz(max_hz=1000.0),
+        default=100.0,
+        help="sitl: fixes per second",
+    )
+    r.add_argument(
+        "--speed",
+        type=checks.real(gt=0.0, le=100.0),
+        default=1.0,
+        help="simulated/recorded s per wall s",
+    )
     r.add_argument("--body", default=None, help="rigid-body name to put in each fix")
-    r.add_argument("--idle-exit-s", type=float, default=5.0, help="sitl: exit after this silence")
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument(
+        "--idle-exit-s",
+        type=checks.real(gt=0.0, le=3600.0, unit="s"),
+        default=5.0,
+        help="sitl: exit after this silence",
+    )
+    r.add_argument("--seed", type=checks.seed(), default=0)
     r.add_argument(
         "--realtime-priority",
-        type=int,
+        type=checks.integer(ge=0, le=99),
         default=0,
         metavar="N",
         help="SCHED_FIFO priority 1..99 of the bridge (0: normal scheduling)",

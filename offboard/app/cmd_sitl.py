@@ -127,7 +127,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="take off to ALT_M at boot and hold (demos, benchmarks)",
     )
     p.add_argument(
-        "--truth-port", type=int, default=0, help="send the true pose here (UDP; mocap replay)"
+        "--truth-port",
+        type=checks.port(),
+        default=0,
+        help="send the true pose here (UDP; mocap replay)",
     )
     p.add_argument("--stats", action="store_true", help="print run figures (JSON) on exit")
 
