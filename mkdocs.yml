@@ -12,7 +12,6 @@ validation:
     unrecognized_links: warn
     anchors: warn
 exclude_docs: |
-  changelog.d/
   gen_reference.py
 nav:
   - Home: index.md
@@ -29,8 +28,12 @@ nav:
       - Identification: guide/identify.md
       - Tuning and sweeps: guide/tuning.md
   - Tools:
+      - PX4 ULogs and compare: tools/ulog.md
       - Motion capture: tools/mocap.md
       - Live Foxglove: tools/foxglove.md
+  - Simulator:
+      - What it models of PX4: simulator/px4-fidelity.md
+      - The px4-sih profile: simulator/px4-sih-profile.md
   - Operations:
       - PX4: operations/px4.md
       - Command security: operations/command-security.md
@@ -53,5 +56,6 @@ nav:
       - Observer tables: results/observer-tables.md
       - Noise study: results/noise-study.md
       - Tuning: results/tuning.md
+      - The px4-sih profile: results/px4-sih.md
       - Benchmarks: results/benchmarks.md
   - Changelog: changelog.md
