@@ -187,3 +187,18 @@ def test_a_step_after_a_gap_integrates_nothing_across_it() -> None:
     naive = core_after_hover().step(7.0, 4.0, after, ref)
     assert math.dist(naive.d_hat_p, d_before) > 3.0, naive.d_hat_p
     assert tilt(resumed) < tilt(last) + 10.0 < tilt(naive)
+
+
+def test_a_disabled_flight_marker_never_finds_a_restart(tmp_path: Path) -> None:
+    """offboard demo flies a freshly started simulated vehicle each time: a demo killed in
+    flight must not make the next demo refuse as a restart (the marker is off there)."""
+    from offboard.app.service.restart import FlightMarker
+
+    on = FlightMarker(tmp_path, "s500-demo")
+    on.write(tmp_path / "flight.jsonl")
+    assert on.found() is not None  # an unfinished flight is a restart for the real service
+    off = FlightMarker(tmp_path, "s500-demo", enabled=False)
+    assert off.found() is None
+    off.write(None)
+    off.clear()
+    assert on.path.exists()  # the disabled marker neither wrote nor removed anything

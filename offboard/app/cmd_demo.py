@@ -334,6 +334,7 @@ def demo_flight(
             log_path=log_path,
             telemetry=pub,
             preflight_timeout_s=30.0,
+            restart_marker=False,  # the simulated vehicle is new every time: never a restart
         )
         note(
             f"offboard demo: flying {cfg.mission.name} ({cfg.controller} + {cfg.observer}, "

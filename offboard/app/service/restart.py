@@ -17,12 +17,15 @@ from pathlib import Path
 
 
 class FlightMarker:
-    def __init__(self, log_dir: Path, vehicle_id: str) -> None:
+    def __init__(self, log_dir: Path, vehicle_id: str, enabled: bool = True) -> None:
         self.path = Path(log_dir) / f".in-flight-{vehicle_id}.json"
+        self.enabled = enabled
         self.written = False
 
     def found(self) -> str | None:
         """Why this start is a restart after an unfinished flight, or None."""
+        if not self.enabled:
+            return None
         try:
             text = self.path.read_text()
         except FileNotFoundError:
@@ -43,6 +46,8 @@ class FlightMarker:
 
     def write(self, log: Path | None) -> None:
         """Best effort: a marker that cannot be written is said in the events, not fatal."""
+        if not self.enabled:
+            return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         d = {
             "pid": os.getpid(),

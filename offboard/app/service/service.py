@@ -150,6 +150,7 @@ class FlightService:
         telemetry: Any = None,
         preflight_timeout_s: float = 15.0,
         handle_signals: bool = False,
+        restart_marker: bool = True,
     ) -> None:
         self.cfg = cfg
         self.params = cfg.vehicle
@@ -220,7 +221,8 @@ class FlightService:
         self._resume_core = False
         self._last_sp: tuple[Any, float, dict[str, Any]] | None = None  # q, thrust, cmd record
         self.z_ground = 0.0  # the estimate's z where the vehicle stood before take-off
-        self.marker = FlightMarker(cfg.log_dir, cfg.vehicle_id)
+        # off where every start meets a freshly started simulated vehicle (offboard demo)
+        self.marker = FlightMarker(cfg.log_dir, cfg.vehicle_id, enabled=restart_marker)
 
     # --- events and logging ---------------------------------------------------------------------
 
