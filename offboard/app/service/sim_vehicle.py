@@ -23,6 +23,7 @@ import signal
 import sys
 import threading
 import time
+from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
@@ -217,6 +218,7 @@ def main(argv: list[str] | None = None) -> int:
         from offboard.sim.vehicle.truth import TruthSender
 
         camera = TruthSender(a.truth_port, inner=camera)
+    Path(a.trace).parent.mkdir(parents=True, exist_ok=True)  # a fresh clone has no out/ yet
     out = open(a.trace, "w", encoding="utf-8")  # noqa: SIM115 (closed in finally)
     runner.camera = Tracer(
         out, runner.vehicle, camera, endpoint=runner.endpoint if a.log_requests else None
