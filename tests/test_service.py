@@ -1,5 +1,6 @@
 """Service parts without a vehicle: the fixed-rate ticker (fake clock), systemd notify (a real
-unix socket), the control core and bit-for-bit replay of a flight log."""
+unix socket), the control core and bit-for-bit replay of a flight log. The pre-flight settle of
+the estimate is in tests/test_service_fake_link.py."""
 
 from __future__ import annotations
 
@@ -11,7 +12,6 @@ import socket
 import subprocess
 import sys
 from pathlib import Path
-from typing import Any
 
 import pytest
 
@@ -24,7 +24,7 @@ from offboard.core import model
 from offboard.core.gains import Gains
 from offboard.core.safety import SafetyLimits
 from offboard.core.trajectory import Ch3Circle
-from offboard.core.types import State, Vec3, VehicleParams
+from offboard.core.types import State, VehicleParams
 from offboard.io.flightlog import FlightLogWriter, read_flight_log
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -100,59 +100,6 @@ def test_a_late_tick_still_yields_to_the_event_loop() -> None:
     asyncio.run(go())
     assert ticker.late_ticks_recent() >= 18
     assert all(n >= 1 for n in ran_between), ran_between
-
-
-def _settle(tmp: Path, fix_at: Any, timeout_s: float) -> tuple[Vec3, float]:
-    """The service's pre-flight settle (the real estimator, no link) with camera fixes at
-    50 Hz from ``fix_at(t)`` (a position, or None: no fix then), t from the first fix."""
-    from offboard.app.service.service import FlightService
-    from sitl_tests.harness import run_config
-
-    svc = FlightService(run_config(tmp, "hover", 60))
-
-    async def go() -> tuple[Vec3, float]:
-        t0 = svc.clock()
-
-        async def feed() -> None:
-            while True:
-                t = svc.clock()
-                p = fix_at(t - t0)
-                if p is not None:
-                    svc.on_fix(t, p, t)
-                await asyncio.sleep(0.02)
-
-        task = asyncio.ensure_future(feed())
-        try:
-            await asyncio.sleep(0.1)
-            return await svc._settle_estimate(timeout_s)
-        finally:
-            task.cancel()
-
-    return asyncio.run(go())
-
-
-def test_preflight_waits_through_a_gap_in_the_fixes_then_starts_where_the_vehicle_is(
-    tmp_path: Path,
-) -> None:
-    # no fix from 0.15 s to 1.1 s: the estimate is stale when the check first looks (0.6 s).
-    # That refused the flight once; now the check waits for the fixes to come back
-    here = (0.1, 0.2, 0.0)
-    p, waited = _settle(tmp_path, lambda t: None if 0.15 <= t < 1.1 else here, 3.0)
-    assert math.dist(p, here) < 0.01
-    assert 0.1 < waited < 3.0
-
-
-def test_preflight_refuses_a_stale_or_moving_estimate_after_waiting(tmp_path: Path) -> None:
-    from offboard.app.service.service import PreflightError
-
-    with pytest.raises(PreflightError) as info:
-        _settle(tmp_path, lambda t: (0.0, 0.0, 0.0) if t < 0.15 else None, 1.0)
-    assert str(info.value) == (
-        "pre-flight: estimate not converged (speed 0.00 m/s, stale True) (waited 1 s)"
-    )
-    moving = r"speed (0\.9|1\.0)\d m/s, stale False\) \(waited 1 s"
-    with pytest.raises(PreflightError, match=moving):
-        _settle(tmp_path, lambda t: (1.0 * t, 0.0, 0.0), 1.0)  # carried at 1 m/s
 
 
 def test_ticker_refuses_rates_out_of_range() -> None:

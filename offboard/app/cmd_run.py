@@ -115,9 +115,9 @@ def source_factory(cfg: ServiceConfig) -> Any:
         tracker = MarkerTracker(load_rig(), ext.T_LC)
 
         def predict(t: float) -> Any:
-            if not svc.est_ready:
+            if not svc.feed.ready:
                 return None
-            return svc.estimator.estimate(t)[0]
+            return svc.feed.estimator.estimate(t)[0]
 
         return VisionBridge(
             frames_src,

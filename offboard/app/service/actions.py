@@ -17,7 +17,7 @@ import logging
 import math
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from offboard.io.mavlink_link import CommandError, MavlinkLink
 from offboard.io.mavsdk_client import (
@@ -28,6 +28,9 @@ from offboard.io.mavsdk_client import (
     mavsdk_import_error,
 )
 from offboard.io.px4 import LandedState, Px4Mode
+
+if TYPE_CHECKING:
+    from offboard.app.service.link import VehicleLink
 
 log = logging.getLogger("offboard.service")
 
@@ -68,7 +71,7 @@ class VehicleActions:
 
     def __init__(
         self,
-        link: MavlinkLink,
+        link: VehicleLink,
         mode: str,
         event: EventFn,
         *,
@@ -110,6 +113,10 @@ class VehicleActions:
         if why is not None:
             self.settled = True
             self._unavailable(f"mavsdk not importable ({why})")
+            return
+        if not isinstance(self.link, MavlinkLink):  # MAVSDK shares a MAVLink link's port
+            self.settled = True
+            self._unavailable("the link is not MAVLink")
             return
         sdk = MavsdkClient(
             self.link,

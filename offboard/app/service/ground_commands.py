@@ -17,7 +17,8 @@ carries them, authenticated and acknowledged):
 
 The handler runs on the service's asyncio loop, never inside a control tick: the mission file
 is read, validated and planned in a worker thread, and the new runner is handed to the loop in
-one assignment (:meth:`FlightService.start_mission`), re-checking the flight state first.
+one assignment (:meth:`offboard.app.service.operator.Operator.start_mission`), re-checking the
+flight state first.
 """
 
 from __future__ import annotations
@@ -83,7 +84,7 @@ def command_handler(
             ok, how = await svc.kill(f"ground station: kill {who}")
             return Verdict(ok, how)
         if cmd.name == "hold":
-            ok, how = svc.hold_here(who)
+            ok, how = svc.operator.hold_here(who)
             return Verdict(ok, how if ok else f"hold refused: {how}")
         if cmd.name == "start-mission":
             return await start_mission(svc, missions_dir, cmd.arg, who)
@@ -100,7 +101,7 @@ async def start_mission(svc: FlightService, missions_dir: Path, name: str, who: 
         mission = await asyncio.to_thread(load_named_mission, missions_dir, name)
     except ValueError as exc:  # ConfigError is one
         return refused(str(exc))
-    start = svc.mission_start_point()
+    start = svc.operator.mission_start_point()
     if isinstance(start, str):
         return refused(start)
     p, yaw, gen = start
@@ -108,5 +109,5 @@ async def start_mission(svc: FlightService, missions_dir: Path, name: str, who: 
         phases = await asyncio.to_thread(plan_in_air, mission, p, yaw, svc.cfg.safety, svc.z_ground)
     except ValueError as exc:
         return refused(str(exc))
-    ok, how = svc.start_mission(mission, phases, p, gen, who)
+    ok, how = svc.operator.start_mission(mission, phases, p, gen, who)
     return Verdict(True, how) if ok else refused(how)
