@@ -25,27 +25,20 @@ def unit_settings() -> dict[str, list[str]]:
     return out
 
 
+def install(root: Path) -> subprocess.CompletedProcess[str]:
+    """deploy/install.sh into opt/, etc/ and var/ under ``root`` (no apt, venv or system)."""
+    dirs = {"--prefix": "opt", "--confdir": "etc", "--statedir": "var"}
+    cmd = ["bash", str(ROOT / "deploy" / "install.sh")]
+    for opt, sub in dirs.items():
+        cmd += [opt, str(root / sub)]
+    cmd += ["--no-apt", "--no-venv", "--no-system"]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+
+
 def test_install_script_lays_out_code_config_and_state_and_the_config_loads(
     tmp_path: Path,
 ) -> None:
-    r = subprocess.run(
-        [
-            "bash",
-            str(ROOT / "deploy" / "install.sh"),
-            "--prefix",
-            str(tmp_path / "opt"),
-            "--confdir",
-            str(tmp_path / "etc"),
-            "--statedir",
-            str(tmp_path / "var"),
-            "--no-apt",
-            "--no-venv",
-            "--no-system",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    r = install(tmp_path)
     assert r.returncode == 0, r.stderr
     for p in (
         "opt/offboard/app/service/service.py",
@@ -65,24 +58,7 @@ def test_install_script_lays_out_code_config_and_state_and_the_config_loads(
     (tmp_path / "etc" / "offboard.yaml").write_text(
         "# edited\n" + (tmp_path / "etc" / "offboard.yaml").read_text()
     )
-    r = subprocess.run(
-        [
-            "bash",
-            str(ROOT / "deploy" / "install.sh"),
-            "--prefix",
-            str(tmp_path / "opt"),
-            "--confdir",
-            str(tmp_path / "etc"),
-            "--statedir",
-            str(tmp_path / "var"),
-            "--no-apt",
-            "--no-venv",
-            "--no-system",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    r = install(tmp_path)
     assert r.returncode == 0 and "keeping the existing" in r.stdout
     assert (tmp_path / "etc" / "offboard.yaml").read_text().startswith("# edited")
 

@@ -106,15 +106,21 @@ async def pump_for(peer: Peer, seconds: float) -> None:
         await asyncio.sleep(0.005)
 
 
+async def open_pair(port: int) -> tuple[MavlinkLink, Peer]:
+    """A link on udpin ``port`` and a PX4 stand-in that has sent it one heartbeat."""
+    link = MavlinkLink(f"udpin://127.0.0.1:{port}")
+    await link.open()
+    peer = Peer(port)
+    peer.heartbeat()
+    return link, peer
+
+
 def test_link_receives_telemetry_and_sends_exactly_the_setpoints_it_is_asked_for() -> None:
     port = free_port()
     params = VehicleParams()
 
     async def go() -> tuple[MavlinkLink, Peer]:
-        link = MavlinkLink(f"udpin://127.0.0.1:{port}")
-        await link.open()
-        peer = Peer(port)
-        peer.heartbeat()
+        link, peer = await open_pair(port)
         peer.conn.mav.attitude_quaternion_send(1000, 0.9, 0.1, -0.2, 0.3, 0.01, 0.02, 0.03)
         peer.conn.mav.highres_imu_send(
             123456, 0.1, -0.2, -9.8, 0.01, 0.02, 0.03, 0, 0, 0, 0, 0, 0, 0, 0x3F
@@ -150,10 +156,7 @@ def test_vision_messages_carry_capture_time_and_covariance() -> None:
     port = free_port()
 
     async def go() -> Peer:
-        link = MavlinkLink(f"udpin://127.0.0.1:{port}")
-        await link.open()
-        peer = Peer(port)
-        peer.heartbeat()
+        link, peer = await open_pair(port)
         await pump_for(peer, 0.05)
         link.send_vision_position(
             1_234_567, (1.0, 2.0, -0.5), (0.0, 0.0, 0.1), (1e-4, 2e-4, 3e-4), 0.01
@@ -185,10 +188,7 @@ def test_commands_read_their_ack_and_a_refusal_names_command_and_result() -> Non
     port = free_port()
 
     async def go() -> tuple[int, str]:
-        link = MavlinkLink(f"udpin://127.0.0.1:{port}")
-        await link.open()
-        peer = Peer(port)
-        peer.heartbeat()
+        link, peer = await open_pair(port)
         await pump_for(peer, 0.05)
         pumping = asyncio.ensure_future(pump_for(peer, 2.0))
         ok = await link.arm()

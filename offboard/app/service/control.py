@@ -141,11 +141,5 @@ def state_from_record(d: dict[str, Any]) -> State:
 
 
 def ref_from_record(d: dict[str, Any]) -> TrajectoryPoint:
-    return TrajectoryPoint(
-        _v3(d["p"]),
-        _v3(d["v"]),
-        _v3(d["a"]),
-        float(d["yaw"]),
-        float(d["yaw_rate"]),
-        float(d["yaw_acc"]),
-    )
+    p, v, a = (_v3(d[k]) for k in ("p", "v", "a"))
+    return TrajectoryPoint(p, v, a, float(d["yaw"]), float(d["yaw_rate"]), float(d["yaw_acc"]))

@@ -208,14 +208,8 @@ class FakeLink:
         return self.lost is None
 
     def send_odometry(
-        self,
-        t_capture_usec: int,
-        p_ned: Vec3,
-        q_ned_frd: Vec4,
-        v_ned: Vec3,
-        pos_var_m2: Vec3,
-        vel_var_m2_s2: Vec3,
-        ang_var_rad2: float = math.nan,
+        self, t_capture_usec: int, p_ned: Vec3, q_ned_frd: Vec4, v_ned: Vec3, pos_var_m2: Vec3,
+        vel_var_m2_s2: Vec3, ang_var_rad2: float = math.nan,
     ) -> bool:
         self.vision_sent += 1
         self.vehicle.vision(None, p_ned, pos_var_m2, v_ned, vel_var_m2_s2)

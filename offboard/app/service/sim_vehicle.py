@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import sys
@@ -106,93 +107,97 @@ class Tracer:
         self.out.flush()
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m offboard.app.service.sim_vehicle")
-    p.add_argument("--instance", type=int, required=True)
-    p.add_argument("--speed", type=float, default=1.0)
+def parser() -> argparse.ArgumentParser:
+    """The vehicle's options, every number checked as the ``offboard`` command's are."""
+    from offboard.app import args as checks
+    from offboard.app.cmd_sitl import MAX_INSTANCE
+
+    prio = checks.integer(ge=0, le=99)
+    p = checks.Parser(prog="python -m offboard.app.service.sim_vehicle")
+    p.add_argument("--instance", type=checks.integer(ge=0, le=MAX_INSTANCE), required=True)
+    p.add_argument("--speed", type=checks.real(gt=0.0, le=1000.0), default=1.0)
     p.add_argument("--trace", required=True)
     p.add_argument("--gust", action="store_true")
-    p.add_argument("--camera-port", type=int, default=0, help="serve the virtual Kinect here")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument(
-        "--truth-port", type=int, default=0, help="send the true pose here (UDP, for mocap replay)"
-    )
+    p.add_argument("--camera-port", type=checks.port(), default=0,
+                   help="serve the virtual Kinect here")
+    p.add_argument("--seed", type=checks.seed(), default=0)
+    p.add_argument("--truth-port", type=checks.port(), default=0,
+                   help="send the true pose here (UDP, for mocap replay)")
     p.add_argument("--inner", choices=("px4", "smc"), default="px4", help="attitude inner loop")
-    p.add_argument("--gcs-port", type=int, default=0, help="ground-station port (0: none)")
-    p.add_argument("--inner-rate", type=float, default=250.0, help="inner loop rate (Hz)")
-    p.add_argument(
-        "--profile",
-        choices=("default", "px4-sih"),
-        default="default",
-        help="realism profile (px4-sih: PX4 SIH's airframe, IMU, EKF-like estimate, PX4 factory"
-        " attitude cascade; the gust from 0.5 m above the take-off height)",
-    )
-    p.add_argument(
-        "--log-requests",
-        action="store_true",
-        help="trace every command and parameter request with its sender (system, component)",
-    )
-    p.add_argument(
-        "--start", default="0,0", metavar="X,Y", help="start pad in the lab frame (m, on the floor)"
-    )
-    p.add_argument(
-        "--realtime-priority",
-        type=int,
-        default=0,
-        metavar="N",
-        help="SCHED_FIFO priority 1..99 of the vehicle (0: normal scheduling)",
-    )
-    p.add_argument(
-        "--camera-priority",
-        type=int,
-        default=0,
-        metavar="N",
-        help="SCHED_FIFO priority 1..99 of the virtual Kinect's renderer (0: normal scheduling)",
-    )
-    p.add_argument(
-        "--param",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="set a PX4 parameter before start (e.g. COM_DISARM_LAND=-1); repeatable",
-    )
+    p.add_argument("--gcs-port", type=checks.port(), default=0,
+                   help="ground-station port (0: none)")
+    p.add_argument("--inner-rate", type=checks.rate_hz(), default=250.0,
+                   help="inner loop rate (Hz)")
+    p.add_argument("--profile", choices=("default", "px4-sih"), default="default",
+                   help="realism profile (px4-sih: PX4 SIH's airframe, IMU, EKF-like estimate, PX4"
+                   " factory attitude cascade; the gust from 0.5 m above the take-off height)")
+    p.add_argument("--log-requests", action="store_true",
+                   help="trace every command and parameter request with its sender (system, "
+                   "component)")
+    p.add_argument("--start", default="0,0", metavar="X,Y",
+                   help="start pad in the lab frame (m, on the floor)")
+    p.add_argument("--realtime-priority", type=prio, default=0, metavar="N",
+                   help="SCHED_FIFO priority 1..99 of the vehicle (0: normal scheduling)")
+    p.add_argument("--camera-priority", type=prio, default=0, metavar="N",
+                   help="SCHED_FIFO priority 1..99 of the virtual Kinect's renderer (0: normal "
+                   "scheduling)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a PX4 parameter before start (e.g. COM_DISARM_LAND=-1); repeatable")
+    return p
+
+
+def _parse(
+    p: argparse.ArgumentParser, argv: list[str] | None
+) -> tuple[argparse.Namespace, list[tuple[str, float]], tuple[float, float]]:
+    """(options, the --param pairs, the start pad X, Y)."""
     a = p.parse_args(argv)
     params: list[tuple[str, float]] = []
     for item in a.param:
         name, _, value = item.partition("=")
         try:
-            params.append((name.strip(), float(value)))
+            v = float(value)
         except ValueError:
+            v = math.nan
+        if not math.isfinite(v):
             p.error(f"--param {item!r}: expected NAME=VALUE, e.g. COM_DISARM_LAND=-1")
-    if not 0 <= a.realtime_priority <= 99:
-        p.error(f"--realtime-priority {a.realtime_priority}: 0..99")
-    if not 0 <= a.camera_priority <= 99:
-        p.error(f"--camera-priority {a.camera_priority}: 0..99")
+        params.append((name.strip(), v))
     try:
         sx, sy = (float(v) for v in a.start.split(","))
     except ValueError:
         p.error(f"--start {a.start!r}: expected X,Y in metres, e.g. 0.5,-0.4")
+    if not (math.isfinite(sx) and math.isfinite(sy)):
+        p.error(f"--start {a.start!r}: expected finite X,Y in metres")
+    return a, params, (sx, sy)
 
+
+def _gust(a: argparse.Namespace) -> AirborneOnly | None:
+    if not a.gust:
+        return None
+    from offboard.config.vehicle import load_vehicle
+    from offboard.core.disturbances import Gust
+    from offboard.sim.vehicle.profiles import sih_vehicle
+
+    if a.profile == "px4-sih":  # as on the recorded flights: 0.5 m above take-off height
+        return AirborneOnly(Gust(sih_vehicle().mass_kg), z_on_m=0.5)
+    return AirborneOnly(Gust(load_vehicle("s500").mass_kg))
+
+
+def _runner(
+    p: argparse.ArgumentParser, a: argparse.Namespace, params: list[tuple[str, float]],
+    start: tuple[float, float],
+) -> Any:
     from offboard.io.mavlink_vehicle import EndpointConfig
-    from offboard.sim.vehicle.profiles import apply_profile, sih_vehicle
+    from offboard.sim.vehicle.profiles import apply_profile
     from offboard.sim.vehicle.runner import SitlRunner
     from offboard.sim.vehicle.vehicle import VehicleConfig
 
-    dist = None
-    if a.gust:
-        from offboard.config.vehicle import load_vehicle
-        from offboard.core.disturbances import Gust
-
-        if a.profile == "px4-sih":  # as on the recorded flights: 0.5 m above take-off height
-            dist = AirborneOnly(Gust(sih_vehicle().mass_kg), z_on_m=0.5)
-        else:
-            dist = AirborneOnly(Gust(load_vehicle("s500").mass_kg))
+    dist = _gust(a)
     cfg = VehicleConfig(
         disturbance=dist,
         seed=a.seed,
         inner=a.inner,
         inner_rate_hz=a.inner_rate,
-        start_p_L=(sx, sy, 0.0),
+        start_p_L=(start[0], start[1], 0.0),
     )
     cfg = apply_profile(cfg, a.profile)
     runner = SitlRunner(cfg, EndpointConfig(instance=a.instance, gcs_port=a.gcs_port), a.speed)
@@ -203,6 +208,11 @@ def main(argv: list[str] | None = None) -> int:
             runner.vehicle.params.set(name, value, persist=False)
         except ValueError as exc:
             p.error(f"--param {name}: {exc}")
+    return runner
+
+
+def _camera(a: argparse.Namespace) -> Any:
+    """The virtual Kinect (--camera-port), behind a truth sender (--truth-port), or None."""
     camera: Any = None
     if a.camera_port:
         from offboard.sim.vehicle.camera import VehicleCamera
@@ -218,6 +228,27 @@ def main(argv: list[str] | None = None) -> int:
         from offboard.sim.vehicle.truth import TruthSender
 
         camera = TruthSender(a.truth_port, inner=camera)
+    return camera
+
+
+def _realtime(priority: int) -> None:
+    """The vehicle stands for the Pixhawk, which has a CPU of its own: a flight service with a
+    real-time priority on the same cores must not starve the physics it is tested on."""
+    if not priority:
+        return
+    # the physics waits for the GIL at most this long behind the camera's renderer
+    sys.setswitchinterval(0.0005)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        print(f"sim_vehicle: SCHED_FIFO {priority} refused ({exc})", file=sys.stderr)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = parser()
+    a, params, start = _parse(p, argv)
+    runner = _runner(p, a, params, start)
+    camera = _camera(a)
     Path(a.trace).parent.mkdir(parents=True, exist_ok=True)  # a fresh clone has no out/ yet
     out = open(a.trace, "w", encoding="utf-8")  # noqa: SIM115 (closed in finally)
     runner.camera = Tracer(
@@ -226,15 +257,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
-    if a.realtime_priority:
-        # The vehicle stands for the Pixhawk, which has a CPU of its own: a flight service with
-        # a real-time priority on the same cores must not starve the physics it is tested on.
-        # the physics waits for the GIL at most this long behind the camera's renderer
-        sys.setswitchinterval(0.0005)
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(a.realtime_priority))
-        except (OSError, AttributeError) as exc:
-            print(f"sim_vehicle: SCHED_FIFO {a.realtime_priority} refused ({exc})", file=sys.stderr)
+    _realtime(a.realtime_priority)
     print("ready", flush=True)
     try:
         stats = runner.run(stop)
