@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Awaitable, Callable
 from pathlib import Path
 from typing import Any
 
@@ -140,21 +141,27 @@ def test_a_three_second_vision_dropout_lands(tmp_path: Path) -> None:
     assert "vision stale" in res.reason
 
 
-def slow_ticks(svc: FlightService, start_s: float, sleep_s: float, once: bool) -> None:
-    """From ``start_s`` into the hover phase, the control tick blocks the process for
-    ``sleep_s`` (once, or on every tick): what a scheduler stall or a loop too slow for its
-    rate does to the service. The vehicle, in its own process, flies on."""
-    inner = svc._tick
-    state: dict[str, float] = {}
+def slow_ticks(
+    start_s: float, sleep_s: float, once: bool
+) -> Callable[[FlightService], Awaitable[None]]:
+    """From ``start_s`` into the hover phase, the service's event loop is blocked for
+    ``sleep_s`` (once, or again at every pass of the loop, so every tick starts late): what a
+    scheduler stall or a loop too slow for its rate does to the service. The vehicle, in its
+    own process, flies on."""
 
-    def tick(k: int, dt: float) -> None:
-        since = into_hover(svc, state, svc.clock())
-        if since is not None and since >= start_s and not (once and "done" in state):
-            state["done"] = 1.0
-            time.sleep(sleep_s)
-        inner(k, dt)
+    async def stall(svc: FlightService) -> None:
+        state: dict[str, float] = {}
+        while True:
+            since = into_hover(svc, state, svc.clock())
+            if since is None or since < start_s:
+                await asyncio.sleep(0.005)
+                continue
+            time.sleep(sleep_s)  # noqa: ASYNC251 (blocking the loop is the point)
+            if once:
+                return
+            await asyncio.sleep(0)
 
-    svc._tick = tick  # type: ignore[method-assign]
+    return stall
 
 
 def hover_with_slow_ticks(
@@ -165,8 +172,7 @@ def hover_with_slow_ticks(
     cfg = run_config(tmp, "hover", instance)
     with vehicle(instance, tmp) as h:
         svc = make_service(cfg, tmp)
-        slow_ticks(svc, 2.0, sleep_s, once)
-        res = fly(svc)
+        res = fly(svc, during=slow_ticks(2.0, sleep_s, once))
     assert h is not None
     return res, h.final()
 

@@ -58,7 +58,8 @@ def service(
     tmp: Path, vehicle: SimVehicle | None = None, **kw: Any
 ) -> tuple[FlightService, FakeLink]:
     clock = VirtualClock()
-    link = FakeLink(clock=clock, vehicle=vehicle)
+    # virtual time: the vehicle catches up at once after a stall (it flies on its own CPU)
+    link = FakeLink(clock=clock, vehicle=vehicle, max_lag_s=math.inf, max_steps=100_000)
     svc = FlightService(
         config(tmp),
         clock=clock,
@@ -198,6 +199,33 @@ def test_a_lost_link_latches_land(tmp_path: Path) -> None:
     assert svc.land_requested == "PX4 link lost: read error"
     assert res.reason == "PX4 link lost: read error" and not res.ok
     assert "link-lost" in names(res)
+
+
+def stall_in_hover(stall_s: float) -> Callable[[FlightService], Awaitable[None]]:
+    """2 s into the hover the process stops for ``stall_s`` (the clock jumps, the vehicle
+    flies on)."""
+
+    async def stall(svc: FlightService) -> None:
+        await until(lambda: hovering(svc, 2.0))
+        assert isinstance(svc.clock, VirtualClock)
+        svc.clock.t += stall_s
+
+    return stall
+
+
+def test_one_130_ms_stall_is_flown_through(tmp_path: Path) -> None:
+    svc, _link = service(tmp_path)
+    res = fly(svc, during=stall_in_hover(0.13))
+    assert res.ok and res.mission_completed, res.reason
+    assert res.overruns >= 12 and "safety-land" not in names(res)
+
+
+def test_one_400_ms_stall_lands(tmp_path: Path) -> None:
+    svc, link = service(tmp_path)
+    res = fly(svc, during=stall_in_hover(0.4))
+    assert res.landed and not res.mission_completed and not res.ok
+    assert "the loop stalled" in res.reason and "max_stall_s 0.25 s" in res.reason, res.reason
+    assert not link.vehicle.armed and abs(link.vehicle.true_state.p_L[2]) < 0.05
 
 
 # --- signals ----------------------------------------------------------------------------------

@@ -8,7 +8,7 @@ import asyncio
 import contextlib
 from typing import TYPE_CHECKING
 
-from offboard.core.flight_phase import Effect, Event
+from offboard.core.flight_phase import Effect, Event, Phase
 from offboard.io.mavlink_link import CommandError
 
 if TYPE_CHECKING:
@@ -40,8 +40,10 @@ class Effects:
             elif effect == Effect.KILL_LAND:
                 await self.px4_land_without_stream("a failed kill")
             elif effect == Effect.LAND_THEN_EXIT:
-                await self.px4_land_without_stream(svc.signal_name)
-                svc.done.set()
+                try:
+                    await self.px4_land_without_stream(svc.signal_name)
+                finally:
+                    svc.done.set()
             elif effect == Effect.DISARM_THEN_EXIT:
                 await self.disarm_then_exit()
             elif effect == Effect.EXIT:
@@ -99,7 +101,10 @@ class Effects:
             svc.event("px4-land", f"{exc}; landing from the companion")
             return
         svc.fire(Event.PX4_LANDS)
-        svc.event("px4-land", f"NAV_LAND accepted: PX4 lands (through {via})")
+        if svc.phase == Phase.PX4_LANDING:
+            svc.event("px4-land", f"NAV_LAND accepted: PX4 lands (through {via})")
+        else:  # the companion's descent reached the ground first
+            svc.event("px4-land", f"NAV_LAND accepted in {svc.phase.value} (through {via})")
 
     async def px4_land_without_stream(self, after: str) -> None:
         """Ask PX4 to land when the stream is already off; a refusal leaves PX4's failsafe."""
@@ -113,9 +118,11 @@ class Effects:
 
     async def disarm_then_exit(self) -> None:
         svc = self.svc
-        with contextlib.suppress(Exception):
-            await asyncio.wait_for(svc.actions.disarm(), 3.0)
-        if svc.armed():
+        try:
             with contextlib.suppress(Exception):
-                await asyncio.wait_for(svc.actions.disarm(force=True), 3.0)
-        svc.fire(Event.SIGNAL_EXIT)
+                await asyncio.wait_for(svc.actions.disarm(), 3.0)
+            if svc.armed():
+                with contextlib.suppress(Exception):
+                    await asyncio.wait_for(svc.actions.disarm(force=True), 3.0)
+        finally:
+            svc.fire(Event.SIGNAL_EXIT)

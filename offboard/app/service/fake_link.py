@@ -78,10 +78,17 @@ class FakeLink:
     """``FakeLink(clock=svc_clock)``; ``vehicle``: the SimVehicle to fly (default S500)."""
 
     def __init__(
-        self, *, clock: Callable[[], float], vehicle: SimVehicle | None = None
+        self,
+        *,
+        clock: Callable[[], float],
+        vehicle: SimVehicle | None = None,
+        max_lag_s: float = MAX_LAG_S,
+        max_steps: int = MAX_STEPS_PER_PUMP,
     ) -> None:
         self.clock = clock
         self.vehicle = vehicle or SimVehicle(VehicleConfig())
+        self.max_lag_s = max_lag_s  # virtual time: no lag (the vehicle is never slower)
+        self.max_steps = max_steps
         self.attitude: Latest[Attitude] = Latest()
         self.imu: Latest[Imu] = Latest()
         self.heartbeat: Latest[Heartbeat] = Latest()
@@ -134,34 +141,36 @@ class FakeLink:
 
     def _pump(self) -> None:
         v = self.vehicle
-        target = self.clock() - self._t0
-        if target - v.t > MAX_LAG_S:  # fell behind (a loaded machine): as SitlRunner does
-            self.lag_s += target - v.t - MAX_LAG_S
-            self._t0 += target - v.t - MAX_LAG_S
-            target = v.t + MAX_LAG_S
-        for _ in range(MAX_STEPS_PER_PUMP):
+        t_rx = self.clock()  # what PX4 sent meanwhile is received now (a socket's backlog)
+        target = t_rx - self._t0
+        lag = target - v.t - self.max_lag_s
+        if lag > 0.0:  # fell behind (a loaded machine): drop the time, as SitlRunner does
+            self.lag_s += lag
+            self._t0 += lag
+            target -= lag
+        for _ in range(self.max_steps):
             if v.t + 0.5 * v.dt > target:
                 break
             v.step()
             if not self.silent:
-                self._publish()
+                self._publish(t_rx)
         self._timer = asyncio.get_running_loop().call_later(PUMP_PERIOD_S, self._pump)
 
-    def _publish(self) -> None:
+    def _publish(self, t: float) -> None:
         v = self.vehicle
         hb = (px4.base_mode(v.mode, v.armed), px4.encode_custom_mode(v.mode))
         if hb != self._last_hb:  # PX4 reports a change of mode or armed at once
             self._last_hb = hb
-            self._send(MSG_HEARTBEAT)
+            self._send(MSG_HEARTBEAT, t)
         for msg_id, hz in self.rates_hz.items():
             if hz <= 0.0 or v.t + 1e-9 < self._next_due[msg_id]:
                 continue
             self._next_due[msg_id] = max(self._next_due[msg_id] + 1.0 / hz, v.t)
-            self._send(msg_id)
+            self._send(msg_id, t)
 
-    def _send(self, msg_id: int) -> None:
+    def _send(self, msg_id: int, t: float) -> None:
+        """Message ``msg_id`` of the vehicle's present state, received at ``t``."""
         v = self.vehicle
-        t = self._t0 + v.t  # received now, on the service's clock
         t_ms = int(v.t * 1000) & 0xFFFFFFFF
         fields: dict[str, Any] = {}
         if msg_id == MSG_HEARTBEAT:
@@ -232,7 +241,7 @@ class FakeLink:
             result = self.vehicle.command(command, p)
         self.commands.append((command, p, int(result)))
         if result == MavResult.ACCEPTED:
-            self._send(MSG_HEARTBEAT)  # PX4 reports the state change at once
+            self._send(MSG_HEARTBEAT, self.clock())  # PX4 reports the state change at once
             return 0
         raise CommandError(command, int(result), f"MAV_CMD_{name}: {MavResult(result).name}")
 
