@@ -16,6 +16,7 @@ import pytest
 
 from offboard.app.service.estimator_feed import EstimatorFeed
 from offboard.app.service.fake_link import FakeLink, VirtualClock, run_virtual
+from offboard.app.service.ground_commands import command_handler
 from offboard.app.service.preflight import PreflightError, Waiter, settle_estimate
 from offboard.app.service.recorder import Recorder
 from offboard.app.service.service import FlightResult, FlightService, Mode
@@ -23,6 +24,7 @@ from offboard.app.service.sources import Px4PositionSource
 from offboard.config.service import ServiceConfig, load_service_config
 from offboard.core.flight_phase import Phase
 from offboard.core.types import Vec3
+from offboard.io.commands import Command, Verdict
 from offboard.io.px4 import MavCmd, Px4Mode
 from offboard.sim.vehicle import SimVehicle, VehicleConfig
 
@@ -226,6 +228,34 @@ def test_one_400_ms_stall_lands(tmp_path: Path) -> None:
     assert res.landed and not res.mission_completed and not res.ok
     assert "the loop stalled" in res.reason and "max_stall_s 0.25 s" in res.reason, res.reason
     assert not link.vehicle.armed and abs(link.vehicle.true_state.p_L[2]) < 0.05
+
+
+# --- the ground's commands (run by the operator task) --------------------------------------
+
+
+def test_ground_commands_hold_then_land_and_are_refused_on_the_ground(tmp_path: Path) -> None:
+    seen: dict[str, Verdict] = {}
+    missions = ROOT / "mission_configs" / "missions"
+
+    async def ground(svc: FlightService) -> None:
+        on_command = command_handler(svc, missions)
+        seen["early"] = await on_command(Command("hold", sender="op"))
+        await until(lambda: hovering(svc))
+        seen["hold"] = await on_command(Command("hold", sender="op"))
+        assert svc.operator.hold is not None
+        seen["bad"] = await on_command(Command("start-mission", "../x", sender="op"))
+        seen["land"] = await on_command(Command("land", sender="op"))
+        seen["late"] = await on_command(Command("hold", sender="op"))
+
+    svc, _link = service(tmp_path)
+    res = fly(svc, during=ground)
+    assert seen["early"] == Verdict(False, "hold refused: on the ground (pre-flight, not armed)")
+    assert seen["hold"].ok and seen["hold"].reason.startswith("holding at (")
+    assert not seen["bad"].ok and "a plain name, no path" in seen["bad"].reason
+    assert seen["land"] == Verdict(True, "landing")
+    assert seen["late"] == Verdict(False, "hold refused: landing (ground station: land)")
+    assert res.landed and res.ok and not res.mission_completed, res.reason
+    assert "operator-hold" in names(res)
 
 
 # --- signals ----------------------------------------------------------------------------------

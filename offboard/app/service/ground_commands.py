@@ -15,7 +15,7 @@ carries them, authenticated and acknowledged):
   error text), a mission that leaves the geofence, on the ground, landing, killed;
 - ``kill``: the emergency motor stop, acknowledged once the motors are off (or not).
 
-The handler runs on the service's asyncio loop, never inside a control tick: the mission file
+The handler runs in the service's ``operator`` task, never inside a control tick: the mission file
 is read, validated and planned in a worker thread, and the new runner is handed to the loop in
 one assignment (:meth:`offboard.app.service.operator.Operator.start_mission`), re-checking the
 flight state first.
@@ -73,24 +73,29 @@ def plan_in_air(
 def command_handler(
     svc: FlightService, missions_dir: Path
 ) -> Callable[[Command], Awaitable[Verdict]]:
-    """The CommandServer handler for ``svc`` (coroutine; runs on the service's loop)."""
+    """The CommandServer handler for ``svc`` (coroutine on the service's loop): each command
+    runs in the service's ``operator`` task, inside its TaskGroup."""
 
     async def on_command(cmd: Command) -> Verdict:
-        who = f"from {cmd.sender}"
-        if cmd.name in ("land", "abort-mission"):
-            svc.request_land(f"ground station: {cmd.name}")
-            return Verdict(True, "landing")
-        if cmd.name == "kill":  # acknowledged once the motors are off (or not)
-            ok, how = await svc.kill(f"ground station: kill {who}")
-            return Verdict(ok, how)
-        if cmd.name == "hold":
-            ok, how = svc.operator.hold_here(who)
-            return Verdict(ok, how if ok else f"hold refused: {how}")
-        if cmd.name == "start-mission":
-            return await start_mission(svc, missions_dir, cmd.arg, who)
-        return Verdict(False, f"{cmd.name} not supported in flight")
+        return await svc.operator.submit(lambda: handle(svc, missions_dir, cmd))
 
     return on_command
+
+
+async def handle(svc: FlightService, missions_dir: Path, cmd: Command) -> Verdict:
+    who = f"from {cmd.sender}"
+    if cmd.name in ("land", "abort-mission"):
+        svc.request_land(f"ground station: {cmd.name}")
+        return Verdict(True, "landing")
+    if cmd.name == "kill":  # acknowledged once the motors are off (or not)
+        ok, how = await svc.kill(f"ground station: kill {who}")
+        return Verdict(ok, how)
+    if cmd.name == "hold":
+        ok, how = svc.operator.hold_here(who)
+        return Verdict(ok, how if ok else f"hold refused: {how}")
+    if cmd.name == "start-mission":
+        return await start_mission(svc, missions_dir, cmd.arg, who)
+    return Verdict(False, f"{cmd.name} not supported in flight")
 
 
 async def start_mission(svc: FlightService, missions_dir: Path, name: str, who: str) -> Verdict:

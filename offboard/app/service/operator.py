@@ -1,12 +1,15 @@
-"""The ground's ``hold`` and ``start-mission``, on the loop between two ticks (never inside
-one): each checks the flight state, then hands the tick its new reference in one assignment.
-``land`` and ``kill`` are the service's own (:meth:`FlightService.request_land`,
-:meth:`FlightService.kill`)."""
+"""The ground's commands, run by the ``operator`` task of the service's TaskGroup (one at a
+time, never inside a tick): ``hold`` and ``start-mission`` check the flight state, then hand the
+tick its new reference in one assignment; ``land`` and ``kill`` are the service's own
+(:meth:`FlightService.request_land`, :meth:`FlightService.kill`)."""
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import math
-from typing import TYPE_CHECKING
+from collections.abc import Awaitable, Callable
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from offboard.core.flight_phase import Mode
 from offboard.core.mission import Mission, MissionRunner, Phase
@@ -15,6 +18,9 @@ from offboard.core.types import TrajectoryPoint, Vec3
 
 if TYPE_CHECKING:
     from offboard.app.service.service import FlightService
+
+T = TypeVar("T")
+Job = tuple[Callable[[], Awaitable[Any]], "asyncio.Future[Any]"]
 
 # ground commands hold / start-mission: accepted this high above the take-off point or higher
 OPERATOR_MIN_HEIGHT_M = 0.3
@@ -34,13 +40,48 @@ def fmt_p(p: Vec3) -> str:
 
 
 class Operator:
-    """The ground's hold point and mission for ``svc``."""
+    """The ground's hold point and mission for ``svc``, and the queue of its commands."""
 
     def __init__(self, svc: FlightService) -> None:
         self.svc = svc
         self.hold: TrajectoryPoint | None = None  # frozen reference while holding
         self.mission_name = svc.cfg.mission.name  # the mission the runner flies
         self.gen = 0  # bumped by every accepted hold / start-mission
+        self.jobs: asyncio.Queue[Job] = asyncio.Queue()
+        self.running = False  # the operator task takes jobs
+
+    async def submit(self, job: Callable[[], Awaitable[T]]) -> T:
+        """Run ``job`` in the operator task (at once when the flight is over) and return its
+        result."""
+        if not self.running and self.svc.done.is_set():
+            return await job()
+        fut: asyncio.Future[T] = asyncio.get_running_loop().create_future()
+        self.jobs.put_nowait((job, fut))
+        return await fut
+
+    async def task(self) -> None:
+        """The TaskGroup's ``operator`` task: the jobs in order, until the flight is done."""
+        self.running = True
+        try:
+            while not self.svc.done.is_set():
+                with contextlib.suppress(TimeoutError):
+                    job = await asyncio.wait_for(self.jobs.get(), 0.1)
+                    await self._run(*job)
+        finally:
+            self.running = False
+            while not self.jobs.empty():  # asked for as the flight ended: answered still
+                await self._run(*self.jobs.get_nowait())
+
+    @staticmethod
+    async def _run(job: Callable[[], Awaitable[Any]], fut: asyncio.Future[Any]) -> None:
+        try:
+            result = await job()
+        except Exception as exc:
+            if not fut.done():
+                fut.set_exception(exc)
+        else:
+            if not fut.done():
+                fut.set_result(result)
 
     def refusal(self) -> str | None:
         """Why ``hold`` / ``start-mission`` cannot be accepted now; None when they can: flying

@@ -11,6 +11,7 @@ Tasks:
 - ``flight`` (:mod:`.flight`): pre-flight checks, OFFBOARD + arm, mission supervision,
   landing, disarm;
 - ``heartbeat``, ``notify`` (systemd READY and WATCHDOG), ``status`` (:mod:`.tasks`);
+- ``operator``: the ground station's commands, one at a time (:mod:`.operator`);
 - the effects of the flight-phase machine (a kill, NAV_LAND, disarm-then-exit: :mod:`.effects`),
   each a task of the same group, whoever asked for them (a signal, the ground station).
 
@@ -301,6 +302,7 @@ class FlightService:
                 tg.create_task(tasks.guard_task(self), name="guard")
                 tg.create_task(tasks.notify_task(self), name="notify")
                 tg.create_task(tasks.status_task(self), name="status")
+                tg.create_task(self.operator.task(), name="operator")
                 if not self.done.is_set():
                     tg.create_task(flight_task(self), name="flight")
                 pending, self._pending = self._pending, []
