@@ -144,3 +144,35 @@ def test_known_accelerations_are_the_generic_forms(
 def test_allocator_is_allocate(thrust: float, tau: Vec3) -> None:
     for params in (P, PX):
         assert model.allocator(params)(thrust, tau) == model.allocate(params, thrust, tau)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.tuples(angles, angles, angles), st.tuples(rates, rates, rates), vec3s,
+       st.floats(-400.0, 400.0), st.floats(0.0, 30.0))
+def test_the_one_source_is_the_matrix_form_of_eq_3_2(
+    e: Vec3, de: Vec3, tau: Vec3, wr: float, u1: float
+) -> None:
+    """thrust_accel and rotational_accel, which every fast path evaluates, against eq. (3.2a-b)
+    written with matrices: p'' = R e_z U1/m - g e_z, Theta'' = (I W)^-1 [T - I N - Omega x I
+    Omega - T_g]."""
+    import numpy as np
+
+    from offboard.core.frames import rotation_from_euler
+
+    c = model.constants(P)
+    inertia = np.diag(P.inertia_kg_m2)
+    w = np.array(model.euler_rate_matrix(e))
+    omega = w @ np.array(de)
+    t_g = np.cross(omega, [0.0, 0.0, P.rotor_inertia_kg_m2 * wr])
+    rhs = np.array(tau) - inertia @ np.array(model.n_term(e, de)) - np.cross(
+        omega, inertia @ omega) - t_g
+    expected_rot = np.linalg.solve(inertia @ w, rhs)
+    cph, sph, cth, sth = math.cos(e[0]), math.sin(e[0]), math.cos(e[1]), math.sin(e[1])
+    got_rot = model.rotational_accel(c, cph, sph, cth, sth, *de, *tau, wr)
+    np.testing.assert_allclose(got_rot, expected_rot, rtol=1e-9, atol=1e-9)
+    expected_tr = np.array(rotation_from_euler(e))[:, 2] * u1 / P.mass_kg - [0.0, 0.0, 9.81]
+    got_tr = model.thrust_accel(c, cph, sph, cth, sth, e[2], u1)
+    np.testing.assert_allclose(got_tr, expected_tr, rtol=1e-12, atol=1e-12)
+    # the controllers' Phi is the same source with no torque, to the bit
+    phi = model.phi_trig(c, e, de, wr)
+    assert phi[:3] == model.rotational_accel(c, cph, sph, cth, sth, *de, -0.0, -0.0, -0.0, wr)

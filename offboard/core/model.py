@@ -73,27 +73,13 @@ def phi_trig(c: Constants, euler: Vec3, euler_rate: Vec3, omega_r: float) -> Phi
     """(Phi_1, Phi_2, Phi_3, cos phi, sin phi, cos theta, sin theta): :func:`phi_term` with the
     constants pre-extracted and the trigonometry handed back for the caller's W or W^-1.
 
-    The rotational rows of :func:`derivative_c` with T_prop = 0 and d_Theta = 0 (eq. 3.2b),
-    operation for operation."""
-    _, ix, iy, iz, jr, _ = c
+    :func:`rotational_accel` with T_prop = -0 (``-0.0 - g`` is ``-g`` to the bit, signed zeros
+    included), so Phi is the torque-free Euler-angle acceleration of the simulator."""
     ph, th = euler[0], euler[1]
-    dph, dth, dps = euler_rate
     cph, sph, cth, sth = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
-    p = dph - sth * dps
-    q = cph * dth + sph * cth * dps
-    r = -sph * dth + cph * cth * dps
-    n1 = -cth * dth * dps
-    n2 = -sph * dph * dth + cph * cth * dph * dps - sph * sth * dth * dps
-    n3 = -cph * dph * dth - sph * cth * dph * dps - cph * sth * dth * dps
-    h = jr * omega_r
-    g1 = q * (iz * r) - r * (iy * q) + q * h
-    g2 = r * (ix * p) - p * (iz * r) - p * h
-    g3 = p * (iy * q) - q * (ix * p)
-    b1 = -g1 / ix - n1
-    b2 = -g2 / iy - n2
-    b3 = -g3 / iz - n3
-    s = b2 * sph + b3 * cph
-    return (b1 + s * sth / cth, b2 * cph - b3 * sph, s / cth, cph, sph, cth, sth)
+    dph, dth, dps = euler_rate
+    e1, e2, e3 = rotational_accel(c, cph, sph, cth, sth, dph, dth, dps, -0.0, -0.0, -0.0, omega_r)
+    return (e1, e2, e3, cph, sph, cth, sth)
 
 
 def euler_accel_c(
@@ -102,14 +88,14 @@ def euler_accel_c(
     """Phi + Psi T_prop (eq. 3.2b, 5.6, 5.8): the Euler-angle acceleration without disturbance,
     as ``phi_term`` plus ``psi_apply`` (the same arithmetic) with one set of trigonometry."""
     p0, p1, p2, cph, sph, cth, sth = phi_trig(c, euler, euler_rate, omega_r)
-    tp, tq, tr = torque_b[0] / c[1], torque_b[1] / c[2], torque_b[2] / c[3]
-    a = tq * sph + tr * cph  # W^-1 (eq. 3.1 inverted)
-    return (p0 + (tp + a * sth / cth), p1 + (tq * cph - tr * sph), p2 + a / cth)
+    u = _w_inverse(cph, sph, cth, sth, torque_b[0] / c[1], torque_b[1] / c[2], torque_b[2] / c[3])
+    return (p0 + u[0], p1 + u[1], p2 + u[2])
 
 
 def _w_inverse(
     cph: float, sph: float, cth: float, sth: float, p: float, q: float, r: float
 ) -> Vec3:
+    """W^-1 (p, q, r) (eq. 3.1 inverted; singular at theta = +-pi/2)."""
     a = q * sph + r * cph
     return (p + a * sth / cth, q * cph - r * sph, a / cth)
 
@@ -180,43 +166,81 @@ def derivative_c(
     d_euler: Vec3,
 ) -> State12:
     """:func:`derivative` with the constants pre-extracted (the simulator's hot path)."""
-    m, ix, iy, iz, jr, gravity = c
     ph, th, ps = x[6], x[7], x[8]
     dph, dth, dps = x[9], x[10], x[11]
     cph, sph, cth, sth = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
-    cps, sps = math.cos(ps), math.sin(ps)
-    a = thrust_n / m
-    ax = (cph * sth * cps + sph * sps) * a + d_p[0]
-    ay = (cph * sth * sps - sph * cps) * a + d_p[1]
-    az = cph * cth * a - gravity + d_p[2]
-    p = dph - sth * dps
-    q = cph * dth + sph * cth * dps
-    r = -sph * dth + cph * cth * dps
-    n1 = -cth * dth * dps
-    n2 = -sph * dph * dth + cph * cth * dph * dps - sph * sth * dth * dps
-    n3 = -cph * dph * dth - sph * cth * dph * dps - cph * sth * dth * dps
-    h = jr * omega_r
-    g1 = q * (iz * r) - r * (iy * q) + q * h
-    g2 = r * (ix * p) - p * (iz * r) - p * h
-    g3 = p * (iy * q) - q * (ix * p)
-    b1 = (torque_b[0] - g1) / ix - n1
-    b2 = (torque_b[1] - g2) / iy - n2
-    b3 = (torque_b[2] - g3) / iz - n3
-    s = b2 * sph + b3 * cph
+    ax, ay, az = thrust_accel(c, cph, sph, cth, sth, ps, thrust_n)
+    e1, e2, e3 = rotational_accel(
+        c, cph, sph, cth, sth, dph, dth, dps, torque_b[0], torque_b[1], torque_b[2], omega_r
+    )
     return (
         x[3],
         x[4],
         x[5],
-        ax,
-        ay,
-        az,
+        ax + d_p[0],
+        ay + d_p[1],
+        az + d_p[2],
         dph,
         dth,
         dps,
-        b1 + s * sth / cth + d_euler[0],
-        b2 * cph - b3 * sph + d_euler[1],
-        s / cth + d_euler[2],
+        e1 + d_euler[0],
+        e2 + d_euler[1],
+        e3 + d_euler[2],
     )
+
+
+# --- the one source of the rigid-body accelerations ----------------------------------------------
+# Every path (derivative_c, rk4_step, phi_trig and so the controllers and observers) evaluates
+# these two functions; the trigonometry of phi and theta is the caller's, computed once per state.
+
+
+def thrust_accel(
+    c: Constants, cph: float, sph: float, cth: float, sth: float, psi: float, thrust_n: float
+) -> Vec3:
+    """p'' - d_p = R(Theta) e_z U1 / m - g e_z (eq. 3.2a), in the local frame (m/s^2)."""
+    a = thrust_n / c[0]
+    cps, sps = math.cos(psi), math.sin(psi)
+    return (
+        (cph * sth * cps + sph * sps) * a,
+        (cph * sth * sps - sph * cps) * a,
+        cph * cth * a - c[5],
+    )
+
+
+def rotational_accel(
+    c: Constants,
+    cph: float,
+    sph: float,
+    cth: float,
+    sth: float,
+    dph: float,
+    dth: float,
+    dps: float,
+    tau_x: float,
+    tau_y: float,
+    tau_z: float,
+    omega_r: float,
+) -> Vec3:
+    """Theta'' - d_Theta = W^-1 (I^-1 [T_prop - Omega x (I Omega) - T_g] - N) (eq. 3.2b with
+    docs/design/model.md): Phi + Psi T_prop, written as one expression per row."""
+    _, ix, iy, iz, jr, _ = c
+    # Omega = W Theta' (eq. 3.1, third row corrected)
+    p = dph - sth * dps
+    q = cph * dth + sph * cth * dps
+    r = -sph * dth + cph * cth * dps
+    # N = W' Theta' (c_th kept in N2, N3 in full)
+    n1 = -cth * dth * dps
+    n2 = -sph * dph * dth + cph * cth * dph * dps - sph * sth * dth * dps
+    n3 = -cph * dph * dth - sph * cth * dph * dps - cph * sth * dth * dps
+    # Omega x (I Omega) + T_g, T_g = Omega x [0, 0, J_r omega_r]
+    h = jr * omega_r
+    g1 = q * (iz * r) - r * (iy * q) + q * h
+    g2 = r * (ix * p) - p * (iz * r) - p * h
+    g3 = p * (iy * q) - q * (ix * p)
+    b1 = (tau_x - g1) / ix - n1
+    b2 = (tau_y - g2) / iy - n2
+    b3 = (tau_z - g3) / iz - n3
+    return _w_inverse(cph, sph, cth, sth, b1, b2, b3)
 
 
 def kinetic_energy(params: VehicleParams, x: State12) -> float:
@@ -403,82 +427,39 @@ def rk4_step(
     s_end: StageInput,
 ) -> State12:
     """One classical RK4 step of eq. (3.2a-b) (docs/design/model.md): the stages at t, t + h/2
-    (twice)
-    and t + h take the inputs ``s0``, ``s_mid``, ``s_mid``, ``s_end``.
+    (twice) and t + h take the inputs ``s0``, ``s_mid``, ``s_mid``, ``s_end``.
 
-    The same arithmetic, operation for operation, as four :func:`derivative_c` calls combined by
-    ``x + h/6 (k1 + 2 k2 + 2 k3 + k4)``, written over plain floats in one function: the stage
-    states are never built as 12-tuples (the positions do not enter the derivative) and nothing
-    is looked up twice. ``tests/test_sim_kernels.py`` holds it to the generic form bit for bit.
+    Four :func:`derivative_c` evaluations combined by ``x + h/6 (k1 + 2 k2 + 2 k3 + k4)``, the
+    same arithmetic operation for operation, over plain floats: the stage states are never
+    built as 12-tuples (the positions do not enter the derivative). The accelerations are those
+    of :func:`thrust_accel` and :func:`rotational_accel`; ``tests/test_sim_kernels.py`` holds
+    this to the generic form bit for bit.
     """
-    m, ix, iy, iz, jr, gravity = c
     x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = x
     hh = 0.5 * h
+    cos, sin = math.cos, math.sin
     # the stage state (velocities, angles, Euler rates); the stage-1 state is x itself
     vx, vy, vz, ph, th, ps, dph, dth, dps = x3, x4, x5, x6, x7, x8, x9, x10, x11
     # k1 + 2 k2 + 2 k3 + k4, accumulated left to right like the generic sum
     q0 = q1 = q2 = q3 = q4 = q5 = q6 = q7 = q8 = q9 = q10 = q11 = 0.0
-    stages = (s0, s_mid, s_mid, s_end)
-    for i in range(4):
-        thrust_n, t0, t1, t2, omega_r, d_p, d_euler = stages[i]
-        # derivative_c, inlined (eq. 3.2a: translation; eq. 3.2b with W, N, gyroscopic term)
-        cph, sph, cth, sth = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
-        cps, sps = math.cos(ps), math.sin(ps)
-        # products shared by several terms, each the leading factor pair of every term it
-        # serves, so the rounding is that of derivative_c
-        cs, cc, sc = cph * sth, cph * cth, sph * cth
-        a = thrust_n / m
-        ax = (cs * cps + sph * sps) * a + d_p[0]
-        ay = (cs * sps - sph * cps) * a + d_p[1]
-        az = cc * a - gravity + d_p[2]
-        p = dph - sth * dps
-        q = cph * dth + sc * dps
-        r = -sph * dth + cc * dps
-        n1 = -cth * dth * dps
-        n2 = -sph * dph * dth + cc * dph * dps - sph * sth * dth * dps
-        n3 = -cph * dph * dth - sc * dph * dps - cs * dth * dps
-        hr = jr * omega_r
-        ixp, iyq, izr = ix * p, iy * q, iz * r
-        g1 = q * izr - r * iyq + q * hr
-        g2 = r * ixp - p * izr - p * hr
-        g3 = p * iyq - q * ixp
-        b1 = (t0 - g1) / ix - n1
-        b2 = (t1 - g2) / iy - n2
-        b3 = (t2 - g3) / iz - n3
-        s = b2 * sph + b3 * cph
-        e1 = b1 + s * sth / cth + d_euler[0]
-        e2 = b2 * cph - b3 * sph + d_euler[1]
-        e3 = s / cth + d_euler[2]
+    for i, stage in enumerate((s0, s_mid, s_mid, s_end)):
+        thrust_n, t0, t1, t2, omega_r, d_p, d_euler = stage
+        cph, sph, cth, sth = cos(ph), sin(ph), cos(th), sin(th)
+        ax, ay, az = thrust_accel(c, cph, sph, cth, sth, ps, thrust_n)
+        e1, e2, e3 = rotational_accel(c, cph, sph, cth, sth, dph, dth, dps, t0, t1, t2, omega_r)
+        ax, ay, az = ax + d_p[0], ay + d_p[1], az + d_p[2]
+        e1, e2, e3 = e1 + d_euler[0], e2 + d_euler[1], e3 + d_euler[2]
         if i == 0:
             q0, q1, q2, q3, q4, q5 = vx, vy, vz, ax, ay, az
             q6, q7, q8, q9, q10, q11 = dph, dth, dps, e1, e2, e3
-        elif i == 3:
-            q0 += vx
-            q1 += vy
-            q2 += vz
-            q3 += ax
-            q4 += ay
-            q5 += az
-            q6 += dph
-            q7 += dth
-            q8 += dps
-            q9 += e1
-            q10 += e2
-            q11 += e3
-            break
         else:
-            q0 += 2.0 * vx
-            q1 += 2.0 * vy
-            q2 += 2.0 * vz
-            q3 += 2.0 * ax
-            q4 += 2.0 * ay
-            q5 += 2.0 * az
-            q6 += 2.0 * dph
-            q7 += 2.0 * dth
-            q8 += 2.0 * dps
-            q9 += 2.0 * e1
-            q10 += 2.0 * e2
-            q11 += 2.0 * e3
+            w = 2.0 if i < 3 else 1.0  # 1.0 * k is k to the bit
+            q0, q1, q2 = q0 + w * vx, q1 + w * vy, q2 + w * vz
+            q3, q4, q5 = q3 + w * ax, q4 + w * ay, q5 + w * az
+            q6, q7, q8 = q6 + w * dph, q7 + w * dth, q8 + w * dps
+            q9, q10, q11 = q9 + w * e1, q10 + w * e2, q11 + w * e3
+            if i == 3:
+                break
         w = hh if i < 2 else h
         vx, vy, vz = x3 + w * ax, x4 + w * ay, x5 + w * az
         ph, th, ps = x6 + w * dph, x7 + w * dth, x8 + w * dps

@@ -74,9 +74,8 @@ class Plant:
     def thrust_torque(self, a: float, b: float, c: float, d: float) -> tuple[float, Vec3]:
         """(U1, torque_b) of the rotor forces (a, b, c, d): :meth:`wrench` without omega_r."""
         e = self.efficiency
-        m = self._mix
         f0, f1, f2, f3 = a * e[0], b * e[1], c * e[2], d * e[3]
-        r1, r2, r3 = m[1], m[2], m[3]
+        r1, r2, r3 = self._mix[1], self._mix[2], self._mix[3]
         return (
             f0 + f1 + f2 + f3,
             (
@@ -86,12 +85,9 @@ class Plant:
             ),
         )
 
-    def _wrench4(
-        self, a: float, b: float, c: float, d: float
-    ) -> tuple[float, Vec3, float]:
-        e = self.efficiency
-        m = self._mix
-        f0, f1, f2, f3 = a * e[0], b * e[1], c * e[2], d * e[3]
+    def _wrench4(self, a: float, b: float, c: float, d: float) -> tuple[float, Vec3, float]:
+        """(U1, torque_b, omega_r) of the rotor forces (a, b, c, d); w_i = sqrt(f_i / b)."""
+        u1, tau = self.thrust_torque(a, b, c, d)
         inv_b = self._inv_b
         sqrt = math.sqrt
         wr = (
@@ -100,16 +96,7 @@ class Plant:
             + sqrt((c if c > 0.0 else 0.0) * inv_b)
             - sqrt((d if d > 0.0 else 0.0) * inv_b)
         )
-        r1, r2, r3 = m[1], m[2], m[3]
-        return (
-            f0 + f1 + f2 + f3,
-            (
-                r1[0] * f0 + r1[1] * f1 + r1[2] * f2 + r1[3] * f3,
-                r2[0] * f0 + r2[1] * f1 + r2[2] * f2 + r2[3] * f3,
-                r3[0] * f0 + r3[1] * f1 + r3[2] * f2 + r3[3] * f3,
-            ),
-            wr,
-        )
+        return u1, tau, wr
 
     def accel(self, d_p: Vec3 = ZERO3) -> Vec3:
         """Current translational acceleration (L), for the IMU model."""
@@ -143,86 +130,52 @@ class Plant:
         """Advance by dt. Disturbances at t, t + dt/2 and t + dt may be given for RK4 accuracy."""
         fm = self.f_max
         a, b, c, d = f_cmd
-        a = 0.0 if a < 0.0 else fm if a > fm else a
-        b = 0.0 if b < 0.0 else fm if b > fm else b
-        c = 0.0 if c < 0.0 else fm if c > fm else c
-        d = 0.0 if d < 0.0 else fm if d > fm else d
+        f_sat: Vec4 = (
+            0.0 if a < 0.0 else fm if a > fm else a,
+            0.0 if b < 0.0 else fm if b > fm else b,
+            0.0 if c < 0.0 else fm if c > fm else c,
+            0.0 if d < 0.0 else fm if d > fm else d,
+        )
         dc = self._decay_cache
         dec_half, dec_full = (dc[1], dc[2]) if dc[0] == dt else self._decays(dt)
         f0 = self.forces
-        # exact first-order motor lag to the stage times (model.motor_lag_step, inlined)
-        kh, ke = 1.0 - dec_half, 1.0 - dec_full
-        g0, g1, g2, g3 = f0
-        h0, h1 = g0 + (a - g0) * kh, g1 + (b - g1) * kh
-        h2, h3 = g2 + (c - g2) * kh, g3 + (d - g3) * kh
-        e0, e1 = g0 + (a - g0) * ke, g1 + (b - g1) * ke
-        e2, e3 = g2 + (c - g2) * ke, g3 + (d - g3) * ke
-        f_end: Vec4 = (e0, e1, e2, e3)
+        # exact first-order motor lag to the stage times t + dt/2 and t + dt
+        f_mid = model.motor_lag_step(f0, f_sat, dec_half)
+        f_end = model.motor_lag_step(f0, f_sat, dec_full)
         dpm = d_p if d_p_mid is None else d_p_mid
         dem = d_euler if d_euler_mid is None else d_euler_mid
-        dpe = dpm if d_p_end is None else d_p_end
-        dee = dem if d_euler_end is None else d_euler_end
         w_start = self._wrench_cache
-        if w_start is None or w_start[0] is not f0:
-            u0, t0, w0 = self.wrench(f0)
-        else:
-            u0, t0, w0 = w_start[1]
-        # the wrench at t + dt/2 and t + dt (_wrench4, inlined twice)
-        ef = self.efficiency
-        r1, r2, r3 = self._mix[1], self._mix[2], self._mix[3]
-        inv_b = self._inv_b
-        sqrt = math.sqrt
-        n0, n1, n2, n3 = h0 * ef[0], h1 * ef[1], h2 * ef[2], h3 * ef[3]
-        s_mid: model.StageInput = (
-            n0 + n1 + n2 + n3,
-            r1[0] * n0 + r1[1] * n1 + r1[2] * n2 + r1[3] * n3,
-            r2[0] * n0 + r2[1] * n1 + r2[2] * n2 + r2[3] * n3,
-            r3[0] * n0 + r3[1] * n1 + r3[2] * n2 + r3[3] * n3,
-            sqrt((h0 if h0 > 0.0 else 0.0) * inv_b)
-            - sqrt((h1 if h1 > 0.0 else 0.0) * inv_b)
-            + sqrt((h2 if h2 > 0.0 else 0.0) * inv_b)
-            - sqrt((h3 if h3 > 0.0 else 0.0) * inv_b),
-            dpm,
-            dem,
-        )
-        n0, n1, n2, n3 = e0 * ef[0], e1 * ef[1], e2 * ef[2], e3 * ef[3]
-        te: Vec3 = (
-            r1[0] * n0 + r1[1] * n1 + r1[2] * n2 + r1[3] * n3,
-            r2[0] * n0 + r2[1] * n1 + r2[2] * n2 + r2[3] * n3,
-            r3[0] * n0 + r3[1] * n1 + r3[2] * n2 + r3[3] * n3,
-        )
-        ue = n0 + n1 + n2 + n3
-        we = (
-            sqrt((e0 if e0 > 0.0 else 0.0) * inv_b)
-            - sqrt((e1 if e1 > 0.0 else 0.0) * inv_b)
-            + sqrt((e2 if e2 > 0.0 else 0.0) * inv_b)
-            - sqrt((e3 if e3 > 0.0 else 0.0) * inv_b)
-        )
+        u0, t0, w0 = self.wrench(f0) if w_start is None or w_start[0] is not f0 else w_start[1]
+        um, tm, wm = self._wrench4(*f_mid)
+        ue, te, we = self._wrench4(*f_end)
         self._wrench_cache = (f_end, (ue, te, we))
         xn = model.rk4_step(
             self._consts,
             self.x,
             dt,
             (u0, t0[0], t0[1], t0[2], w0, d_p, d_euler),
-            s_mid,
-            (ue, te[0], te[1], te[2], we, dpe, dee),
+            (um, tm[0], tm[1], tm[2], wm, dpm, dem),
+            (ue, te[0], te[1], te[2], we, dpm if d_p_end is None else d_p_end,
+             dem if d_euler_end is None else d_euler_end),
         )
-        if self.ground and xn[2] <= 0.0:
-            # Floor contact: no penetration, no sliding, no tipping while resting.
-            xl = list(xn)
-            xl[2] = 0.0
-            if xl[5] < 0.0:
-                xl[3] = xl[4] = xl[5] = 0.0
-                xl[6] = xl[7] = 0.0
-                xl[9] = xl[10] = xl[11] = 0.0
-            xn = tuple(xl)
-        self.x = xn
+        self.x = _on_floor(xn) if self.ground and xn[2] <= 0.0 else xn
         self.forces = f_end
         # mean rotor forces over the step (Simpson on the exponential lag: exact to ~1e-7)
         self.mean_forces = (
-            (g0 + 4.0 * h0 + e0) / 6.0,
-            (g1 + 4.0 * h1 + e1) / 6.0,
-            (g2 + 4.0 * h2 + e2) / 6.0,
-            (g3 + 4.0 * h3 + e3) / 6.0,
+            (f0[0] + 4.0 * f_mid[0] + f_end[0]) / 6.0,
+            (f0[1] + 4.0 * f_mid[1] + f_end[1]) / 6.0,
+            (f0[2] + 4.0 * f_mid[2] + f_end[2]) / 6.0,
+            (f0[3] + 4.0 * f_mid[3] + f_end[3]) / 6.0,
         )
         self.t += dt
+
+
+def _on_floor(x: State12) -> State12:
+    """Floor contact: no penetration, no sliding, no tipping while resting."""
+    xl = list(x)
+    xl[2] = 0.0
+    if xl[5] < 0.0:
+        xl[3] = xl[4] = xl[5] = 0.0
+        xl[6] = xl[7] = 0.0
+        xl[9] = xl[10] = xl[11] = 0.0
+    return tuple(xl)
