@@ -25,6 +25,9 @@ rates = st.floats(-3.0, 3.0)
 small = st.floats(-0.5, 0.5)
 forces = st.floats(-1.0, 9.0)
 vec3s = st.tuples(small, small, small)
+# Euler angles and rates, a torque, omega_r and a thrust
+known_inputs = (st.tuples(angles, angles, angles), st.tuples(rates, rates, rates), vec3s,
+                st.floats(-400.0, 400.0), st.floats(0.0, 30.0))
 
 
 def _generic_rk4(
@@ -120,8 +123,7 @@ def test_plant_step_is_the_generic_step_bit_for_bit(
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.tuples(angles, angles, angles), st.tuples(rates, rates, rates), vec3s,
-       st.floats(-400.0, 400.0), st.floats(0.0, 30.0))
+@given(*known_inputs)
 def test_known_accelerations_are_the_generic_forms(
     e: Vec3, de: Vec3, tau: Vec3, wr: float, u1: float
 ) -> None:
@@ -147,8 +149,7 @@ def test_allocator_is_allocate(thrust: float, tau: Vec3) -> None:
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.tuples(angles, angles, angles), st.tuples(rates, rates, rates), vec3s,
-       st.floats(-400.0, 400.0), st.floats(0.0, 30.0))
+@given(*known_inputs)
 def test_the_one_source_is_the_matrix_form_of_eq_3_2(
     e: Vec3, de: Vec3, tau: Vec3, wr: float, u1: float
 ) -> None:

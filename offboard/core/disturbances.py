@@ -20,6 +20,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
+from offboard.core.sampling import as_times
 from offboard.core.spec import (
     SpecError,
     as_mapping,
@@ -62,15 +63,6 @@ class Disturbance(Protocol):
         ...
 
 
-def _times(t: npt.ArrayLike) -> FloatArray:
-    arr = np.asarray(t, dtype=np.float64)
-    if arr.ndim == 0:
-        arr = arr.reshape(1)
-    if arr.ndim != 1:
-        raise ValueError(f"sample: expected a 1-D array of times, got shape {arr.shape}")
-    return arr
-
-
 def _vec6(values: tuple[float, ...] | list[float], name: str) -> Vec6:
     out = tuple(float(v) for v in values)
     if len(out) != 6 or not all(math.isfinite(v) for v in out):
@@ -93,7 +85,7 @@ class Zero:
         return ZERO3, ZERO3
 
     def sample(self, t: npt.ArrayLike) -> FloatArray:
-        return np.zeros((_times(t).shape[0], 6))
+        return np.zeros((as_times(t).shape[0], 6))
 
 
 @dataclass(frozen=True)
@@ -117,7 +109,7 @@ class Gust:
         return (fxy, fxy, 1.5 / self.mass_kg), (2.5 * s4, s01, s01)
 
     def sample(self, t: npt.ArrayLike) -> FloatArray:
-        tt = _times(t)
+        tt = as_times(t)
         s4 = np.sin(4.0 * tt)
         s01 = np.sin(0.1 * tt)
         fxy = (1.5 + 2.5 * s4) / self.mass_kg
@@ -139,7 +131,7 @@ class Linear:
         return (k[0] * t, k[1] * t, k[2] * t), (k[3] * t, k[4] * t, k[5] * t)
 
     def sample(self, t: npt.ArrayLike) -> FloatArray:
-        tt = _times(t)
+        tt = as_times(t)
         out: FloatArray = tt[:, None] * np.asarray(self.k)[None, :]
         return out
 
@@ -157,7 +149,7 @@ class Constant:
         return _split(self.c)
 
     def sample(self, t: npt.ArrayLike) -> FloatArray:
-        return np.tile(np.asarray(self.c), (_times(t).shape[0], 1))
+        return np.tile(np.asarray(self.c), (as_times(t).shape[0], 1))
 
 
 # --- tabulated models (integrated or drawn once) --------------------------------------------------
@@ -325,7 +317,7 @@ class Chaotic:
         )
 
     def sample(self, t: npt.ArrayLike) -> FloatArray:
-        tt = _times(t)
+        tt = as_times(t)
         a = self._table.sample(tt)
         phase = self.omega_rad_s * tt[:, None] - np.asarray(self._phases)
         out: FloatArray = self.k * a * np.sin(phase)  # eq. 5.109
@@ -383,7 +375,7 @@ class Turbulence:
         return (d[0], d[1], d[2]), (d[3], d[4], d[5])
 
     def sample(self, t: npt.ArrayLike) -> FloatArray:
-        return self._table.sample(_times(t))
+        return self._table.sample(as_times(t))
 
 
 # --- composition ---------------------------------------------------------------------------------
@@ -428,7 +420,7 @@ class Sum:
         return (x, y, z), (r, p, w)
 
     def sample(self, t: npt.ArrayLike) -> FloatArray:
-        tt = _times(t)
+        tt = as_times(t)
         out = np.zeros((tt.shape[0], 6))
         for part in self.parts:
             out += part.sample(tt)
