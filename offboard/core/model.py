@@ -240,7 +240,9 @@ def rotational_accel(
     b1 = (tau_x - g1) / ix - n1
     b2 = (tau_y - g2) / iy - n2
     b3 = (tau_z - g3) / iz - n3
-    return _w_inverse(cph, sph, cth, sth, b1, b2, b3)
+    # W^-1 (singular at theta = +-pi/2)
+    s = b2 * sph + b3 * cph
+    return (b1 + s * sth / cth, b2 * cph - b3 * sph, s / cth)
 
 
 def kinetic_energy(params: VehicleParams, x: State12) -> float:

@@ -73,9 +73,17 @@ class Plant:
 
     def thrust_torque(self, a: float, b: float, c: float, d: float) -> tuple[float, Vec3]:
         """(U1, torque_b) of the rotor forces (a, b, c, d): :meth:`wrench` without omega_r."""
+        u1, tau, _ = self._wrench4(a, b, c, d)
+        return u1, tau
+
+    def _wrench4(self, a: float, b: float, c: float, d: float) -> tuple[float, Vec3, float]:
+        """(U1, torque_b, omega_r) of the rotor forces (a, b, c, d): the mixer on the forces
+        scaled by the motors' efficiency, omega_r from w_i = sqrt(f_i / b)."""
         e = self.efficiency
         f0, f1, f2, f3 = a * e[0], b * e[1], c * e[2], d * e[3]
         r1, r2, r3 = self._mix[1], self._mix[2], self._mix[3]
+        inv_b = self._inv_b
+        sqrt = math.sqrt
         return (
             f0 + f1 + f2 + f3,
             (
@@ -83,20 +91,11 @@ class Plant:
                 r2[0] * f0 + r2[1] * f1 + r2[2] * f2 + r2[3] * f3,
                 r3[0] * f0 + r3[1] * f1 + r3[2] * f2 + r3[3] * f3,
             ),
-        )
-
-    def _wrench4(self, a: float, b: float, c: float, d: float) -> tuple[float, Vec3, float]:
-        """(U1, torque_b, omega_r) of the rotor forces (a, b, c, d); w_i = sqrt(f_i / b)."""
-        u1, tau = self.thrust_torque(a, b, c, d)
-        inv_b = self._inv_b
-        sqrt = math.sqrt
-        wr = (
             sqrt((a if a > 0.0 else 0.0) * inv_b)
             - sqrt((b if b > 0.0 else 0.0) * inv_b)
             + sqrt((c if c > 0.0 else 0.0) * inv_b)
-            - sqrt((d if d > 0.0 else 0.0) * inv_b)
+            - sqrt((d if d > 0.0 else 0.0) * inv_b),
         )
-        return u1, tau, wr
 
     def accel(self, d_p: Vec3 = ZERO3) -> Vec3:
         """Current translational acceleration (L), for the IMU model."""
