@@ -11,37 +11,21 @@ disturbance decays exactly like (1 - L dt)^k.
 
 from __future__ import annotations
 
-from offboard.core import model
 from offboard.core.gains import ObserverGains
 from offboard.core.observers.base import Subsystem
-from offboard.core.observers.common import (
-    clamp3,
-    known_accel_attitude,
-    known_accel_position,
-)
-from offboard.core.types import AppliedInput, Measurement, State, Vec3, VehicleParams
+from offboard.core.observers.common import SubsystemObserver, clamp3
+from offboard.core.types import AppliedInput, Measurement, Vec3, VehicleParams
 
 
-class NDO:
+class NDO(SubsystemObserver):
     name = "ndo"
 
     def __init__(self, params: VehicleParams, gains: ObserverGains, subsystem: Subsystem) -> None:
-        self.params = params
-        self.subsystem: Subsystem = subsystem
         self.gain = gains.ndo.l_p if subsystem == "position" else gains.ndo.l_theta
-        self.limit = gains.saturation_m_s2
-        self.d0 = gains.d0
-        self._z: list[float] | None = None
-        self._prev: State | None = None
-        self._c = model.constants(params)
-        self._position = subsystem == "position"
-        self._known = known_accel_position if self._position else known_accel_attitude
+        super().__init__(params, gains, subsystem)
 
-    def reset(self, d0: float | None = None) -> None:
-        if d0 is not None:
-            self.d0 = d0
-        self._z = None
-        self._prev = None
+    def _forget(self) -> None:
+        self._z: list[float] | None = None
 
     def resume(self, meas: Measurement, d_hat: Vec3) -> None:
         """After a gap in the updates (the process stalled): go on from ``d_hat`` at the present

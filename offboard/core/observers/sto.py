@@ -14,15 +14,10 @@ from __future__ import annotations
 
 import math
 
-from offboard.core import model
 from offboard.core.gains import ObserverGains
 from offboard.core.observers.base import Subsystem
-from offboard.core.observers.common import (
-    clamp3,
-    known_accel_attitude,
-    known_accel_position,
-)
-from offboard.core.types import AppliedInput, Measurement, State, Vec3, VehicleParams
+from offboard.core.observers.common import SubsystemObserver, clamp3
+from offboard.core.types import AppliedInput, Measurement, Vec3, VehicleParams
 
 
 def implicit_super_twisting_step(
@@ -38,30 +33,19 @@ def implicit_super_twisting_step(
     return s * r * r, s
 
 
-class STO:
+class STO(SubsystemObserver):
     name = "sto"
 
     def __init__(self, params: VehicleParams, gains: ObserverGains, subsystem: Subsystem) -> None:
-        self.params = params
-        self.subsystem: Subsystem = subsystem
         g = gains.sto
         self.lam = g.lambda_p if subsystem == "position" else g.lambda_theta
         self.alpha = g.alpha_p if subsystem == "position" else g.alpha_theta
-        self.limit = gains.saturation_m_s2
-        self.d0 = gains.d0
-        self._xh: list[float] | None = None  # the rate estimate xh'
         self._u = [0.0, 0.0, 0.0]
-        self._prev: State | None = None
         self._d: Vec3 = (0.0, 0.0, 0.0)
-        self._c = model.constants(params)
-        self._position = subsystem == "position"
-        self._known = known_accel_position if self._position else known_accel_attitude
+        super().__init__(params, gains, subsystem)
 
-    def reset(self, d0: float | None = None) -> None:
-        if d0 is not None:
-            self.d0 = d0
-        self._xh = None
-        self._prev = None
+    def _forget(self) -> None:
+        self._xh: list[float] | None = None  # the rate estimate xh'
 
     def update(self, dt: float, meas: Measurement, applied: AppliedInput) -> Vec3:
         st = meas.state
