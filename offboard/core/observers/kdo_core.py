@@ -16,9 +16,9 @@ back to alpha = 0: the polynomial (y^(n) = 0) kernel differentiator.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from functools import lru_cache
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,29 +28,16 @@ from offboard.core.observers.kdo_kernels import KernelBank
 FloatArray = NDArray[np.float64]
 
 
-def _solve_numpy(a: FloatArray, b: FloatArray) -> FloatArray:
+def _solve(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Batched solve a x = b, (C, n, n) and (C, n); NaN rows where a is singular (the caller
+    falls back to alpha = 0 there; the 1/cond_max floor keeps a regular in practice)."""
     try:
-        out: FloatArray = np.asarray(np.linalg.solve(a, b[:, :, None])[:, :, 0], np.float64)
+        out: FloatArray = np.linalg.solve(a, b[:, :, None])[:, :, 0]
     except np.linalg.LinAlgError:
         out = np.full(b.shape, np.nan)
-    return out
-
-
-try:  # the gufunc behind np.linalg.solve, without its per-call wrapping (about 3 us less)
-    from numpy.linalg import _umath_linalg
-
-    _SOLVE1: Any = _umath_linalg.solve1
-except (ImportError, AttributeError):  # pragma: no cover - other numpy layouts
-    _SOLVE1 = None
-
-
-def _solve(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Batched solve a x = b, (C, n, n) and (C, n); NaN rows where a is singular."""
-    if _SOLVE1 is None:  # pragma: no cover
-        return _solve_numpy(a, b)
-    # no errstate here (it costs as much as the solve): the 1/cond_max floor keeps a regular,
-    # and a NaN row (a warning at most) falls back to alpha = 0 in the caller
-    out: FloatArray = _SOLVE1(a, b)
+        for ch in range(b.shape[0]):
+            with contextlib.suppress(np.linalg.LinAlgError):
+                out[ch] = np.linalg.solve(a[ch], b[ch])
     return out
 
 
@@ -320,10 +307,7 @@ class WindowSolver:
         return self._finish(alpha, keep, y, total)
 
     def _solve_alpha(self) -> None:
-        if _SOLVE1 is not None:
-            _SOLVE1(self._a, self._r, out=self._alpha)
-        else:  # pragma: no cover
-            self._alpha[...] = _solve_numpy(np.ascontiguousarray(self._a), self._r)
+        self._alpha[...] = _solve(self._a, self._r)
 
     def _finish(
         self, alpha: list[list[float]], keep: list[bool], y: list[list[float]], total: float
@@ -364,10 +348,7 @@ class WindowSolver:
                     tiny = True
         if tiny:
             np.add(diag, self._odiag, out=diag)
-        if _SOLVE1 is not None:
-            _SOLVE1(self._a, self._r, out=self._alpha)
-        else:  # pragma: no cover
-            self._solve_alpha()
+        self._solve_alpha()
         alpha = self._alpha.tolist()
         # fit_kept unrolled: the root bound (false for NaN), the explained residual share
         l0, l1, l2, l3 = self._limit
