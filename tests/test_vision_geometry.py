@@ -197,4 +197,4 @@ def test_offboard_calibrate_points_file(tmp_path: Path) -> None:
     assert pose_difference(load_extrinsic(out).T_LC, truth)[0] < 1e-4
     bad = tmp_path / "bad.yaml"
     bad.write_text("pairs: [{lab: [0, 0]}]\n")
-    assert cmd_calibrate.run(p.parse_args(["--points", str(bad), "--out", str(out)])) == 1
+    assert cmd_calibrate.run(p.parse_args(["--points", str(bad), "--out", str(out)])) == 2

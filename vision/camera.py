@@ -15,6 +15,9 @@ from typing import Any
 import numpy as np
 import yaml
 
+from offboard.config.errors import ConfigError
+from offboard.config.schema import read_yaml
+
 REPO = Path(__file__).resolve().parent.parent
 CAMERA_DIR = REPO / "mission_configs" / "camera"
 DEFAULT_INTRINSICS_FILE = CAMERA_DIR / "kinect_v2.yaml"
@@ -174,13 +177,11 @@ def _pose_from(d: dict[str, Any], where: str) -> Pose:
 
 
 def _load_yaml(path: Path) -> dict[str, Any]:
+    """The file through the config layer's strict reader (duplicate keys are errors)."""
     try:
-        data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise CameraFileError(f"{path}: cannot read: {exc}") from exc
-    if not isinstance(data, dict):
-        raise CameraFileError(f"{path}: expected a mapping at the top level")
-    return data
+        return dict(read_yaml(path))
+    except ConfigError as exc:
+        raise CameraFileError(str(exc)) from None
 
 
 def load_rig(path: Path | str = DEFAULT_INTRINSICS_FILE) -> KinectRig:

@@ -23,13 +23,14 @@ import argparse
 import json
 import math
 import sys
-from pathlib import Path
+from collections.abc import Mapping
 
 import cv2
 import numpy as np
-import yaml
 
 from offboard.app import args as checks
+from offboard.config.errors import ConfigError
+from offboard.config.schema import read_yaml
 from vision.calibration import (
     BoardSpec,
     CalibrationError,
@@ -118,14 +119,12 @@ def _image(args: argparse.Namespace) -> np.ndarray:
     return img
 
 
-def _yaml(path: str) -> dict[str, object]:
+def _yaml(path: str) -> Mapping[str, object]:
+    """The strict reader of every config file: duplicate keys are errors naming the key."""
     try:
-        data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise CalibrationError(f"{path}: {exc}") from exc
-    if not isinstance(data, dict):
-        raise CalibrationError(f"{path}: expected a mapping")
-    return data
+        return read_yaml(path)
+    except ConfigError as exc:
+        raise CalibrationError(str(exc)) from None
 
 
 def solve(args: argparse.Namespace) -> tuple[Extrinsic, dict[str, float]]:
@@ -173,7 +172,7 @@ def run(args: argparse.Namespace) -> int:
         ext, extra = solve(args)
     except (CalibrationError, CameraFileError) as exc:
         print(f"offboard calibrate: {exc}", file=sys.stderr)
-        return 1
+        return 2  # a bad input, like every command's (offboard.app.cli)
     out = args.out or (None if args.synthetic else str(DEFAULT_EXTRINSIC_FILE))
     if out:
         save_extrinsic(ext, out)

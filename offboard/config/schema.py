@@ -15,7 +15,7 @@ import dataclasses
 import re
 import types
 import typing
-from collections.abc import Collection, Iterator, Mapping
+from collections.abc import Collection, Hashable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeVar
@@ -68,27 +68,65 @@ T = TypeVar("T")
 
 
 class _StrictLoader(yaml.SafeLoader):
-    """SafeLoader that rejects duplicate keys and reads 1e-3 / 1e3 as floats (YAML 1.2)."""
+    """SafeLoader that rejects duplicate keys and reads 1e-3 / 1e3 as floats (YAML 1.2). It
+    keeps the key path of the node being built, so a duplicate is named by its dotted path."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self.key_path: list[str | int] = []
+
+
+class _DuplicateKey(yaml.YAMLError):
+    def __init__(self, where: str, key: object, line: int, first_line: int) -> None:
+        super().__init__(f"{where}: duplicate key {key!r}")
+        self.where, self.key, self.line, self.first_line = where, key, line, first_line
+
+
+def _dotted(parts: list[str | int]) -> str:
+    out = ""
+    for part in parts:
+        out = join(out, part)
+    return out
+
+
+def _construct_child(loader: _StrictLoader, node: yaml.Node, step: str | int) -> object:
+    loader.key_path.append(step)
+    try:
+        return loader.construct_object(node, deep=True)
+    finally:
+        loader.key_path.pop()
 
 
 def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode) -> dict[Any, Any]:
     seen: dict[Any, Any] = {}
+    first: dict[Any, int] = {}
     for key_node, value_node in node.value:
         key = loader.construct_object(key_node, deep=True)
-        if key in seen:
+        if not isinstance(key, Hashable):
             raise yaml.constructor.ConstructorError(
-                "while constructing a mapping",
-                node.start_mark,
-                f"duplicate key {key!r}",
+                "while constructing a mapping", node.start_mark, "found unhashable key",
                 key_node.start_mark,
             )
-        seen[key] = loader.construct_object(value_node, deep=True)
+        line = key_node.start_mark.line + 1
+        if key in seen:
+            where = _dotted([*loader.key_path, str(key)])
+            raise _DuplicateKey(where, key, line, first[key])
+        first[key] = line
+        seen[key] = _construct_child(loader, value_node, str(key))
     return seen
+
+
+def _construct_sequence(loader: _StrictLoader, node: yaml.SequenceNode) -> list[object]:
+    return [_construct_child(loader, child, i) for i, child in enumerate(node.value)]
 
 
 _StrictLoader.add_constructor(
     yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
     _construct_mapping,
+)
+_StrictLoader.add_constructor(
+    yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG,
+    _construct_sequence,
 )
 _StrictLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
@@ -111,6 +149,9 @@ def read_yaml(path: str | Path) -> Mapping[str, object]:
         raise ConfigError(p, f"line {at}", bad, line=at) from None
     try:
         data = yaml.load(text, Loader=_StrictLoader)
+    except _DuplicateKey as exc:
+        rule = f"duplicate key {exc.key!r} at line {exc.line} (first at line {exc.first_line})"
+        raise ConfigError(p, exc.where, rule, line=exc.line) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else None

@@ -35,10 +35,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
 import zenoh
 
+from offboard.config.errors import ConfigError
 from offboard.config.links import ZENOH_ENDPOINT_RE
+from offboard.config.schema import read_yaml
 from offboard.io.zenoh_acl import DEFAULT_OPERATORS, AclError, access_control, read_users
 
 log = logging.getLogger(__name__)
@@ -93,15 +94,9 @@ class ZenohAuth:
         """Read ``user``, ``password``, ``dictionary_file`` (relative to the file) from YAML."""
         p = Path(path)
         try:
-            doc = yaml.safe_load(p.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise LinkConfigError(f"{p}: cannot read: {exc.strerror}") from exc
-        except UnicodeDecodeError as exc:
-            raise LinkConfigError(f"{p}: not UTF-8 text ({exc.reason})") from None
-        except yaml.YAMLError as exc:
-            raise LinkConfigError(f"{p}: bad YAML: {exc}") from exc
-        if not isinstance(doc, dict):
-            raise LinkConfigError(f"{p}: expected a mapping with user, password, dictionary_file")
+            doc: dict[str, Any] = dict(read_yaml(p))  # strict: duplicate keys are errors
+        except ConfigError as exc:
+            raise LinkConfigError(str(exc)) from None
         unknown = set(doc) - {
             "user",
             "password",

@@ -4,19 +4,21 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
 from offboard.app.cmd_identify.common import (
-    check_keys,
     emit,
     load_vehicle_file,
     maybe_write,
     num,
-    read_yaml,
+    opt_num,
+    read_bench_file,
+    section,
 )
-from offboard.config.errors import ConfigError
+from offboard.config.schema import SpecError, config_errors
 from offboard.core.ident import geometry as geo
 from offboard.core.ident import pendulum as pe
 
@@ -26,92 +28,85 @@ TABLE_3_1 = (0.01275, 0.01278, 0.02271)  # CAD, thesis Table 3.1
 
 # --- pendulum --------------------------------------------------------------------------------
 
-_LOAD_KEYS = {
-    "mass_kg",
-    "mass_u_kg",
-    "periods_s",
-    "times_s",
-    "oscillations",
-    "resolution_s",
+_LOAD_KEYS = (
     "inertia_kg_m2",
     "inertia_u_kg_m2",
-}
+    "mass_kg",
+    "mass_u_kg",
+    "oscillations",
+    "periods_s",
+    "resolution_s",
+    "times_s",
+)
+_PENDULUM_KEYS = (
+    "axes",
+    "disc",
+    "mass_resolution_kg",
+    "period_resolution_s",
+    "radius_m",
+    "radius_u_m",
+    "reference",
+    "schema",
+    "source",
+    "wire_length_m",
+    "wire_length_u_m",
+)
 
 
 def _load_set(
-    path: Path, node: Any, where: str, res_default: float, mres: float
-) -> tuple[pe.Load, dict[str, Any]]:
-    node = check_keys(path, node, _LOAD_KEYS, where)
-    res = num(path, node, "resolution_s", where, default=res_default)
-    if "periods_s" in node:
-        raw = node["periods_s"]
-        vals = raw if isinstance(raw, list) else [raw]
+    node: object, where: str, res_default: float, mres: float
+) -> tuple[pe.Load, Mapping[str, object]]:
+    m = section(node, _LOAD_KEYS, where)
+    res = num(m, "resolution_s", where, default=res_default)
+    if "periods_s" in m:
+        raw = m["periods_s"]
         osc = 1
-    elif "times_s" in node:
-        raw = node["times_s"]
-        vals = raw if isinstance(raw, list) else [raw]
-        osc = int(num(path, node, "oscillations", where))
+    elif "times_s" in m:
+        raw = m["times_s"]
+        osc = int(num(m, "oscillations", where))
         res = res / osc
     else:
-        raise ConfigError(
-            path, where, "needs periods_s (one oscillation) or times_s + oscillations"
-        )
+        raise SpecError(where, "needs periods_s (one oscillation) or times_s + oscillations")
+    vals = raw if isinstance(raw, list) else [raw]
     try:
-        periods = tuple(float(v) / osc for v in vals)
-        ps = pe.PeriodSet(periods, res)
+        ps = pe.PeriodSet(tuple(float(v) / osc for v in vals), res)  # type: ignore[arg-type]
     except (TypeError, ValueError) as exc:
-        raise ConfigError(path, where, str(exc)) from exc
-    mass = num(path, node, "mass_kg", where)
-    mu = num(path, node, "mass_u_kg", where, default=mres / math.sqrt(12.0))
-    return pe.Load(mass, ps, mu), node
+        raise SpecError(where, str(exc)) from exc
+    mass = num(m, "mass_kg", where)
+    mu = num(m, "mass_u_kg", where, default=mres / math.sqrt(12.0))
+    return pe.Load(mass, ps, mu), m
 
 
-def pendulum(args: argparse.Namespace) -> int:
-    path = Path(args.input)
-    doc = read_yaml(path, "offboard.bench.pendulum/1")
-    check_keys(
-        path,
-        doc,
-        {
-            "schema",
-            "source",
-            "period_resolution_s",
-            "mass_resolution_kg",
-            "disc",
-            "radius_m",
-            "radius_u_m",
-            "wire_length_m",
-            "wire_length_u_m",
-            "reference",
-            "axes",
-        },
-        "",
-    )
-    res = num(path, doc, "period_resolution_s", "", default=0.0)
-    mres = num(path, doc, "mass_resolution_kg", "", default=0.0)
-    disc, _ = _load_set(path, doc.get("disc"), "disc", res, mres)
+def _read_pendulum(path: Path) -> tuple[pe.TrifilarSetup, dict[str, pe.Load]]:
+    """The trifilar setup and the loaded bodies of a pendulum file (SpecError naming the key)."""
+    doc = section(read_bench_file(path, "offboard.bench.pendulum/1"), _PENDULUM_KEYS, "")
+    res = num(doc, "period_resolution_s", "", default=0.0)
+    mres = num(doc, "mass_resolution_kg", "", default=0.0)
+    disc, _ = _load_set(doc.get("disc"), "disc", res, mres)
     ref = None
     if doc.get("reference") is not None:
-        rl, rnode = _load_set(path, doc["reference"], "reference", res, mres)
+        rl, rnode = _load_set(doc["reference"], "reference", res, mres)
         ref = pe.Reference(
             rl,
-            num(path, rnode, "inertia_kg_m2", "reference"),
-            num(path, rnode, "inertia_u_kg_m2", "reference", default=0.0),
+            num(rnode, "inertia_kg_m2", "reference"),
+            num(rnode, "inertia_u_kg_m2", "reference", default=0.0),
         )
     setup = pe.TrifilarSetup(
         disc_mass_kg=disc.mass_kg,
         disc=disc.periods,
         disc_mass_u_kg=disc.mass_u_kg,
-        radius_m=num(path, doc, "radius_m", "", allow_none=True),
-        radius_u_m=num(path, doc, "radius_u_m", "", default=0.0),
-        wire_length_m=num(path, doc, "wire_length_m", "", allow_none=True),
-        wire_length_u_m=num(path, doc, "wire_length_u_m", "", default=0.0),
+        radius_m=opt_num(doc, "radius_m", ""),
+        radius_u_m=num(doc, "radius_u_m", "", default=0.0),
+        wire_length_m=opt_num(doc, "wire_length_m", ""),
+        wire_length_u_m=num(doc, "wire_length_u_m", "", default=0.0),
         reference=ref,
     )
-    axes_node = check_keys(path, doc.get("axes"), {"x", "y", "z"}, "axes")
-    bodies = {a: _load_set(path, n, f"axes.{a}", res, mres)[0] for a, n in axes_node.items()}
-    result = pe.identify_trifilar(setup, bodies)
-    params, prov, vpath = load_vehicle_file(args.vehicle)
+    axes_node = section(doc.get("axes"), ("x", "y", "z"), "axes")
+    bodies = {a: _load_set(n, f"axes.{a}", res, mres)[0] for a, n in axes_node.items()}
+    return setup, bodies
+
+
+def _pendulum_text(path: Path, result: pe.TrifilarResult, ref: pe.Reference | None) -> list[str]:
     text = [
         f"trifilar pendulum ({path}): k = r^2/(4 pi^2 L) = {result.geometry_constant_m:.6g}"
         f" +- {result.geometry_constant_u_m:.2g} m from {result.k_source}"
@@ -127,6 +122,16 @@ def pendulum(args: argparse.Namespace) -> int:
         f"{'axis':<5}{'T (s)':>9}{'I (kg m^2)':>13}{'u (1 sigma)':>13}"
         f"{'Table 2.1':>11}{'CAD 3.1':>9}"
     )
+    return text
+
+
+def pendulum(args: argparse.Namespace) -> int:
+    path = Path(args.input)
+    with config_errors(path):
+        setup, bodies = _read_pendulum(path)
+    result = pe.identify_trifilar(setup, bodies)
+    params, prov, _ = load_vehicle_file(args.vehicle)
+    text = _pendulum_text(path, result, setup.reference)
     rep_axes: dict[str, Any] = {}
     for i, a in enumerate("xyz"):
         if a not in result.bodies:
@@ -162,7 +167,6 @@ def pendulum(args: argparse.Namespace) -> int:
         maybe_write(args, params, prov, report)
     elif args.write:
         raise ValueError("--write needs the periods of all three axes x, y, z")
-    del vpath
     emit(args, report, text)
     return 0
 
@@ -184,14 +188,18 @@ _GEO_KEYS = (
 
 def geometry(args: argparse.Namespace) -> int:
     path = Path(args.input)
-    doc = read_yaml(path, "offboard.bench.geometry/1")
-    check_keys(path, doc, {"schema", "source", "n_arms", "n_motors", "arm_model", *_GEO_KEYS}, "")
-    arm_model = doc.get("arm_model", "printed")
-    if arm_model not in ("printed", "offset-rod"):
-        raise ConfigError(path, "arm_model", "expected one of printed, offset-rod")
-    kw = {k: num(path, doc, k, "") for k in _GEO_KEYS}
-    n_arms = int(args.arms if args.arms is not None else num(path, doc, "n_arms", "", 1.0))
-    n_mot = int(num(path, doc, "n_motors", "", 4.0))
+    with config_errors(path):
+        doc = section(
+            read_bench_file(path, "offboard.bench.geometry/1"),
+            ("schema", "source", "n_arms", "n_motors", "arm_model", *_GEO_KEYS),
+            "",
+        )
+        arm_model = doc.get("arm_model", "printed")
+        if arm_model not in ("printed", "offset-rod"):
+            raise SpecError("arm_model", "expected one of printed, offset-rod")
+        kw = {k: num(doc, k, "") for k in _GEO_KEYS}
+        n_arms = int(args.arms if args.arms is not None else num(doc, "n_arms", "", 1.0))
+        n_mot = int(num(doc, "n_motors", "", 4.0))
     gm = geo.GeometryModel(**kw, n_arms=n_arms, n_motors=n_mot, arm_model=arm_model)
     r = geo.geometry_inertia(gm)
     alt_arms = 4 if n_arms != 4 else 1

@@ -4,15 +4,22 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from offboard.config.errors import ConfigError
 from offboard.config.paths import resolve
+from offboard.config.schema import (
+    SpecError,
+    as_mapping,
+    check_keys,
+    get_float,
+    join,
+    read_yaml,
+)
 from offboard.config.vehicle import dump_vehicle, load_vehicle, load_vehicle_provenance
 from offboard.core.ident import flight as fl
 from offboard.core.types import VehicleParams
@@ -60,52 +67,34 @@ def json_default(o: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
-def read_yaml(path: Path, schema: str) -> dict[str, Any]:
-    try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(path, "", f"cannot read: {exc}") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise ConfigError(
-            path, "", f"bad YAML: {exc}", line=mark.line + 1 if mark is not None else None
-        ) from exc
-    if not isinstance(doc, dict) or doc.get("schema") != schema:
+def read_bench_file(path: Path, schema: str) -> Mapping[str, object]:
+    """A bench YAML file read by the one strict loader (duplicate keys are errors), its
+    ``schema`` checked."""
+    doc = read_yaml(path)
+    if doc.get("schema") != schema:
         raise ConfigError(path, "schema", f"expected {schema}")
     return doc
 
 
-def num(
-    path: Path,
-    node: dict[str, Any],
-    key: str,
-    where: str,
-    default: float | None = None,
-    allow_none: bool = False,
-) -> Any:
-    full = f"{where}.{key}" if where else key
-    if key not in node or node[key] is None:
-        if default is not None or allow_none:
-            return default
-        raise ConfigError(path, full, "required")
-    v = node[key]
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(float(v)):
-        raise ConfigError(path, full, f"must be a finite number, got {v!r}")
-    return float(v)
+def num(node: Mapping[str, object], key: str, where: str, default: float | None = None) -> float:
+    """``node[key]`` as a finite number; absent or null gives ``default`` (required if None)."""
+    if node.get(key) is None:
+        if default is None:
+            raise SpecError(join(where, key), "required key missing")
+        return default
+    return get_float(node, key, where)
 
 
-def check_keys(path: Path, node: Any, allowed: set[str], where: str) -> dict[str, Any]:
-    if not isinstance(node, dict):
-        raise ConfigError(path, where, "expected a mapping")
-    for k in node:
-        if k not in allowed:
-            raise ConfigError(
-                path,
-                f"{where}.{k}" if where else str(k),
-                f"unknown key (allowed: {', '.join(sorted(allowed))})",
-            )
-    return node
+def opt_num(node: Mapping[str, object], key: str, where: str) -> float | None:
+    """``node[key]`` as a finite number, or None when absent or null."""
+    return None if node.get(key) is None else get_float(node, key, where)
 
+
+def section(node: object, allowed: Iterable[str], where: str) -> Mapping[str, object]:
+    """``node`` as a mapping holding only ``allowed`` keys (SpecError naming the key)."""
+    m = as_mapping(node, where)
+    check_keys(m, allowed, where)
+    return m
 
 
 def estimate_json(e: fl.Estimate) -> dict[str, float]:
