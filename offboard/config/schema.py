@@ -6,7 +6,8 @@ those of :mod:`offboard.core.spec`: they raise ``SpecError(key, rule)`` with the
 :func:`config_errors` turns those into :class:`ConfigError` naming the file. :func:`read_yaml`
 parses a file strictly (duplicate keys are errors; ``1e-3`` is a number as in YAML 1.2), and
 :func:`read_dataclass` fills any frozen dataclass of typed fields (floats, ints, bools, strs,
-Literals, 3-vectors, nested dataclasses) from a mapping on top of a base value.
+Literals, paths, 3-vectors, nested dataclasses) from a mapping on top of a base value; a field
+declared with :func:`checked` also carries its bounds or choices.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import dataclasses
 import re
 import types
 import typing
-from collections.abc import Collection, Hashable, Iterator, Mapping
+from collections.abc import Collection, Hashable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeVar
@@ -48,6 +49,7 @@ __all__ = [
     "SpecError",
     "as_mapping",
     "check_keys",
+    "checked",
     "config_errors",
     "get_bool",
     "get_float",
@@ -186,49 +188,88 @@ def config_errors(file: str | Path, prefix: str = "") -> Iterator[None]:
         raise ConfigError(file, prefix, str(exc)) from None
 
 
+_RULES = "offboard.config.rules"  # the dataclass field metadata key of checked()
+_Rules = Mapping[str, Any]
+_DEFAULT_RULES: _Rules = {"scalar": True}
+
+
+def checked(
+    default: object,
+    *,
+    min: float | None = None,
+    max: float | None = None,
+    gt: float | None = None,
+    choices: Sequence[str] | None = None,
+    scalar: bool = True,
+) -> Any:
+    """A dataclass field whose value :func:`read_dataclass` checks: bounds for a number (or
+    each item of a vector), ``choices`` for a string; ``scalar=False``: a vector needs all
+    its items (no broadcast)."""
+    rules = {"min": min, "max": max, "gt": gt, "choices": choices, "scalar": scalar}
+    return dataclasses.field(default=default, metadata={_RULES: rules})
+
+
+
+
 def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
-def _read_value(tp: Any, value: object, where: str, base: object, nonneg: bool) -> object:
+def _read_union(tp: Any, value: object, where: str, base: object, rules: _Rules) -> object:
+    args = typing.get_args(tp)
+    if value is None and type(None) in args:
+        return None
+    inner = [a for a in args if a is not type(None)]
+    if len(inner) == 1:
+        return _read_value(inner[0], value, where, base, rules)
+    raise SpecError(where, f"unsupported field type {tp}")  # pragma: no cover
+
+
+def _read_int(value: object, where: str, rules: _Rules) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise SpecError(where, f"expected an integer, got {describe(value)}")
+    lo, hi = rules.get("min"), rules.get("max")
+    if lo is not None and value < lo:
+        raise SpecError(where, f"must be >= {lo:g}, got {value}")
+    if hi is not None and value > hi:
+        raise SpecError(where, f"must be <= {hi:g}, got {value}")
+    return value
+
+
+def _read_str(value: object, where: str, rules: _Rules) -> str:
+    if not isinstance(value, str):
+        raise SpecError(where, f"expected a string, got {describe(value)}")
+    choices = rules.get("choices")
+    if choices is not None and value not in choices:
+        raise SpecError(where, f"expected one of: {', '.join(choices)}; got {value!r}")
+    return value
+
+
+def _read_value(tp: Any, value: object, where: str, base: object, rules: _Rules) -> object:
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
+    bounds = {k: rules.get(k) for k in ("min", "max", "gt")}
     if origin is typing.Literal:
-        choices = [str(a) for a in args]
-        if not isinstance(value, str) or value not in choices:
-            raise SpecError(where, f"expected one of: {', '.join(choices)}; got {value!r}")
-        return value
+        return _read_str(value, where, {"choices": [str(a) for a in args]})
     if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        inner = [a for a in args if a is not type(None)]
-        if len(inner) == 1:
-            return _read_value(inner[0], value, where, base, nonneg)
-        raise SpecError(where, f"unsupported field type {tp}")  # pragma: no cover
+        return _read_union(tp, value, where, base, rules)
     if origin is tuple:
-        if len(args) == 2 and args[1] is Ellipsis:
+        if not all(a is float for a in args):
             raise SpecError(where, f"unsupported field type {tp}")  # pragma: no cover
-        if all(a is float for a in args):
-            return to_floats(
-                value, where, len(args), min=0.0 if nonneg else None, allow_scalar=True
-            )
-        raise SpecError(where, f"unsupported field type {tp}")  # pragma: no cover
+        scalar = bool(rules.get("scalar", True))
+        return to_floats(value, where, len(args), allow_scalar=scalar, **bounds)
     if tp is bool:
         if not isinstance(value, bool):
             raise SpecError(where, f"expected true or false, got {describe(value)}")
         return value
     if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise SpecError(where, f"expected an integer, got {describe(value)}")
-        if nonneg and value < 0:
-            raise SpecError(where, f"must be >= 0, got {value}")
-        return value
+        return _read_int(value, where, rules)
     if tp is float:
-        return to_float(value, where, min=0.0 if nonneg else None)
+        return to_float(value, where, min=bounds["min"], max=bounds["max"], gt=bounds["gt"])
     if tp is str:
-        if not isinstance(value, str):
-            raise SpecError(where, f"expected a string, got {describe(value)}")
-        return value
+        return _read_str(value, where, rules)
+    if tp is Path:
+        return Path(_read_str(value, where, rules))
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return read_dataclass(tp, as_mapping(value, where), where, base=base)
     raise SpecError(where, f"unsupported field type {tp}")  # pragma: no cover
@@ -255,6 +296,7 @@ def read_dataclass(
     names = [f.name for f in fields if f.name not in skip]
     check_keys(m, names, path, required=required)
     hints = _hints(cls)
+    field_rules = {f.name: f.metadata.get(_RULES, _DEFAULT_RULES) for f in fields}
     start: Any = cls() if base is None else base
     changes: dict[str, object] = {}
     for name in names:
@@ -274,7 +316,10 @@ def read_dataclass(
                 nonneg=nonneg,
             )
         else:
-            changes[name] = _read_value(tp, m[name], where, sub_base, nonneg and name not in signed)
+            rules = dict(field_rules[name])
+            if nonneg and name not in signed and rules.get("min") is None:
+                rules["min"] = 0.0
+            changes[name] = _read_value(tp, m[name], where, sub_base, rules)
     try:
         return dataclasses.replace(start, **changes)  # type: ignore[no-any-return]
     except ValueError as exc:
