@@ -45,32 +45,78 @@ SCHEMA = "offboard.mission/1"
 __all__ = ["SCHEMA", "ConfigError", "load_mission", "mission_from_mapping"]
 
 
+_KEYS = (
+    "schema",
+    "name",
+    "takeoff",
+    "landing",
+    "transfer_speed_m_s",
+    "yaw",
+    "tolerances",
+    "segments",
+    "description",
+)
+_SEGMENT_KEYS = (
+    "name",
+    "trajectory",
+    "duration_s",
+    "tolerance_m",
+    "end_tolerance_m",
+    "settle_timeout_s",
+    "scored",
+    "offset_m",
+)
+
+
+def _takeoff(m: Mapping[str, object], path: str) -> tuple[float | None, float]:
+    """(altitude, duration) of the take-off; no altitude when ``takeoff: false``."""
+    if m.get("takeoff") is False:  # the first segment takes off by itself (ch5 path)
+        return None, 4.0
+    to = get_mapping(m, "takeoff", path, default={})
+    where = join(path, "takeoff")
+    check_keys(to, ("altitude_m", "duration_s"), where)
+    alt = get_float(to, "altitude_m", where, default=1.0, gt=0.1, max=2.4)
+    return alt, get_float(to, "duration_s", where, default=4.0, gt=0.5)
+
+
+def _segment(
+    item: object, w: str, i: int, tracking: float, end: float, settle: float
+) -> Segment:
+    """Segment ``i`` at ``w``; the tolerances not given are the mission's defaults."""
+    s = as_mapping(item, w)
+    check_keys(s, _SEGMENT_KEYS, w, required=("trajectory",))
+    traj: Trajectory = make_trajectory(get_mapping(s, "trajectory", w), join(w, "trajectory"))
+    if "offset_m" in s:
+        traj = Shifted(traj, get_vec3(s, "offset_m", w))
+    dur: float | None = get_float(s, "duration_s", w, default=float("nan"), gt=0.0)
+    if dur != dur:  # absent
+        if traj.duration_s == float("inf"):
+            raise SpecError(join(w, "duration_s"), "required: the trajectory lasts forever")
+        dur = None
+    try:
+        return Segment(
+            name=get_str(s, "name", w, default=f"segment {i}"),
+            trajectory=traj,
+            duration_s=dur,
+            tolerance_m=get_float(s, "tolerance_m", w, default=tracking, gt=0.0),
+            end_tolerance_m=get_float(s, "end_tolerance_m", w, default=end, gt=0.0),
+            settle_timeout_s=get_float(s, "settle_timeout_s", w, default=settle, min=0.0),
+            scored=get_bool(s, "scored", w, default=True),
+        )
+    except SpecError:
+        raise
+    except ValueError as exc:
+        raise SpecError(w, str(exc)) from None
+
+
 def mission_from_mapping(m: Mapping[str, object], path: str = "") -> Mission:
     """Build a Mission from a parsed mapping; raises SpecError naming the dotted key."""
-    keys = (
-        "schema",
-        "name",
-        "takeoff",
-        "landing",
-        "transfer_speed_m_s",
-        "yaw",
-        "tolerances",
-        "segments",
-        "description",
-    )
-    check_keys(m, keys, path, required=("schema", "name", "segments"))
+    check_keys(m, _KEYS, path, required=("schema", "name", "segments"))
     schema = get_str(m, "schema", path)
     if schema != SCHEMA:
         raise SpecError(join(path, "schema"), f"expected {SCHEMA!r}, got {schema!r}")
     name = get_str(m, "name", path)
-    alt: float | None
-    if m.get("takeoff") is False:  # the first segment takes off by itself (ch5 path)
-        alt, to_s = None, 4.0
-    else:
-        to = get_mapping(m, "takeoff", path, default={})
-        check_keys(to, ("altitude_m", "duration_s"), join(path, "takeoff"))
-        alt = get_float(to, "altitude_m", join(path, "takeoff"), default=1.0, gt=0.1, max=2.4)
-        to_s = get_float(to, "duration_s", join(path, "takeoff"), default=4.0, gt=0.5)
+    alt, to_s = _takeoff(m, path)
     la = get_mapping(m, "landing", path, default={})
     check_keys(la, ("duration_s",), join(path, "landing"))
     la_s = get_float(la, "duration_s", join(path, "landing"), default=4.0, gt=0.5)
@@ -81,51 +127,10 @@ def mission_from_mapping(m: Mapping[str, object], path: str = "") -> Mission:
     end = get_float(tol, "end_m", tp, default=0.15, gt=0.0)
     settle = get_float(tol, "settle_timeout_s", tp, default=5.0, min=0.0)
     raw = get_list(m, "segments", path, min_len=1)
-    segs: list[Segment] = []
-    for i, item in enumerate(raw):
-        w = join(join(path, "segments"), i)
-        s = as_mapping(item, w)
-        check_keys(
-            s,
-            (
-                "name",
-                "trajectory",
-                "duration_s",
-                "tolerance_m",
-                "end_tolerance_m",
-                "settle_timeout_s",
-                "scored",
-                "offset_m",
-            ),
-            w,
-            required=("trajectory",),
-        )
-        traj: Trajectory = make_trajectory(get_mapping(s, "trajectory", w), join(w, "trajectory"))
-        if "offset_m" in s:
-            traj = Shifted(traj, get_vec3(s, "offset_m", w))
-        dur = get_float(s, "duration_s", w, default=float("nan"), gt=0.0)
-        if dur != dur:  # absent
-            if traj.duration_s == float("inf"):
-                raise SpecError(join(w, "duration_s"), "required: the trajectory lasts forever")
-            dur_opt = None
-        else:
-            dur_opt = dur
-        try:
-            segs.append(
-                Segment(
-                    name=get_str(s, "name", w, default=f"segment {i}"),
-                    trajectory=traj,
-                    duration_s=dur_opt,
-                    tolerance_m=get_float(s, "tolerance_m", w, default=tracking, gt=0.0),
-                    end_tolerance_m=get_float(s, "end_tolerance_m", w, default=end, gt=0.0),
-                    settle_timeout_s=get_float(s, "settle_timeout_s", w, default=settle, min=0.0),
-                    scored=get_bool(s, "scored", w, default=True),
-                )
-            )
-        except SpecError:
-            raise
-        except ValueError as exc:
-            raise SpecError(w, str(exc)) from None
+    sp = join(path, "segments")
+    segs = [
+        _segment(item, join(sp, i), i, tracking, end, settle) for i, item in enumerate(raw)
+    ]
     return Mission(
         name=name,
         segments=tuple(segs),
