@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from typing import Any
 
 from offboard.app import args as checks
 from offboard.app.cmd_identify.bench_inertia import geometry, pendulum
@@ -32,129 +33,105 @@ from offboard.io.ulog import is_ulog_path
 __all__ = ["add_arguments", "read_bench_csv", "run"]
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    sub = p.add_subparsers(dest="what", metavar="WHAT", required=True)
+def _common(sp: argparse.ArgumentParser) -> None:
+    """--vehicle, --write, --json: every subcommand that updates a vehicle file."""
+    sp.add_argument(
+        "--vehicle", default="s500", help="vehicle file to start from (name or path; default s500)"
+    )
+    sp.add_argument(
+        "--write", metavar="PATH", help="write the updated vehicle file to PATH (may be the input)"
+    )
+    sp.add_argument("--json", action="store_true", help="one JSON object on stdout")
 
-    def common(sp: argparse.ArgumentParser) -> None:
-        sp.add_argument(
-            "--vehicle",
-            default="s500",
-            help="vehicle file to start from (name or path; default s500)",
-        )
-        sp.add_argument(
-            "--write",
-            metavar="PATH",
-            help="write the updated vehicle file to PATH (may be the input)",
-        )
-        sp.add_argument("--json", action="store_true", help="one JSON object on stdout")
 
+# flight: option, choices (the first is the default), help
+_FLIGHT_CHOICES = (
+    ("--rates", ("auto", "groundtruth", "gyro"),
+     "ULog only: angular rates from SIH's ground truth (auto: if logged) or the gyro"),
+    ("--source", ("auto", "actuators", "cmd"),
+     "where the applied thrust comes from (auto: actuators if logged)"),
+    ("--method", ("imu", "velocity"), "specific force (IMU records) or state-velocity increments"),
+)
+# flight: option, type, default, help
+_FLIGHT_NUMBERS = (
+    ("--t0", checks.real(ge=-1e9, le=1e9, unit="s"), -math.inf, "start of the span used (s)"),
+    ("--t1", checks.real(ge=-1e9, le=1e9, unit="s"), math.inf, "end of the span used (s)"),
+    ("--z-min", checks.real(ge=-100.0, le=100.0, unit="m"), 0.15,
+     "airborne above this height (m)"),
+    ("--u-min", checks.fraction(), 0.1,
+     "ULog only: airborne needs the mean motor command above this (0..1)"),
+    ("--window", checks.real(gt=0.0, le=60.0, unit="s"), 0.1, "rate-increment window (s)"),
+    ("--blocks", checks.count(2, 10_000), 10, "batch-means blocks for the CIs"),
+)
+
+
+def _add_bench(sub: Any) -> None:
     sp = sub.add_parser("pendulum", help="trifilar pendulum periods -> inertia (eq. 2.34)")
     sp.add_argument("input", help="pendulum YAML (see mission_configs/bench/s500_pendulum.yaml)")
-    common(sp)
+    _common(sp)
     sp = sub.add_parser("geometry", help="cylinders and rods -> inertia (eq. 2.35-2.36)")
     sp.add_argument("input", help="geometry YAML (see mission_configs/bench/s500_geometry.yaml)")
     sp.add_argument(
         "--arms", type=checks.count(1, 64), help="override n_arms (the thesis prints 1)"
     )
-    common(sp)
+    _common(sp)
     sp = sub.add_parser("motor", help="dynamometer CSV -> PWM(f), f(tau), b, c (eq. 2.37-2.38)")
     sp.add_argument("input", help="RCbenchmark 1580 CSV export")
     sp.add_argument(
         "--plot", type=checks.out_dir(), metavar="DIR", help="write motor_fit.png to DIR"
     )
+    pwm_max = checks.real(gt=0.0, le=100_000.0, unit="us")
     sp.add_argument(
-        "--pwm-max",
-        type=checks.real(gt=0.0, le=100_000.0, unit="us"),
-        default=2000.0,
+        "--pwm-max", type=pwm_max, default=2000.0,
         help="ESC maximum: rows at or above are saturated (us)",
     )
     sp.add_argument("--strict", action="store_true", help="any bad row is an error")
     sp.add_argument(
         "--unweighted", action="store_true", help="absolute (not relative) force errors in the fits"
     )
-    common(sp)
+    _common(sp)
+
+
+def _add_flight(sub: Any) -> None:
     sp = sub.add_parser("flight", help="flight log -> mass or thrust scale, hover, inertia")
     sp.add_argument(
         "input", help="flight log (JSONL, offboard.flightlog/1) or PX4 ULog (.ulg, .ulg.xz)"
     )
-    sp.add_argument(
-        "--rates",
-        choices=("auto", "groundtruth", "gyro"),
-        default="auto",
-        help="ULog only: angular rates from SIH's ground truth (auto: if logged) or the gyro",
-    )
-    sp.add_argument(
-        "--source",
-        choices=("auto", "actuators", "cmd"),
-        default="auto",
-        help="where the applied thrust comes from (auto: actuators if logged)",
-    )
-    sp.add_argument(
-        "--method",
-        choices=("imu", "velocity"),
-        default="imu",
-        help="specific force (IMU records) or state-velocity increments",
-    )
+    for flag, choices, text in _FLIGHT_CHOICES:
+        sp.add_argument(flag, choices=choices, default=choices[0], help=text)
     sp.add_argument(
         "--keep-bias",
         action="store_true",
         help="do not remove the accelerometer bias measured at rest before take-off",
     )
     sp.add_argument(
-        "--attribute",
-        choices=("mass", "thrust-scale"),
-        default="mass",
+        "--attribute", choices=("mass", "thrust-scale"), default="mass",
         help="with --write: the thrust error is a mass error or a curve scale",
     )
     sp.add_argument(
         "--inertia", action="store_true", help="with --write: also write the identified inertias"
     )
-    sp.add_argument(
-        "--t0",
-        type=checks.real(ge=-1e9, le=1e9, unit="s"),
-        default=-math.inf,
-        help="start of the span used (s)",
-    )
-    sp.add_argument(
-        "--t1",
-        type=checks.real(ge=-1e9, le=1e9, unit="s"),
-        default=math.inf,
-        help="end of the span used (s)",
-    )
-    sp.add_argument(
-        "--z-min",
-        type=checks.real(ge=-100.0, le=100.0, unit="m"),
-        default=0.15,
-        help="airborne above this height (m)",
-    )
-    sp.add_argument(
-        "--u-min",
-        type=checks.fraction(),
-        default=0.1,
-        help="ULog only: airborne needs the mean motor command above this (0..1)",
-    )
-    sp.add_argument(
-        "--window",
-        type=checks.real(gt=0.0, le=60.0, unit="s"),
-        default=0.1,
-        help="rate-increment window (s)",
-    )
-    sp.add_argument(
-        "--blocks", type=checks.count(2, 10_000), default=10, help="batch-means blocks for the CIs"
-    )
-    common(sp)
+    for flag, kind, default, text in _FLIGHT_NUMBERS:
+        sp.add_argument(flag, type=kind, default=default, help=text)
+    _common(sp)
+
+
+def _add_synth(sub: Any) -> None:
     sp = sub.add_parser("synth-bench", help="write a dynamometer CSV sampled on eq. 2.37-2.38")
     sp.add_argument("output", type=checks.out_file(), help="CSV path")
-    sp.add_argument(
-        "--noise",
-        type=checks.real(ge=0.0, le=1.0),
-        default=0.02,
-        help="relative noise (0.02 = 2 %%)",
-    )
+    noise = checks.real(ge=0.0, le=1.0)
+    sp.add_argument("--noise", type=noise, default=0.02, help="relative noise (0.02 = 2 %%)")
     sp.add_argument("--seed", type=checks.seed(), default=0)
     sp.add_argument(
         "--repeat", type=checks.count(1, 10_000), default=5, help="samples per PWM step"
     )
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    sub = p.add_subparsers(dest="what", metavar="WHAT", required=True)
+    _add_bench(sub)
+    _add_flight(sub)
+    _add_synth(sub)
 
 
 def _check_flight_options(args: argparse.Namespace) -> None:

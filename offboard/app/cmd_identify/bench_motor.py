@@ -15,6 +15,7 @@ import numpy as np
 from offboard.app.cmd_identify.common import emit, load_vehicle_file, maybe_write
 from offboard.core import model
 from offboard.core.ident import motor as mo
+from offboard.core.types import MotorCurve, VehicleParams
 
 # --- motor -----------------------------------------------------------------------------------
 
@@ -38,24 +39,12 @@ def read_bench_csv(path: Path, limits: mo.BenchLimits | None = None) -> mo.Bench
         raise mo.BenchDataError(f"{path}: {exc}") from exc
 
 
-def motor(args: argparse.Namespace) -> int:
-    path = Path(args.input)
-    data = read_bench_csv(path, mo.BenchLimits(pwm_max_us=args.pwm_max))
-    if args.strict and data.excluded:
-        raise mo.BenchDataError(f"{path}: {data.excluded[0]} ({len(data.excluded)} bad rows)")
-    fit = mo.fit_motor(data, relative_weights=not args.unweighted)
-    params, prov, _ = load_vehicle_file(args.vehicle)
-    old = params.motor
-    a2, a1, a0 = fit.a
+def _fit_text(path: Path, data: mo.BenchData, fit: mo.MotorFit, old: MotorCurve) -> list[str]:
     text = [
         f"dynamometer table {path}: {fit.n_rows} rows used, {len(data.excluded)} left out",
         "  PWM_us = a2 f^2 + a1 f + a0 (eq. 2.37, f per motor in N):",
     ]
-    for name, v, se, ref in (
-        ("a2", a2, fit.a_se[0], old.a2),
-        ("a1", a1, fit.a_se[1], old.a1),
-        ("a0", a0, fit.a_se[2], old.a0),
-    ):
+    for name, v, se, ref in zip(("a2", "a1", "a0"), fit.a, fit.a_se, (old.a2, old.a1, old.a0)):
         text.append(
             f"    {name} = {v:10.4f} +- {se:.3g}   (vehicle file {ref:g}: "
             f"{100.0 * (v / ref - 1.0):+.2f} %)"
@@ -64,7 +53,12 @@ def motor(args: argparse.Namespace) -> int:
         f"    residuals: PWM rms {fit.rms(fit.pwm_residual_us):.2f} us, "
         f"force rms {fit.rms(fit.force_residual_n):.4f} N"
     )
-    report: dict[str, Any] = {
+    return text
+
+
+def _fit_report(path: Path, data: mo.BenchData, fit: mo.MotorFit) -> dict[str, Any]:
+    a2, a1, a0 = fit.a
+    return {
         "input": str(path),
         "rows_used": fit.n_rows,
         "excluded": [
@@ -77,11 +71,17 @@ def motor(args: argparse.Namespace) -> int:
         "pwm_residual_rms_us": fit.rms(fit.pwm_residual_us),
         "force_residual_rms_n": fit.rms(fit.force_residual_n),
     }
-    src = f"offboard identify motor {path.as_posix()} ({fit.n_rows} rows)"
-    new_motor = replace(old, a2=a2, a1=a1, a0=a0)
-    for k in ("a2", "a1", "a0"):
-        prov[f"motor.{k}"] = f"{src}: eq. 2.37 fit, force-error least squares"
-    params = replace(params, motor=new_motor)
+
+
+def _rotor_fits(
+    fit: mo.MotorFit,
+    params: VehicleParams,
+    prov: dict[str, str],
+    src: str,
+    text: list[str],
+    report: dict[str, Any],
+) -> VehicleParams:
+    """eq. 2.38 (f = k tau + f0, c = 1/k) and f = b w^2 when the table has the columns."""
     if fit.k_tau_n_per_nm is not None:
         text.append(
             f"  f = k tau + f0 (eq. 2.38): k = {fit.k_tau_n_per_nm:.3f} +- "
@@ -103,34 +103,53 @@ def motor(args: argparse.Namespace) -> int:
         report.update(drag_ratio_m=fit.drag_ratio_m, drag_ratio_se_m=fit.drag_ratio_se_m)
         prov["drag_ratio_m"] = f"{src}: 1/k of eq. 2.38"
         params = replace(params, drag_ratio_m=fit.drag_ratio_m)
-    if fit.thrust_factor is not None:
-        w_h = math.sqrt(params.hover_thrust_n / 4.0 / fit.thrust_factor)
-        text.append(
-            f"  thrust factor b = {fit.thrust_factor:.4g} +- {fit.thrust_factor_se:.2g}"
-            f" N s^2/rad^2 (hover near {w_h:.0f} rad/s), residual rms "
-            f"{fit.rms(fit.speed_residual_n):.4f} N"
-        )
-        report.update(
-            thrust_factor=fit.thrust_factor,
-            thrust_factor_se=fit.thrust_factor_se,
-            hover_speed_rad_s=w_h,
-        )
-        prov["thrust_factor"] = f"{src}: f = b w^2 through the origin"
-        params = replace(params, thrust_factor=fit.thrust_factor)
-    else:
+    if fit.thrust_factor is None:
         text.append("  thrust factor b: no usable speed column, vehicle file value kept")
+        return params
+    w_h = math.sqrt(params.hover_thrust_n / 4.0 / fit.thrust_factor)
+    text.append(
+        f"  thrust factor b = {fit.thrust_factor:.4g} +- {fit.thrust_factor_se:.2g}"
+        f" N s^2/rad^2 (hover near {w_h:.0f} rad/s), residual rms "
+        f"{fit.rms(fit.speed_residual_n):.4f} N"
+    )
+    report.update(
+        thrust_factor=fit.thrust_factor,
+        thrust_factor_se=fit.thrust_factor_se,
+        hover_speed_rad_s=w_h,
+    )
+    prov["thrust_factor"] = f"{src}: f = b w^2 through the origin"
+    return replace(params, thrust_factor=fit.thrust_factor)
+
+
+def _left_out(data: mo.BenchData, fit: mo.MotorFit) -> list[str]:
+    text = [f"  left out: {e}" for e in data.excluded[:12]]
+    if len(data.excluded) > 12:
+        text.append(f"  ... and {len(data.excluded) - 12} more rows left out")
+    return text + [f"  note: {nt}" for nt in (*data.notes, *fit.notes)]
+
+
+def motor(args: argparse.Namespace) -> int:
+    path = Path(args.input)
+    data = read_bench_csv(path, mo.BenchLimits(pwm_max_us=args.pwm_max))
+    if args.strict and data.excluded:
+        raise mo.BenchDataError(f"{path}: {data.excluded[0]} ({len(data.excluded)} bad rows)")
+    fit = mo.fit_motor(data, relative_weights=not args.unweighted)
+    params, prov, _ = load_vehicle_file(args.vehicle)
+    text = _fit_text(path, data, fit, params.motor)
+    report = _fit_report(path, data, fit)
+    src = f"offboard identify motor {path.as_posix()} ({fit.n_rows} rows)"
+    a2, a1, a0 = fit.a
+    new_motor = replace(params.motor, a2=a2, a1=a1, a0=a0)
+    for k in ("a2", "a1", "a0"):
+        prov[f"motor.{k}"] = f"{src}: eq. 2.37 fit, force-error least squares"
+    params = _rotor_fits(fit, replace(params, motor=new_motor), prov, src, text, report)
     f_max = model.force_from_pwm(new_motor, new_motor.pwm_max_us)
     text.append(
         f"  max force per rotor at {new_motor.pwm_max_us:g} us: {f_max:.2f} N; hover "
         f"thrust_norm {model.thrust_norm_from_force(params, params.hover_thrust_n):.3f}"
     )
     report["max_rotor_force_n"] = f_max
-    for e in data.excluded[:12]:
-        text.append(f"  left out: {e}")
-    if len(data.excluded) > 12:
-        text.append(f"  ... and {len(data.excluded) - 12} more rows left out")
-    for nt in (*data.notes, *fit.notes):
-        text.append(f"  note: {nt}")
+    text.extend(_left_out(data, fit))
     if args.plot:
         png = _plot_motor(Path(args.plot), data, fit)
         report["plot"] = str(png)
@@ -138,6 +157,19 @@ def motor(args: argparse.Namespace) -> int:
     maybe_write(args, params, prov, report)
     emit(args, report, text)
     return 0
+
+
+def _panel(
+    top: Any, bottom: Any, x: np.ndarray, f: np.ndarray, grid: np.ndarray, fitted: np.ndarray,
+    label: str, residual: np.ndarray, xlabel: str,
+) -> None:
+    """One column of the figure: f against x with the fit above, the residual below."""
+    top.plot(x, f, ".", ms=3)
+    top.plot(grid, fitted, "-", label=label)
+    top.set_ylabel("f (N)")
+    bottom.plot(x, residual, ".", ms=3)
+    bottom.set_xlabel(xlabel)
+    bottom.set_ylabel("f residual (N)")
 
 
 def _plot_motor(out: Path, data: mo.BenchData, fit: mo.MotorFit) -> Path:
@@ -179,19 +211,11 @@ def _plot_motor(out: Path, data: mo.BenchData, fit: mo.MotorFit) -> Path:
     ):
         tau = data.torque_nm
         tg = np.linspace(0.0, float(tau.max()), 50)
-        ax[0, 1].plot(tau, f, ".", ms=3)
-        ax[0, 1].plot(
-            tg,
-            fit.k_tau_n_per_nm * tg + fit.f0_n,
-            "-",
-            label=f"fit: f = {fit.k_tau_n_per_nm:.2f} τ {fit.f0_n:+.3f}",
-        )
+        label = f"fit: f = {fit.k_tau_n_per_nm:.2f} τ {fit.f0_n:+.3f}"
+        fitted = fit.k_tau_n_per_nm * tg + fit.f0_n
+        _panel(ax[0, 1], ax[1, 1], tau, f, tg, fitted, label, fit.tau_residual_n, "torque τ (N m)")
         ax[0, 1].plot(tg, mo.THESIS_K_TAU * tg + mo.THESIS_F0, "--", lw=1, label="eq. 2.38")
-        ax[0, 1].set_ylabel("f (N)")
         ax[0, 1].legend(fontsize=8)
-        ax[1, 1].plot(tau, fit.tau_residual_n, ".", ms=3)
-        ax[1, 1].set_xlabel("torque τ (N m)")
-        ax[1, 1].set_ylabel("f residual (N)")
     if (
         data.speed_rad_s is not None
         and fit.thrust_factor is not None
@@ -199,13 +223,11 @@ def _plot_motor(out: Path, data: mo.BenchData, fit: mo.MotorFit) -> Path:
     ):
         w = data.speed_rad_s
         wg = np.linspace(0.0, float(w.max()), 100)
-        ax[0, 2].plot(w, f, ".", ms=3)
-        ax[0, 2].plot(wg, fit.thrust_factor * wg**2, "-", label=f"b = {fit.thrust_factor:.3e}")
-        ax[0, 2].set_ylabel("f (N)")
+        label = f"b = {fit.thrust_factor:.3e}"
+        residual = fit.speed_residual_n
+        _panel(ax[0, 2], ax[1, 2], w, f, wg, fit.thrust_factor * wg**2, label, residual,
+               "rotor speed ω (rad/s)")
         ax[0, 2].legend(fontsize=8)
-        ax[1, 2].plot(w, fit.speed_residual_n, ".", ms=3)
-        ax[1, 2].set_xlabel("rotor speed ω (rad/s)")
-        ax[1, 2].set_ylabel("f residual (N)")
     for a in ax.flat:
         a.grid(True, alpha=0.3)
     fig.suptitle("Motor and propeller identification (eq. 2.37, 2.38, f = b ω²)")
