@@ -36,6 +36,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -172,6 +173,79 @@ def _status(snap: dict[str, Any]) -> str:
     return " | ".join(parts) if parts else "(no vehicle yet)"
 
 
+def _worker(
+    vid: str, pad: tuple[float, float], instance: int, zenoh_port: int, vdir: Path,
+    inner: str, gust: bool, period_s: float,
+) -> Worker:
+    """The service of one vehicle in its own process, with its mission and config in ``vdir``."""
+    vdir.mkdir(parents=True, exist_ok=True)
+    mission = write_mission(vdir / "mission.yaml", vid, pad, period_s)
+    cfg = write_config(vdir / "run.yaml", vid, instance, zenoh_port, mission, vdir)
+    cmd = [
+        sys.executable,
+        "-m",
+        "offboard.app.demo_fleet",
+        "--config",
+        str(cfg),
+        "--out",
+        str(vdir),
+        f"--start={pad[0]},{pad[1]}",  # '=': a pad may start with '-'
+        "--inner",
+        inner,
+    ]
+    if not gust:
+        cmd.append("--no-gust")
+    return Worker(vid, cmd, vdir / "worker.log")
+
+
+def _watch(
+    workers: list[Worker], gs: Any, wall0: float, timeout_s: float, status_every_s: float,
+    note: Callable[[str], None],
+) -> dict[str, Any]:
+    """Wait for every worker to end, with a status line now and then; the last snapshot."""
+    next_status = time.monotonic() + status_every_s
+    while any(w.proc.poll() is None for w in workers):
+        if time.monotonic() - wall0 > timeout_s:
+            raise RuntimeError(f"offboard demo: the fleet did not land within {timeout_s} s")
+        time.sleep(0.2)
+        if time.monotonic() >= next_status:
+            next_status += status_every_s
+            note(f"  t {time.monotonic() - wall0:5.1f} s  " + _status(gs.snapshot()))
+    time.sleep(0.3)  # the last samples in flight
+    snap: dict[str, Any] = gs.snapshot()
+    return snap
+
+
+def _fleet_figures(
+    snap: dict[str, Any], workers: list[Worker], ids: list[str], endpoints: list[str],
+    instance0: int, inner: str, record: Path, wall0: float,
+) -> dict[str, Any]:
+    seen = {
+        vid: {
+            "received": d["received"],
+            "lost": d["lost"],
+            "last_mode": (d.get("state") or {}).get("mode"),
+        }
+        for vid, d in snap["vehicles"].items()
+    }
+    results = {w.vehicle_id: w.result for w in workers}
+    n = len(ids)
+    return {
+        "vehicles": ids,
+        "endpoints": endpoints,
+        "instances": [instance0 + k for k in range(n)],
+        "pads": pads(n),
+        "inner": inner,
+        "sensing": "px4",
+        "flights": results,
+        "ground_seen": seen,
+        "ground_vehicles": sorted(seen),
+        "recording": str(record),
+        "wall_s": time.monotonic() - wall0,
+        "all_landed": all(r is not None and r.get("landed") for r in results.values()),
+    }
+
+
 def fly_fleet(
     n: int,
     out_dir: Path,
@@ -205,32 +279,15 @@ def fly_fleet(
     wall0 = time.monotonic()
     try:
         for k, (vid, pad) in enumerate(zip(ids, pads(n), strict=True)):
-            vdir = out_dir / vid
-            vdir.mkdir(parents=True, exist_ok=True)
-            mission = write_mission(vdir / "mission.yaml", vid, pad, period_s)
-            cfg = write_config(
-                vdir / "run.yaml", vid, instance0 + k, zenoh_port0 + k, mission, vdir
-            )
-            cmd = [
-                sys.executable,
-                "-m",
-                "offboard.app.demo_fleet",
-                "--config",
-                str(cfg),
-                "--out",
-                str(vdir),
-                f"--start={pad[0]},{pad[1]}",  # '=': a pad may start with '-'
-                "--inner",
-                inner,
-            ]
-            if not gust:
-                cmd.append("--no-gust")
             note(
                 f"offboard demo: {vid}: instance {instance0 + k} (MAVLink udp "
                 f"{14540 + instance0 + k}), Zenoh {endpoints[k]}, "
                 f"pad ({pad[0]:+.2f}, {pad[1]:+.2f})"
             )
-            workers.append(Worker(vid, cmd, vdir / "worker.log"))
+            vdir = out_dir / vid
+            workers.append(
+                _worker(vid, pad, instance0 + k, zenoh_port0 + k, vdir, inner, gust, period_s)
+            )
         for w in workers:
             if not w.listening.wait(90.0):
                 raise RuntimeError(f"offboard demo: {w.vehicle_id}'s service did not start")
@@ -242,16 +299,7 @@ def fly_fleet(
             + " ".join(f"--connect {e}" for e in endpoints)
             + " --vehicle all"
         )
-        next_status = time.monotonic() + status_every_s
-        while any(w.proc.poll() is None for w in workers):
-            if time.monotonic() - wall0 > timeout_s:
-                raise RuntimeError(f"offboard demo: the fleet did not land within {timeout_s} s")
-            time.sleep(0.2)
-            if time.monotonic() >= next_status:
-                next_status += status_every_s
-                note(f"  t {time.monotonic() - wall0:5.1f} s  " + _status(gs.snapshot()))
-        time.sleep(0.3)  # the last samples in flight
-        snap = gs.snapshot()
+        snap = _watch(workers, gs, wall0, timeout_s, status_every_s, note)
     finally:
         for w in workers:
             w.kill()
@@ -259,29 +307,7 @@ def fly_fleet(
             w.wait(15.0)
         if gs is not None:
             gs.close()
-    seen = {
-        vid: {
-            "received": d["received"],
-            "lost": d["lost"],
-            "last_mode": (d.get("state") or {}).get("mode"),
-        }
-        for vid, d in snap["vehicles"].items()
-    }
-    results = {w.vehicle_id: w.result for w in workers}
-    out: dict[str, Any] = {
-        "vehicles": ids,
-        "endpoints": endpoints,
-        "instances": [instance0 + k for k in range(n)],
-        "pads": pads(n),
-        "inner": inner,
-        "sensing": "px4",
-        "flights": results,
-        "ground_seen": seen,
-        "ground_vehicles": sorted(seen),
-        "recording": str(record),
-        "wall_s": time.monotonic() - wall0,
-        "all_landed": all(r is not None and r.get("landed") for r in results.values()),
-    }
+    out = _fleet_figures(snap, workers, ids, endpoints, instance0, inner, record, wall0)
     if plot:
         from offboard.app.ground.plots import write_figures
 

@@ -33,35 +33,38 @@ def _decimate(r: SimResult, max_points: int = 4000) -> dict[str, np.ndarray]:
 _STEP_KEYS = ("t", "p", "v", "euler", "forces", "thrust", "p_ref", "d_true", "d_hat")
 
 
-def write_figures(scenario: Any, results: list[SimResult], out_dir: str | Path) -> list[Path]:
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    name = scenario.name
-    runs = [(r, _decimate(r)) for r in results]
-    paths: list[Path] = []
+Run = tuple[SimResult, dict[str, np.ndarray]]  # a result and its decimated series
 
-    def save(fig: Any, stem: str) -> None:
-        p = out / f"{name}-{stem}.png"
-        fig.tight_layout()
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        paths.append(p)
 
-    # Position vs reference per axis (Fig. 3.8 / 5.8-5.16).
+def _axis_rows(
+    axes: Any, ylabels: list[str], name: str, title: str, legend_loc: str | None
+) -> None:
+    """The labels, grid, legend and title of a column of per-axis plots."""
+    for ax, ylabel in zip(axes, ylabels, strict=True):
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+    if legend_loc is None:
+        axes[0].legend(fontsize=8)
+    else:
+        axes[0].legend(loc=legend_loc, fontsize=8)
+    axes[-1].set_xlabel("t (s)")
+    axes[0].figure.suptitle(f"{name}: {title}")
+
+
+def _position(name: str, runs: list[Run]) -> Any:
+    """Position vs reference per axis (Fig. 3.8 / 5.8-5.16)."""
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    s0 = runs[0][1]
     for i, ax in enumerate(axes):
-        s0 = runs[0][1]
         ax.plot(s0["t"], s0["p_ref"][:, i], color="tab:green", lw=2, label="reference")
         for j, (r, s) in enumerate(runs):
             ax.plot(s["t"], s["p"][:, i], color=COLOURS[j % 6], lw=1, label=_label(r))
-        ax.set_ylabel(f"{'xyz'[i]} (m)")
-        ax.grid(alpha=0.3)
-    axes[0].legend(loc="best", fontsize=8)
-    axes[-1].set_xlabel("t (s)")
-    fig.suptitle(f"{name}: position tracking")
-    save(fig, "position")
+    _axis_rows(axes, [f"{c} (m)" for c in "xyz"], name, "position tracking", "best")
+    return fig
 
-    # 3-D path (Fig. 3.9).
+
+def _path3d(name: str, runs: list[Run]) -> Any:
+    """3-D path (Fig. 3.9)."""
     fig = plt.figure(figsize=(6, 5))
     ax3 = fig.add_subplot(projection="3d")
     s0 = runs[0][1]
@@ -74,22 +77,22 @@ def write_figures(scenario: Any, results: list[SimResult], out_dir: str | Path) 
     ax3.set_ylabel("y (m)")
     ax3.set_zlabel("z (m)")
     ax3.legend(fontsize=8)
-    save(fig, "path3d")
+    return fig
 
-    # Position errors (Fig. 3.10).
+
+def _position_errors(name: str, runs: list[Run]) -> Any:
+    """Position errors (Fig. 3.10)."""
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for i, ax in enumerate(axes):
         for j, (r, s) in enumerate(runs):
             ax.plot(s["t"], s["p_ref"][:, i] - s["p"][:, i], color=COLOURS[j % 6], lw=1,
                     label=_label(r))
-        ax.set_ylabel(f"e_{'xyz'[i]} (m)")
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
-    axes[-1].set_xlabel("t (s)")
-    fig.suptitle(f"{name}: position errors")
-    save(fig, "position-errors")
+    _axis_rows(axes, [f"e_{c} (m)" for c in "xyz"], name, "position errors", None)
+    return fig
 
-    # Attitude vs commanded (Fig. 3.11 / 3.12).
+
+def _attitude(name: str, runs: list[Run]) -> Any:
+    """Attitude vs commanded (Fig. 3.11 / 3.12)."""
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for j, (r, s) in enumerate(runs):
         t_o, e_cmd = r.series["t_outer"], r.series["euler_cmd"]
@@ -98,15 +101,13 @@ def write_figures(scenario: Any, results: list[SimResult], out_dir: str | Path) 
             if j == 0:
                 ax.plot(t_o[::step], e_cmd[::step, i], color="tab:green", lw=2, label="reference")
             ax.plot(s["t"], s["euler"][:, i], color=COLOURS[j % 6], lw=1, label=_label(r))
-    for i, ax in enumerate(axes):
-        ax.set_ylabel(("roll", "pitch", "yaw")[i] + " (rad)")
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
-    axes[-1].set_xlabel("t (s)")
-    fig.suptitle(f"{name}: attitude tracking")
-    save(fig, "attitude")
+    labels = [f"{a} (rad)" for a in ("roll", "pitch", "yaw")]
+    _axis_rows(axes, labels, name, "attitude tracking", None)
+    return fig
 
-    # Inputs: rotor forces (Fig. 3.13).
+
+def _inputs(name: str, runs: list[Run]) -> Any:
+    """Inputs: rotor forces (Fig. 3.13)."""
     fig, axes = plt.subplots(len(runs), 1, figsize=(8, 3 * len(runs)), squeeze=False)
     for j, (r, s) in enumerate(runs):
         ax = axes[j][0]
@@ -117,23 +118,56 @@ def write_figures(scenario: Any, results: list[SimResult], out_dir: str | Path) 
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, ncol=4)
     axes[-1][0].set_xlabel("t (s)")
-    save(fig, "inputs")
+    return fig
 
-    # Disturbance estimate vs truth (Figs. 5.5-5.7).
+
+_D_LABELS = ("d_x (m/s²)", "d_y (m/s²)", "d_z (m/s²)",
+             "d_roll (rad/s²)", "d_pitch (rad/s²)", "d_yaw (rad/s²)")
+
+
+def _disturbances(name: str, runs: list[Run]) -> Any:
+    """Disturbance estimate vs truth (Figs. 5.5-5.7); None without an observer."""
     with_obs = [(r, s) for r, s in runs if r.metrics["observer"] != "none"]
-    if with_obs:
-        labels = ("d_x (m/s²)", "d_y (m/s²)", "d_z (m/s²)",
-                  "d_roll (rad/s²)", "d_pitch (rad/s²)", "d_yaw (rad/s²)")
-        fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
-        for i in range(6):
-            ax = axes[i % 3][i // 3]
-            s0 = with_obs[0][1]
-            ax.plot(s0["t"], s0["d_true"][:, i], color="tab:green", lw=2, label="true")
-            for j, (r, s) in enumerate(with_obs):
-                ax.plot(s["t"], s["d_hat"][:, i], color=COLOURS[j % 6], lw=1, label=_label(r))
-            ax.set_ylabel(labels[i], fontsize=8)
-            ax.grid(alpha=0.3)
-        axes[0][0].legend(fontsize=8)
-        fig.suptitle(f"{name}: disturbance estimates")
-        save(fig, "disturbances")
+    if not with_obs:
+        return None
+    fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
+    s0 = with_obs[0][1]
+    for i in range(6):
+        ax = axes[i % 3][i // 3]
+        ax.plot(s0["t"], s0["d_true"][:, i], color="tab:green", lw=2, label="true")
+        for j, (r, s) in enumerate(with_obs):
+            ax.plot(s["t"], s["d_hat"][:, i], color=COLOURS[j % 6], lw=1, label=_label(r))
+        ax.set_ylabel(_D_LABELS[i], fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(f"{name}: disturbance estimates")
+    return fig
+
+
+# file stem -> figure, in the order written
+_FIGURES = (
+    ("position", _position),
+    ("path3d", _path3d),
+    ("position-errors", _position_errors),
+    ("attitude", _attitude),
+    ("inputs", _inputs),
+    ("disturbances", _disturbances),
+)
+
+
+def write_figures(scenario: Any, results: list[SimResult], out_dir: str | Path) -> list[Path]:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    name = scenario.name
+    runs = [(r, _decimate(r)) for r in results]
+    paths: list[Path] = []
+    for stem, figure in _FIGURES:
+        fig = figure(name, runs)
+        if fig is None:
+            continue
+        p = out / f"{name}-{stem}.png"
+        fig.tight_layout()
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
     return paths

@@ -146,6 +146,132 @@ def _interp(t: np.ndarray, tq: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.column_stack([np.interp(tq, t, y[:, i]) for i in range(y.shape[1])])
 
 
+Arrays = dict[str, np.ndarray]
+
+
+def _track3d(vid: str, a: Arrays, t0: float) -> Any:
+    p, has_ref = a["p"], len(a["sp_t"]) >= 2
+    ref = a["p_ref"]
+    fig = plt.figure(figsize=(6.5, 5.5))
+    ax3 = fig.add_subplot(projection="3d")
+    if has_ref:
+        ax3.plot(
+            ref[:, 0], ref[:, 1], ref[:, 2], "--", color="tab:green", lw=1.5, label="reference"
+        )
+    ax3.plot(p[:, 0], p[:, 1], p[:, 2], color="tab:red", lw=1, label="actual")
+    pts = np.vstack([p, ref]) if has_ref else p
+    lo, hi = np.nanmin(pts, axis=0), np.nanmax(pts, axis=0)
+    half = max(0.25, float(np.nanmax(hi - lo)) / 2.0)
+    mid = (lo + hi) / 2.0
+    ax3.set_xlim(mid[0] - half, mid[0] + half)
+    ax3.set_ylim(mid[1] - half, mid[1] + half)
+    ax3.set_zlim(max(0.0, mid[2] - half), max(0.0, mid[2] - half) + 2 * half)
+    ax3.set_xlabel("x (m)")
+    ax3.set_ylabel("y (m)")
+    ax3.set_zlabel("z (m)")
+    ax3.set_title(f"{vid}: 3-D trajectory")
+    ax3.legend(loc="upper left")
+    return fig
+
+
+def _position(vid: str, a: Arrays, t0: float) -> Any:
+    """Position per axis vs reference."""
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    for i, ax in enumerate(axes):
+        if len(a["sp_t"]) >= 2:
+            ax.plot(a["sp_t"] - t0, a["p_ref"][:, i], color="tab:green", lw=2, label="reference")
+        ax.plot(a["st_t"] - t0, a["p"][:, i], color="tab:red", lw=1, label="actual")
+        ax.set_ylabel(f"{AXES[i]} (m)")
+    axes[0].legend(loc="best")
+    axes[0].set_title(f"{vid}: position")
+    axes[-1].set_xlabel("t (s)")
+    return fig
+
+
+def _errors(vid: str, a: Arrays, t0: float) -> Any:
+    if len(a["sp_t"]) < 2:
+        return None
+    t = a["st_t"] - t0
+    e = a["p"] - _interp(a["sp_t"] - t0, t, a["p_ref"])
+    fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+    for i, ax in enumerate(axes):
+        ax.plot(t, e[:, i], color=COL[i], lw=1)
+        rms = float(np.sqrt(np.nanmean(e[:, i] ** 2)))
+        ax.set_ylabel(f"e_{AXES[i]} (m)")
+        ax.text(
+            0.99, 0.9, f"RMS {rms * 1e3:.1f} mm", transform=ax.transAxes, ha="right", va="top",
+            fontsize=8,
+        )
+    axes[0].set_title(f"{vid}: tracking error p - p_ref")
+    axes[-1].set_xlabel("t (s)")
+    return fig
+
+
+def _attitude(vid: str, a: Arrays, t0: float) -> Any:
+    if len(a["sp_t"]) < 2:
+        return None
+    t, ts = a["st_t"] - t0, a["sp_t"] - t0
+    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
+    eu, eur = a["euler"], a["euler_r"]
+    for i in range(3):
+        axes[i].plot(
+            ts, np.degrees(eur[:, i]), color="tab:green", lw=1.5, label="virtual (eq. 5.87-5.88)"
+        )
+        axes[i].plot(t, np.degrees(eu[:, i]), color="tab:red", lw=1, label="actual")
+        axes[i].set_ylabel(f"{ANGLES[i]} (deg)")
+    axes[0].legend(loc="best")
+    axes[3].plot(ts, a["thrust"], color="tab:blue", lw=1)
+    axes[3].set_ylabel("U1 (N)")
+    axes[3].set_xlabel("t (s)")
+    axes[0].set_title(f"{vid}: attitude and thrust")
+    return fig
+
+
+def _disturbance(vid: str, a: Arrays, t0: float) -> Any:
+    if len(a["ob_t"]) < 2:
+        return None
+    to = a["ob_t"] - t0
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    for i, ax in enumerate(axes):
+        if np.isfinite(a["d_true"][:, i]).any():
+            ax.plot(to, a["d_true"][:, i], color="tab:green", lw=2, label="actual")
+        ax.plot(to, a["d_hat"][:, i], "--", color="tab:red", lw=1, label="estimate")
+        ax.set_ylabel(f"d_{AXES[i]} (m/s$^2$)")
+    axes[0].legend(loc="best")
+    axes[0].set_title(f"{vid}: disturbance estimate")
+    axes[-1].set_xlabel("t (s)")
+    return fig
+
+
+def _health(vid: str, a: Arrays, t0: float) -> Any:
+    if len(a["he_t"]) < 2:
+        return None
+    th = a["he_t"] - t0
+    fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+    axes[0].plot(th, a["loop_hz"], color="tab:blue")
+    axes[0].set_ylabel("loop (Hz)")
+    axes[1].plot(th, a["jitter_ms"], color="tab:orange")
+    axes[1].set_ylabel("jitter p99 (ms)")
+    axes[2].plot(th, a["link_age"], label="link")
+    axes[2].plot(th, a["vision_age"], label="vision")
+    axes[2].set_ylabel("age (s)")
+    axes[2].legend(loc="best")
+    axes[2].set_xlabel("t (s)")
+    axes[0].set_title(f"{vid}: loop health")
+    return fig
+
+
+# file stem -> figure (None when the series lack what it shows), in the order written
+_FIGURES = (
+    ("track3d", _track3d),
+    ("position", _position),
+    ("errors", _errors),
+    ("attitude", _attitude),
+    ("disturbance", _disturbance),
+    ("health", _health),
+)
+
+
 def write_figures(path: str | Path, out_dir: str | Path, vehicle: str = "all") -> list[Path]:
     """Write the figures of every vehicle (or of ``vehicle``) in ``path`` to ``out_dir``;
     returns the PNG paths."""
@@ -162,123 +288,17 @@ def write_figures(path: str | Path, out_dir: str | Path, vehicle: str = "all") -
                 f"{path}: no vehicle {vehicle!r} (has {', '.join(sorted(all_series))})"
             )
         all_series = {vehicle: all_series[vehicle]}
-
-    def save(fig: Any, vid: str, stem: str) -> None:
-        p = out / f"{vid}-{stem}.png"
-        fig.tight_layout()
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        written.append(p)
-
     for vid, ser in sorted(all_series.items()):
         a = ser.arrays()
         if len(a["st_t"]) < 2:
             continue
-        t0 = a["st_t"][0]
-        t, p = a["st_t"] - t0, a["p"]
-        has_ref = len(a["sp_t"]) >= 2
-        if has_ref:
-            ts = a["sp_t"] - t0
-            ref = a["p_ref"]
-
-        # 3-D track
-        fig = plt.figure(figsize=(6.5, 5.5))
-        ax3 = fig.add_subplot(projection="3d")
-        if has_ref:
-            ax3.plot(
-                ref[:, 0], ref[:, 1], ref[:, 2], "--", color="tab:green", lw=1.5, label="reference"
-            )
-        ax3.plot(p[:, 0], p[:, 1], p[:, 2], color="tab:red", lw=1, label="actual")
-        pts = np.vstack([p, ref]) if has_ref else p
-        lo, hi = np.nanmin(pts, axis=0), np.nanmax(pts, axis=0)
-        half = max(0.25, float(np.nanmax(hi - lo)) / 2.0)
-        mid = (lo + hi) / 2.0
-        ax3.set_xlim(mid[0] - half, mid[0] + half)
-        ax3.set_ylim(mid[1] - half, mid[1] + half)
-        ax3.set_zlim(max(0.0, mid[2] - half), max(0.0, mid[2] - half) + 2 * half)
-        ax3.set_xlabel("x (m)")
-        ax3.set_ylabel("y (m)")
-        ax3.set_zlabel("z (m)")
-        ax3.set_title(f"{vid}: 3-D trajectory")
-        ax3.legend(loc="upper left")
-        save(fig, vid, "track3d")
-
-        # position per axis vs reference
-        fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-        for i, ax in enumerate(axes):
-            if has_ref:
-                ax.plot(ts, ref[:, i], color="tab:green", lw=2, label="reference")
-            ax.plot(t, p[:, i], color="tab:red", lw=1, label="actual")
-            ax.set_ylabel(f"{AXES[i]} (m)")
-        axes[0].legend(loc="best")
-        axes[0].set_title(f"{vid}: position")
-        axes[-1].set_xlabel("t (s)")
-        save(fig, vid, "position")
-
-        if has_ref:
-            e = p - _interp(ts, t, ref)
-            fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
-            for i, ax in enumerate(axes):
-                ax.plot(t, e[:, i], color=COL[i], lw=1)
-                rms = float(np.sqrt(np.nanmean(e[:, i] ** 2)))
-                ax.set_ylabel(f"e_{AXES[i]} (m)")
-                ax.text(
-                    0.99,
-                    0.9,
-                    f"RMS {rms * 1e3:.1f} mm",
-                    transform=ax.transAxes,
-                    ha="right",
-                    va="top",
-                    fontsize=8,
-                )
-            axes[0].set_title(f"{vid}: tracking error p - p_ref")
-            axes[-1].set_xlabel("t (s)")
-            save(fig, vid, "errors")
-
-            fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
-            eu, eur = a["euler"], a["euler_r"]
-            for i in range(3):
-                axes[i].plot(
-                    ts,
-                    np.degrees(eur[:, i]),
-                    color="tab:green",
-                    lw=1.5,
-                    label="virtual (eq. 5.87-5.88)",
-                )
-                axes[i].plot(t, np.degrees(eu[:, i]), color="tab:red", lw=1, label="actual")
-                axes[i].set_ylabel(f"{ANGLES[i]} (deg)")
-            axes[0].legend(loc="best")
-            axes[3].plot(ts, a["thrust"], color="tab:blue", lw=1)
-            axes[3].set_ylabel("U1 (N)")
-            axes[3].set_xlabel("t (s)")
-            axes[0].set_title(f"{vid}: attitude and thrust")
-            save(fig, vid, "attitude")
-
-        if len(a["ob_t"]) >= 2:
-            to = a["ob_t"] - t0
-            fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-            for i, ax in enumerate(axes):
-                if np.isfinite(a["d_true"][:, i]).any():
-                    ax.plot(to, a["d_true"][:, i], color="tab:green", lw=2, label="actual")
-                ax.plot(to, a["d_hat"][:, i], "--", color="tab:red", lw=1, label="estimate")
-                ax.set_ylabel(f"d_{AXES[i]} (m/s$^2$)")
-            axes[0].legend(loc="best")
-            axes[0].set_title(f"{vid}: disturbance estimate")
-            axes[-1].set_xlabel("t (s)")
-            save(fig, vid, "disturbance")
-
-        if len(a["he_t"]) >= 2:
-            th = a["he_t"] - t0
-            fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
-            axes[0].plot(th, a["loop_hz"], color="tab:blue")
-            axes[0].set_ylabel("loop (Hz)")
-            axes[1].plot(th, a["jitter_ms"], color="tab:orange")
-            axes[1].set_ylabel("jitter p99 (ms)")
-            axes[2].plot(th, a["link_age"], label="link")
-            axes[2].plot(th, a["vision_age"], label="vision")
-            axes[2].set_ylabel("age (s)")
-            axes[2].legend(loc="best")
-            axes[2].set_xlabel("t (s)")
-            axes[0].set_title(f"{vid}: loop health")
-            save(fig, vid, "health")
+        for stem, figure in _FIGURES:
+            fig = figure(vid, a, a["st_t"][0])
+            if fig is None:
+                continue
+            p = out / f"{vid}-{stem}.png"
+            fig.tight_layout()
+            fig.savefig(p, dpi=110)
+            plt.close(fig)
+            written.append(p)
     return written
