@@ -18,9 +18,11 @@ import math
 import os
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 from typing import Any
 
+from benchmarks.rows import row
 from offboard.app.service.control import ControlCore
 from offboard.app.service.timing import Ticker
 from offboard.core.gains import Gains
@@ -29,6 +31,7 @@ from offboard.core.trajectory import Ch3Circle
 from offboard.core.types import State, VehicleParams
 
 CMD = "python -m benchmarks service"
+_row = partial(row, CMD)
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -94,79 +97,22 @@ def run() -> list[dict[str, Any]]:
     load1 = os.getloadavg()[0]
     ticks = max(int(m["ticks"]), 1)
     tel = m["telemetry_received"]
-    rows: list[dict[str, Any]] = [
-        {
-            "name": "loop alone, normal scheduling: jitter p99",
-            "value": st_n.jitter_p99_s * 1e3,
-            "unit": "ms",
-            "budget": "<= 1 ms",
-            "command": CMD,
-        },
-        {
-            "name": "loop alone, SCHED_FIFO 50: jitter p99 (100 Hz)",
-            "value": st.jitter_p99_s * 1e3,
-            "unit": "ms",
-            "budget": "<= 1 ms",
-            "command": CMD,
-        },
-        {
-            "name": "loop alone: overruns",
-            "value": 100.0 * st.overrun_fraction,
-            "unit": "%",
-            "budget": "< 0.1 %",
-            "command": CMD,
-        },
-        {
-            "name": "loop alone: control step p99",
-            "value": work_p99 * 1e3,
-            "unit": "ms",
-            "command": CMD,
-        },
-        {
-            "name": "pipeline (Kinect 30 Hz + telemetry 100 Hz): jitter p99",
-            "value": float(m["loop_jitter_p99_ms"]),
-            "unit": "ms",
-            "budget": "<= 1 ms",
-            "command": CMD,
-        },
-        {
-            "name": "pipeline: overruns",
-            "value": 100.0 * int(m["overruns"]) / ticks,
-            "unit": "%",
-            "budget": "< 0.1 %",
-            "command": CMD,
-        },
-        {
-            "name": "pipeline: camera-frame-to-setpoint p99",
-            "value": float(m["camera_to_setpoint_p99_ms"]),
-            "unit": "ms",
-            "budget": "<= 15 ms",
-            "command": CMD,
-        },
-        {
-            "name": "pipeline: camera fixes fused",
-            "value": float(m["camera_fixes"]),
-            "unit": "fixes",
-            "command": CMD,
-        },
-        {
-            "name": "pipeline: telemetry samples at the ground station",
-            "value": float(sum(tel.values())),
-            "unit": "samples",
-            "command": CMD,
-        },
-        {
-            "name": "pipeline: hover flight landed",
-            "value": float(bool(m["landed"])),
-            "unit": "bool",
-            "command": CMD,
-        },
-        {
-            "name": "load average (1 min) before / after",
-            "value": load0,
-            "unit": f"/ {load1:.2f}",
-            "command": CMD,
-        },
+    rows = [
+        _row("loop alone, normal scheduling: jitter p99", st_n.jitter_p99_s * 1e3, "ms", "<= 1 ms"),
+        _row("loop alone, SCHED_FIFO 50: jitter p99 (100 Hz)", st.jitter_p99_s * 1e3, "ms",
+             "<= 1 ms"),
+        _row("loop alone: overruns", 100.0 * st.overrun_fraction, "%", "< 0.1 %"),
+        _row("loop alone: control step p99", work_p99 * 1e3, "ms"),
+        _row("pipeline (Kinect 30 Hz + telemetry 100 Hz): jitter p99",
+             float(m["loop_jitter_p99_ms"]), "ms", "<= 1 ms"),
+        _row("pipeline: overruns", 100.0 * int(m["overruns"]) / ticks, "%", "< 0.1 %"),
+        _row("pipeline: camera-frame-to-setpoint p99", float(m["camera_to_setpoint_p99_ms"]),
+             "ms", "<= 15 ms"),
+        _row("pipeline: camera fixes fused", float(m["camera_fixes"]), "fixes"),
+        _row("pipeline: telemetry samples at the ground station", float(sum(tel.values())),
+             "samples"),
+        _row("pipeline: hover flight landed", float(bool(m["landed"])), "bool"),
+        _row("load average (1 min) before / after", load0, f"/ {load1:.2f}"),
     ]
     for r in rows:
         if isinstance(r["value"], float) and math.isnan(r["value"]):

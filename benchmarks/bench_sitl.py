@@ -5,6 +5,7 @@ and an offboard attitude hover's drift."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import resource
@@ -14,6 +15,7 @@ import struct
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from typing import Any
 
 from offboard.core import frames, model
@@ -124,19 +126,30 @@ def _setpoint_latency_ms(n: int = 100) -> tuple[float, float]:
     return lat[len(lat) // 2], lat[int(0.95 * (len(lat) - 1))]
 
 
-def _hover_drift_m(seconds: float = 10.0) -> float:
-    """Lockstep: take off to 1 m, then a PD position loop on LOCAL_POSITION_NED sending attitude
-    + normalised thrust at 50 Hz for ``seconds``; max 3-D distance from the start point."""
-    h = start_vehicle(VehicleConfig(), EndpointConfig(instance=INSTANCE - 2, gcs_port=0),
+@contextlib.contextmanager
+def _loitering(offset: int) -> Iterator[tuple[Any, PymavlinkPilot]]:
+    """A lockstep vehicle (instance INSTANCE - offset) taken off to 1 m and in AUTO.LOITER, and
+    the pilot flying it."""
+    h = start_vehicle(VehicleConfig(), EndpointConfig(instance=INSTANCE - offset, gcs_port=0),
                       lockstep=True)
     v = h.vehicle
-    p = PymavlinkPilot(14540 + INSTANCE - 2, advance=h.advance, clock=lambda: v.t)
+    p = PymavlinkPilot(14540 + INSTANCE - offset, advance=h.advance, clock=lambda: v.t)
     try:
         p.wait_heartbeat(2.0)
         v.params.set("MIS_TAKEOFF_ALT", 1.0, persist=False)
         p.takeoff()
         p.arm()
         p.wait(lambda: p.mode == "AUTO.LOITER", 10.0)
+        yield v, p
+    finally:
+        p.close()
+        h.stop()
+
+
+def _hover_drift_m(seconds: float = 10.0) -> float:
+    """Lockstep: take off to 1 m, then a PD position loop on LOCAL_POSITION_NED sending attitude
+    + normalised thrust at 50 Hz for ``seconds``; max 3-D distance from the start point."""
+    with _loitering(2) as (v, p):
         p.wait(lambda: False, 1.0)
         ref = p.latest["LOCAL_POSITION_NED"]
         g, m = v.vp.gravity_m_s2, v.vp.mass_kg
@@ -162,23 +175,11 @@ def _hover_drift_m(seconds: float = 10.0) -> float:
             lp = p.latest["LOCAL_POSITION_NED"]
             drift = max(drift, math.dist((lp.x, lp.y, lp.z), (ref.x, ref.y, ref.z)))
         return drift
-    finally:
-        p.close()
-        h.stop()
 
 
 def _failsafe_delay_s() -> float:
     """Lockstep: last attitude set-point (stream at 50 Hz, in OFFBOARD) -> failsafe STATUSTEXT."""
-    h = start_vehicle(VehicleConfig(), EndpointConfig(instance=INSTANCE - 3, gcs_port=0),
-                      lockstep=True)
-    v = h.vehicle
-    p = PymavlinkPilot(14540 + INSTANCE - 3, advance=h.advance, clock=lambda: v.t)
-    try:
-        p.wait_heartbeat(2.0)
-        v.params.set("MIS_TAKEOFF_ALT", 1.0, persist=False)
-        p.takeoff()
-        p.arm()
-        p.wait(lambda: p.mode == "AUTO.LOITER", 10.0)
+    with _loitering(3) as (v, p):
         hover = model.thrust_norm_from_force(v.vp, v.vp.hover_thrust_n)
         for i in range(100):
             if i == 50:
@@ -187,10 +188,8 @@ def _failsafe_delay_s() -> float:
             p.step(0.02)
         t_last = v.t - 0.02
         p.wait(lambda: any("Failsafe" in t for t in p.texts), 5.0, dt=0.004)
-        return v.t - t_last
-    finally:
-        p.close()
-        h.stop()
+        t_failsafe: float = v.t - t_last
+        return t_failsafe
 
 
 def run() -> list[dict[str, Any]]:

@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import os
 import time
+from functools import partial
 from typing import Any
 
 import numpy as np
 
+from benchmarks.rows import row
 from vision.camera import load_extrinsic, load_rig
 from vision.detect import MarkerTracker
 from vision.estimator import ImuKalmanEstimator
@@ -20,6 +22,7 @@ from vision.synthetic import SceneSpec, SyntheticKinect
 from vision.transport import FrameClient, FrameServer
 
 CMD = "python -m benchmarks vision"
+_row = partial(row, CMD)
 
 
 def _positions(n: int, seed: int) -> list[np.ndarray]:
@@ -49,11 +52,10 @@ def _wall_and_cpu(fn: Any, n: int) -> tuple[float, float]:
     return _median_ms(fn, n), _median_ms(fn, n, time.thread_time)
 
 
-def run() -> list[dict[str, Any]]:
-    rig, T_LC = load_rig(), load_extrinsic().T_LC
-    cam = SyntheticKinect(rig, T_LC, SceneSpec(), seed=1)
-    tracker = MarkerTracker(rig, T_LC)
-    pts = _positions(60, 2)
+def _detection_times(
+    tracker: MarkerTracker, cam: SyntheticKinect, pts: list[np.ndarray]
+) -> dict[str, float]:
+    """Median wall and CPU times of the detector (full frame, ROI), the tracker, the renderer."""
     frames = [cam.render(0.3 * i, p) for i, p in enumerate(pts)]
     blobs = [tracker.detect_blob_full(f.colour_bgr) for f in frames]
     full = np.array([_wall_and_cpu(lambda f=f: tracker.detect_blob_full(f.colour_bgr), 7)
@@ -62,14 +64,22 @@ def run() -> list[dict[str, Any]]:
         _wall_and_cpu(lambda f=f, b=b: tracker.detect_blob_roi(f.colour_bgr, b), 21)
         for f, b in zip(frames[:30], blobs[:30]) if b is not None
     ])
-    full_ms, full_cpu = float(np.median(full[:, 0])), float(np.median(full[:, 1]))
-    roi_ms, roi_cpu = float(np.median(roi[:, 0])), float(np.median(roi[:, 1]))
-    load = os.getloadavg()[0]
-    proc_ms = float(np.median([_median_ms(lambda f=f, p=p: tracker.process(f, p), 5)
-                               for f, p in zip(frames[:30], pts[:30])]))
-    render_ms = _median_ms(lambda: cam.render(0.0, pts[0]), 30)
+    out = {
+        "full_ms": float(np.median(full[:, 0])),
+        "full_cpu": float(np.median(full[:, 1])),
+        "roi_ms": float(np.median(roi[:, 0])),
+        "roi_cpu": float(np.median(roi[:, 1])),
+        "load": os.getloadavg()[0],
+    }
+    out["proc_ms"] = float(np.median([_median_ms(lambda f=f, p=p: tracker.process(f, p), 5)
+                                      for f, p in zip(frames[:30], pts[:30])]))
+    out["render_ms"] = _median_ms(lambda: cam.render(0.0, pts[0]), 30)
+    return out
 
-    # accuracy and detection rate, 1-3.5 m, lighting sweeping, distractor present
+
+def _accuracy(rig: Any, T_LC: Any, cam: SyntheticKinect) -> tuple[float, float]:
+    """RMS position error (cm) and detection rate (%), 1-3.5 m, lighting sweeping, distractor
+    present."""
     errs, miss = [], 0
     tr = MarkerTracker(rig, T_LC)
     acc_pts = _positions(400, 3)
@@ -80,12 +90,15 @@ def run() -> list[dict[str, Any]]:
         else:
             miss += 1
     rms_cm = 100.0 * float(np.sqrt(np.mean(np.sum(np.square(errs), axis=1))))
-    rate = 100.0 * (1.0 - miss / len(acc_pts))
+    return rms_cm, 100.0 * (1.0 - miss / len(acc_pts))
 
-    # pipeline latency: frame published -> loopback transport -> detection -> estimator updated
+
+def _pipeline(rig: Any, T_LC: Any, p0: np.ndarray) -> tuple[list[float], int, int]:
+    """Frame published -> loopback transport -> detection -> estimator updated: the latencies
+    (s), the frames skipped (newest only) and the frames torn or undetected."""
     lat: list[float] = []
     est = ImuKalmanEstimator()
-    est.reset(0.0, tuple(pts[0]))
+    est.reset(0.0, tuple(p0))
     sent: dict[int, float] = {}
 
     def on_fix(fix: VisionFix) -> None:
@@ -111,32 +124,31 @@ def run() -> list[dict[str, Any]]:
         worker.stop()
         skipped, torn, missed = client.skipped, client.torn, worker.frames - worker.detections
         client.close()
+    return lat, skipped, torn + missed
+
+
+def run() -> list[dict[str, Any]]:
+    rig, T_LC = load_rig(), load_extrinsic().T_LC
+    cam = SyntheticKinect(rig, T_LC, SceneSpec(), seed=1)
+    pts = _positions(60, 2)
+    d = _detection_times(MarkerTracker(rig, T_LC), cam, pts)
+    rms_cm, rate = _accuracy(rig, T_LC, cam)
+    lat, skipped, torn_or_missed = _pipeline(rig, T_LC, pts[0])
     lat_ms = 1000.0 * np.array(lat)
     return [
-        {"name": "detect_full_frame_median", "value": full_ms, "unit": "ms", "budget": "<= 5 ms",
-         "command": CMD},
-        {"name": "detect_roi_median", "value": roi_ms, "unit": "ms", "budget": "<= 1 ms",
-         "command": CMD},
-        {"name": "detect_full_frame_median_cpu", "value": full_cpu, "unit": "ms",
-         "budget": "<= 5 ms", "command": CMD},
-        {"name": "detect_roi_median_cpu", "value": roi_cpu, "unit": "ms", "budget": "<= 1 ms",
-         "command": CMD},
-        {"name": "load_average_1min_during_run", "value": load, "unit": "", "command": CMD},
-        {"name": "tracker_process_roi_median (blob + depth + lab)", "value": proc_ms,
-         "unit": "ms", "command": CMD},
-        {"name": "synthetic_render_median", "value": render_ms, "unit": "ms", "command": CMD},
-        {"name": "position_rms_1_to_3.5m", "value": rms_cm, "unit": "cm", "budget": "<= 1.5 cm",
-         "command": CMD},
-        {"name": "detection_rate_with_distractor", "value": rate, "unit": "%",
-         "budget": ">= 99 %", "command": CMD},
-        {"name": "pipeline_latency_median (publish->transport->detect->estimator)",
-         "value": float(np.median(lat_ms)), "unit": "ms", "command": CMD},
-        {"name": "pipeline_latency_p95", "value": float(np.percentile(lat_ms, 95)), "unit": "ms",
-         "command": CMD},
-        {"name": "pipeline_frames_fused", "value": 100.0 * len(lat) / 90.0, "unit": "%",
-         "command": CMD},
-        {"name": "pipeline_frames_skipped_newest_only", "value": float(skipped), "unit": "",
-         "command": CMD},
-        {"name": "pipeline_frames_torn_or_undetected", "value": float(torn + missed),
-         "unit": "", "command": CMD},
+        _row("detect_full_frame_median", d["full_ms"], "ms", "<= 5 ms"),
+        _row("detect_roi_median", d["roi_ms"], "ms", "<= 1 ms"),
+        _row("detect_full_frame_median_cpu", d["full_cpu"], "ms", "<= 5 ms"),
+        _row("detect_roi_median_cpu", d["roi_cpu"], "ms", "<= 1 ms"),
+        _row("load_average_1min_during_run", d["load"], ""),
+        _row("tracker_process_roi_median (blob + depth + lab)", d["proc_ms"], "ms"),
+        _row("synthetic_render_median", d["render_ms"], "ms"),
+        _row("position_rms_1_to_3.5m", rms_cm, "cm", "<= 1.5 cm"),
+        _row("detection_rate_with_distractor", rate, "%", ">= 99 %"),
+        _row("pipeline_latency_median (publish->transport->detect->estimator)",
+             float(np.median(lat_ms)), "ms"),
+        _row("pipeline_latency_p95", float(np.percentile(lat_ms, 95)), "ms"),
+        _row("pipeline_frames_fused", 100.0 * len(lat) / 90.0, "%"),
+        _row("pipeline_frames_skipped_newest_only", float(skipped), ""),
+        _row("pipeline_frames_torn_or_undetected", float(torn_or_missed), ""),
     ]

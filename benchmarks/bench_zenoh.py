@@ -26,15 +26,18 @@ import sys
 import tempfile
 import threading
 import time
+from functools import partial
 from pathlib import Path
 from typing import Any
 
+from benchmarks.rows import row
 from offboard.app.ground.feeder import SimulatedFlight, feed, percentile
 from offboard.io import telemetry as tm
 from offboard.io.telemetry_pub import TelemetryPublisher
 from offboard.io.zenoh_link import ground_link, open_session, service_link
 
 CMD = "python -m benchmarks zenoh"
+_row = partial(row, CMD)
 HERE = Path(__file__).resolve().parent.parent
 
 
@@ -292,13 +295,6 @@ def dashboard_rate(port: int = 7590, seconds: float = 6.0) -> float | None:
     return float(rate)
 
 
-def _row(name: str, value: float, unit: str, budget: str | None = None) -> dict[str, Any]:
-    r: dict[str, Any] = {"name": name, "value": float(value), "unit": unit, "command": CMD}
-    if budget is not None:
-        r["budget"] = budget
-    return r
-
-
 def run() -> list[dict[str, Any]]:
     rows = latency()
     port = 7581
@@ -343,5 +339,5 @@ if __name__ == "__main__":
     if len(sys.argv) >= 2 and sys.argv[1] == "sub":
         subscriber(int(sys.argv[2]), sys.argv[3], float(sys.argv[4]))
     else:
-        for row in run():
-            print(row)
+        for r in run():
+            print(r)
