@@ -169,42 +169,46 @@ def _writable_folder(folder: Path, text: str) -> None:
         raise argparse.ArgumentTypeError(f"{text!r}: {probe} is not writable")
 
 
-class _OutFile:
-    __name__ = "output file"
-    rule = "a file path in a writable folder"
+class _OutPath:
+    """An output path option: a file (``folder=False``) or a folder to write into."""
+
+    def __init__(self, folder: bool) -> None:
+        self.folder = folder
+        self.__name__ = "output folder" if folder else "output file"
+        self.rule = "a writable folder (made if missing)" if folder else (
+            "a file path in a writable folder"
+        )
 
     def __call__(self, text: str) -> str:
         if not text:
-            raise argparse.ArgumentTypeError("must be a file path, got ''")
+            raise argparse.ArgumentTypeError(
+                f"must be a {'folder' if self.folder else 'file'} path, got ''"
+            )
         p = Path(text)
-        if p.is_dir():
-            raise argparse.ArgumentTypeError(f"{text!r} is a folder, not a file")
-        _writable_folder(p.parent if str(p.parent) else Path("."), text)
-        return text
-
-
-class _OutDir:
-    __name__ = "output folder"
-    rule = "a writable folder (made if missing)"
-
-    def __call__(self, text: str) -> str:
-        if not text:
-            raise argparse.ArgumentTypeError("must be a folder path, got ''")
-        p = Path(text)
-        if p.exists() and not p.is_dir():
+        if self.folder and p.exists() and not p.is_dir():
             raise argparse.ArgumentTypeError(f"{text!r} is not a folder")
-        _writable_folder(p, text)
+        if not self.folder and p.is_dir():
+            raise argparse.ArgumentTypeError(f"{text!r} is a folder, not a file")
+        _writable_folder(p if self.folder else (p.parent if str(p.parent) else Path(".")), text)
         return text
 
 
-def out_file() -> _OutFile:
+def out_file() -> _OutPath:
     """A file to write: its folder exists (or can be made) and is writable."""
-    return _OutFile()
+    return _OutPath(folder=False)
 
 
-def out_dir() -> _OutDir:
+def out_dir() -> _OutPath:
     """A folder to write into: it exists as a writable folder, or can be made."""
-    return _OutDir()
+    return _OutPath(folder=True)
+
+
+def add_sim_overrides(p: argparse.ArgumentParser, duration_help: str) -> None:
+    """``--rate``, ``--inner-rate``, ``--duration``: what a search or a sweep flies instead of
+    the scenario's (checked against it by :func:`sim_overrides`)."""
+    p.add_argument("--rate", type=rate_hz(), help="outer loop rate, Hz (default: scenario's)")
+    p.add_argument("--inner-rate", type=rate_hz(), help="inner loop rate, Hz")
+    p.add_argument("--duration", type=duration_s(), help=duration_help)
 
 
 MAX_SIM_STEPS = 1_000_000  # plant steps of one simulation: its arrays stay in memory (~0.4 GB)

@@ -47,12 +47,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="ENDPOINT",
         help=f"vehicle or router endpoint (repeatable; default {DEFAULT_ENDPOINT})",
     )
-    p.add_argument(
-        "--mode",
-        choices=("peer", "client"),
-        default="peer",
-        help="peer (default: connect to the vehicles) or client of a zenohd router",
-    )
+    mode = "peer (default: connect to the vehicles) or client of a zenohd router"
+    p.add_argument("--mode", choices=("peer", "client"), default="peer", help=mode)
     p.add_argument("--vehicle", default="all", help="vehicle id, or 'all' (default)")
     p.add_argument(
         "--record", type=checks.out_file(), metavar="FILE", help="record to an MCAP file (Foxglove)"
@@ -61,12 +57,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--web", type=checks.port(), metavar="PORT", help="serve the dashboard on 127.0.0.1:PORT"
     )
     p.add_argument("--web-host", default="127.0.0.1", help="address the dashboard binds to")
-    p.add_argument(
-        "--foxglove",
-        type=checks.port(),
-        metavar="PORT",
-        help="serve Foxglove's WebSocket here",
-    )
+    foxglove = "serve Foxglove's WebSocket here"
+    p.add_argument("--foxglove", type=checks.port(), metavar="PORT", help=foxglove)
     p.add_argument("--no-view", action="store_true", help="no terminal view")
     p.add_argument("--duration", type=checks.duration_s(1e7), help="stop after this many seconds")
     p.add_argument("--auth", metavar="FILE", help="Zenoh credentials (YAML user/password)")

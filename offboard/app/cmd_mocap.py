@@ -234,6 +234,15 @@ class Delayer:
         self._thread.join(timeout=1.0)
 
 
+# replay: option, type, default, help
+_REPLAY_NUMBERS = (
+    ("--noise-m", checks.real(ge=0.0, le=1.0, unit="m"), 0.0, "position noise, 1 sigma (m)"),
+    ("--latency-s", checks.real(ge=0.0, le=2.0, unit="s"), 0.0, "capture-to-publish delay (s)"),
+    ("--rate-hz", checks.rate_hz(max_hz=1000.0), 100.0, "sitl: fixes per second"),
+    ("--speed", checks.real(gt=0.0, le=100.0), 1.0, "simulated/recorded s per wall s"),
+)
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     sub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
     r = sub.add_parser("replay", help="publish a trajectory or a simulated vehicle's truth")
@@ -241,37 +250,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--key", default="mocap/s500-1", help="Zenoh key (default mocap/s500-1)")
     r.add_argument("--listen", default=None, metavar="EP", help=f"default {DEFAULT_ENDPOINT}")
     r.add_argument("--connect", default=None, metavar="EP", help="connect instead of listening")
-    r.add_argument(
-        "--noise-m",
-        type=checks.real(ge=0.0, le=1.0, unit="m"),
-        default=0.0,
-        help="position noise, 1 sigma (m)",
-    )
-    r.add_argument(
-        "--latency-s",
-        type=checks.real(ge=0.0, le=2.0, unit="s"),
-        default=0.0,
-        help="capture-to-publish delay (s)",
-    )
-    r.add_argument(
-        "--rate-hz",
-        type=checks.rate_hz(max_hz=1000.0),
-        default=100.0,
-        help="sitl: fixes per second",
-    )
-    r.add_argument(
-        "--speed",
-        type=checks.real(gt=0.0, le=100.0),
-        default=1.0,
-        help="simulated/recorded s per wall s",
-    )
+    for flag, kind, default, text in _REPLAY_NUMBERS:
+        r.add_argument(flag, type=kind, default=default, help=text)
     r.add_argument("--body", default=None, help="rigid-body name to put in each fix")
-    r.add_argument(
-        "--idle-exit-s",
-        type=checks.real(gt=0.0, le=3600.0, unit="s"),
-        default=5.0,
-        help="sitl: exit after this silence",
-    )
+    idle = checks.real(gt=0.0, le=3600.0, unit="s")
+    r.add_argument("--idle-exit-s", type=idle, default=5.0, help="sitl: exit after this silence")
     r.add_argument("--seed", type=checks.seed(), default=0)
     r.add_argument(
         "--realtime-priority",

@@ -12,12 +12,8 @@ from offboard.app import args as checks
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("file", help="recording (.mcap, from offboard ground --record) or flight log")
-    p.add_argument(
-        "--out",
-        type=checks.out_dir(),
-        metavar="DIR",
-        help="output folder (default: FILE's stem + _plots)",
-    )
+    out = "output folder (default: FILE's stem + _plots)"
+    p.add_argument("--out", type=checks.out_dir(), metavar="DIR", help=out)
     p.add_argument("--vehicle", default="all", help="one vehicle id, or 'all' (default)")
 
 

@@ -44,13 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="noisy",
         help="measurement model (default noisy: latency, noise and bias apply)",
     )
-    p.add_argument(
-        "--rate", type=checks.rate_hz(), help="outer loop rate, Hz (default: scenario's)"
-    )
-    p.add_argument("--inner-rate", type=checks.rate_hz(), help="inner loop rate, Hz")
-    p.add_argument(
-        "--duration", type=checks.duration_s(), help="simulated seconds (default: scenario's)"
-    )
+    checks.add_sim_overrides(p, "simulated seconds (default: scenario's)")
     p.add_argument("--seed", type=checks.seed(), default=0, help="seed of the uncertainty draws")
     p.add_argument(
         "--max-saturation",

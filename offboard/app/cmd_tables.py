@@ -36,18 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--kdo-window", type=checks.real(gt=0.0, le=60.0, unit="s"), help="KDO window length, s"
     )
     p.add_argument("--sensing", choices=("ideal", "noisy"), default="ideal")
-    p.add_argument(
-        "--pos-sigma",
-        type=checks.real(ge=0.0, le=1.0, unit="m"),
-        default=0.01,
-        help="noisy: camera sigma, m",
-    )
-    p.add_argument(
-        "--att-sigma",
-        type=checks.real(ge=0.0, le=1.0, unit="rad"),
-        default=0.002,
-        help="noisy: attitude sigma, rad",
-    )
+    metres, radians = checks.real(ge=0.0, le=1.0, unit="m"), checks.real(ge=0.0, le=1.0, unit="rad")
+    p.add_argument("--pos-sigma", type=metres, default=0.01, help="noisy: camera sigma, m")
+    p.add_argument("--att-sigma", type=radians, default=0.002, help="noisy: attitude sigma, rad")
     p.add_argument(
         "--camera-rate", type=checks.rate_hz(1000.0), default=30.0, help="noisy: camera rate, Hz"
     )

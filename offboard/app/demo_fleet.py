@@ -373,14 +373,8 @@ def main(argv: list[str] | None = None) -> int:
     cfg = load_service_config(a.config)
     try:
         metrics, _ = demo_flight(
-            cfg,
-            Path(a.out),
-            gust=not a.no_gust,
-            inner=a.inner,
-            plot=False,
-            say=say,
-            start_xy=(sx, sy),
-            ground=False,
+            cfg, Path(a.out), gust=not a.no_gust, inner=a.inner, plot=False, say=say,
+            start_xy=(sx, sy), ground=False,
             # 2N real-time processes on two cores: the vehicles (the Pixhawks, each with a CPU
             # of its own in reality) come first, or the services' SCHED_FIFO starves them
             vehicle_priority=min(cfg.realtime_priority + 10, 99) if cfg.realtime_priority else 0,

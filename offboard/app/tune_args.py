@@ -20,6 +20,21 @@ _WEIGHTS = (
 )
 
 
+_SAT_LIMIT = (
+    "constraint: saturated ticks <= REL x trial 0's (the baseline, or the --around "
+    "gains; e.g. 1: no more rotor saturation than the thesis gains)"
+)
+_NEAR_SAT_LIMIT = (
+    f"constraint: ticks with a rotor command within {NEAR_SATURATION_N:g} N of a limit "
+    "<= REL x trial 0's (the saturation margin: 15-50x the events of saturation)"
+)
+_MARGIN_LIMIT = (
+    "constraint: mean over the flights of each flight's rotor-command margin (its "
+    "smallest distance of a rotor command to [0, f_max]) >= trial 0's + NEWTONS (0: no "
+    "less margin than trial 0; smooth where saturated ticks are a rare count)"
+)
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     _add_search(p)
     _add_study(p)
@@ -106,13 +121,7 @@ def _add_study(p: argparse.ArgumentParser) -> None:
         default=2.0,
         help="the factor of --around (> 1, default 2)",
     )
-    p.add_argument(
-        "--rate", type=checks.rate_hz(), help="outer loop rate, Hz (default: scenario's)"
-    )
-    p.add_argument("--inner-rate", type=checks.rate_hz(), help="inner loop rate, Hz")
-    p.add_argument(
-        "--duration", type=checks.duration_s(), help="simulated seconds per trial simulation"
-    )
+    checks.add_sim_overrides(p, "simulated seconds per trial simulation")
     p.add_argument(
         "--enqueue",
         metavar="GAINS[,GAINS...]",
@@ -147,28 +156,11 @@ def _add_cost(p: argparse.ArgumentParser) -> None:
     for flag, field, what in _WEIGHTS:
         weight = checks.real(ge=0.0, le=1e6)
         p.add_argument(flag, type=weight, default=getattr(w, field), help=f"weight of {what}")
-    p.add_argument(
-        "--sat-limit",
-        type=checks.real(ge=0.0, le=1e6),
-        metavar="REL",
-        help="constraint: saturated ticks <= REL x trial 0's (the baseline, or the --around "
-        "gains; e.g. 1: no more rotor saturation than the thesis gains)",
-    )
-    p.add_argument(
-        "--near-sat-limit",
-        type=checks.real(ge=0.0, le=1e6),
-        metavar="REL",
-        help=f"constraint: ticks with a rotor command within {NEAR_SATURATION_N:g} N of a limit "
-        "<= REL x trial 0's (the saturation margin: 15-50x the events of saturation)",
-    )
-    p.add_argument(
-        "--margin-limit",
-        type=checks.real(ge=-1e3, le=1e3, unit="N"),
-        metavar="NEWTONS",
-        help="constraint: mean over the flights of each flight's rotor-command margin (its "
-        "smallest distance of a rotor command to [0, f_max]) >= trial 0's + NEWTONS (0: no "
-        "less margin than trial 0; smooth where saturated ticks are a rare count)",
-    )
+    rel = checks.real(ge=0.0, le=1e6)
+    p.add_argument("--sat-limit", type=rel, metavar="REL", help=_SAT_LIMIT)
+    p.add_argument("--near-sat-limit", type=rel, metavar="REL", help=_NEAR_SAT_LIMIT)
+    newtons = checks.real(ge=-1e3, le=1e3, unit="N")
+    p.add_argument("--margin-limit", type=newtons, metavar="NEWTONS", help=_MARGIN_LIMIT)
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 def out_paths(args: argparse.Namespace) -> dict[str, Path]:
     out = Path(args.out)

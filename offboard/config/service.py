@@ -122,6 +122,7 @@ class _Log:
 
 
 _D = SafetyLimits()
+_AS_LIMITS = {"geofence_min_m": "geofence_min_L", "geofence_max_m": "geofence_max_L"}
 
 
 @dataclass(frozen=True)
@@ -141,20 +142,14 @@ class _Safety:
     fence_margin_m: float = checked(_D.fence_margin_m, min=0.0, max=0.5)
 
     def limits(self) -> SafetyLimits:
+        """The core's limits: the same names, but the fence corners (``_L``) and the tilt (rad)."""
+        kw = {
+            _AS_LIMITS.get(f.name, f.name): getattr(self, f.name)
+            for f in dataclasses.fields(self)
+            if f.name != "max_tilt_deg"
+        }
         try:
-            return SafetyLimits(
-                geofence_min_L=self.geofence_min_m,
-                geofence_max_L=self.geofence_max_m,
-                fence_margin_m=self.fence_margin_m,
-                max_tilt_rad=math.radians(self.max_tilt_deg),
-                thrust_min_n=self.thrust_min_n,
-                thrust_max_n=self.thrust_max_n,
-                hold_after_s=self.hold_after_s,
-                land_after_s=self.land_after_s,
-                landing_speed_m_s=self.landing_speed_m_s,
-                max_overrun_fraction=self.max_overrun_fraction,
-                max_stall_s=self.max_stall_s,
-            )
+            return SafetyLimits(max_tilt_rad=math.radians(self.max_tilt_deg), **kw)
         except ValueError as exc:
             raise SpecError("safety", str(exc)) from None
 
@@ -324,26 +319,16 @@ def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
         raise SpecError("mission", f"{mission_path}: {out}")
     vehicle_path, vehicle = _included(base, m, "vehicle", load_vehicle, VehicleParams())
     gains_path, gains = _included(base, m, "gains", load_gains, Gains())
+    log_dir = _resolve(base, log.dir, "log.dir", must_exist=False) or Path("out/flights")
     return ServiceConfig(
-        path=path,
-        mission=mission,
-        mission_path=mission_path,
-        vehicle_path=vehicle_path,
-        gains_path=gains_path,
-        vehicle=vehicle,
-        gains=gains,
-        vehicle_id=vehicle_id,
-        link=link,
+        path=path, mission=mission, mission_path=mission_path, vehicle_path=vehicle_path,
+        gains_path=gains_path, vehicle=vehicle, gains=gains, vehicle_id=vehicle_id, link=link,
         camera=camera,
         estimator=_name(m, "estimator", "imu", ESTIMATORS),
         controller=_name(m, "controller", "bsmc", list(CONTROLLERS)),
         observer=_name(m, "observer", "ndo", list(OBSERVERS)),
-        rate_hz=loop.rate_hz,
-        realtime_priority=loop.realtime_priority,
-        safety=safety,
-        telemetry=telemetry,
-        commands=commands,
-        log_dir=_resolve(base, log.dir, "log.dir", must_exist=False) or Path("out/flights"),
+        rate_hz=loop.rate_hz, realtime_priority=loop.realtime_priority, safety=safety,
+        telemetry=telemetry, commands=commands, log_dir=log_dir,
     )
 
 

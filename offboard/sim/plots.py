@@ -163,11 +163,14 @@ def write_figures(scenario: Any, results: list[SimResult], out_dir: str | Path) 
     paths: list[Path] = []
     for stem, figure in _FIGURES:
         fig = figure(name, runs)
-        if fig is None:
-            continue
-        p = out / f"{name}-{stem}.png"
-        fig.tight_layout()
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        paths.append(p)
+        if fig is not None:
+            paths.append(save_png(fig, out / f"{name}-{stem}.png"))
     return paths
+
+
+def save_png(fig: Any, path: Path) -> Path:
+    """Lay out, write (110 dpi) and close ``fig``."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

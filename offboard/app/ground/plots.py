@@ -20,6 +20,7 @@ import numpy as np
 
 from offboard.app.ground.recorder import read_recording
 from offboard.io.telemetry import HealthSample, ObserverSample, SetpointSample, StateSample
+from offboard.sim.plots import save_png
 
 AXES = "xyz"
 ANGLES = ("phi", "theta", "psi")
@@ -149,6 +150,15 @@ def _interp(t: np.ndarray, tq: np.ndarray, y: np.ndarray) -> np.ndarray:
 Arrays = dict[str, np.ndarray]
 
 
+def _titled(axes: Any, title: str, legend: bool = True) -> Any:
+    """A column of time plots finished: the legend (top), the title, the time axis; its figure."""
+    if legend:
+        axes[0].legend(loc="best")
+    axes[0].set_title(title)
+    axes[-1].set_xlabel("t (s)")
+    return axes[0].figure
+
+
 def _track3d(vid: str, a: Arrays, t0: float) -> Any:
     p, has_ref = a["p"], len(a["sp_t"]) >= 2
     ref = a["p_ref"]
@@ -176,24 +186,19 @@ def _track3d(vid: str, a: Arrays, t0: float) -> Any:
 
 def _position(vid: str, a: Arrays, t0: float) -> Any:
     """Position per axis vs reference."""
-    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    _, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for i, ax in enumerate(axes):
         if len(a["sp_t"]) >= 2:
             ax.plot(a["sp_t"] - t0, a["p_ref"][:, i], color="tab:green", lw=2, label="reference")
         ax.plot(a["st_t"] - t0, a["p"][:, i], color="tab:red", lw=1, label="actual")
         ax.set_ylabel(f"{AXES[i]} (m)")
-    axes[0].legend(loc="best")
-    axes[0].set_title(f"{vid}: position")
-    axes[-1].set_xlabel("t (s)")
-    return fig
+    return _titled(axes, f"{vid}: position")
 
 
 def _errors(vid: str, a: Arrays, t0: float) -> Any:
-    if len(a["sp_t"]) < 2:
-        return None
     t = a["st_t"] - t0
     e = a["p"] - _interp(a["sp_t"] - t0, t, a["p_ref"])
-    fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+    _, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
     for i, ax in enumerate(axes):
         ax.plot(t, e[:, i], color=COL[i], lw=1)
         rms = float(np.sqrt(np.nanmean(e[:, i] ** 2)))
@@ -202,16 +207,12 @@ def _errors(vid: str, a: Arrays, t0: float) -> Any:
             0.99, 0.9, f"RMS {rms * 1e3:.1f} mm", transform=ax.transAxes, ha="right", va="top",
             fontsize=8,
         )
-    axes[0].set_title(f"{vid}: tracking error p - p_ref")
-    axes[-1].set_xlabel("t (s)")
-    return fig
+    return _titled(axes, f"{vid}: tracking error p - p_ref", legend=False)
 
 
 def _attitude(vid: str, a: Arrays, t0: float) -> Any:
-    if len(a["sp_t"]) < 2:
-        return None
     t, ts = a["st_t"] - t0, a["sp_t"] - t0
-    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
+    _, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
     eu, eur = a["euler"], a["euler_r"]
     for i in range(3):
         axes[i].plot(
@@ -219,33 +220,23 @@ def _attitude(vid: str, a: Arrays, t0: float) -> Any:
         )
         axes[i].plot(t, np.degrees(eu[:, i]), color="tab:red", lw=1, label="actual")
         axes[i].set_ylabel(f"{ANGLES[i]} (deg)")
-    axes[0].legend(loc="best")
     axes[3].plot(ts, a["thrust"], color="tab:blue", lw=1)
     axes[3].set_ylabel("U1 (N)")
-    axes[3].set_xlabel("t (s)")
-    axes[0].set_title(f"{vid}: attitude and thrust")
-    return fig
+    return _titled(axes, f"{vid}: attitude and thrust")
 
 
 def _disturbance(vid: str, a: Arrays, t0: float) -> Any:
-    if len(a["ob_t"]) < 2:
-        return None
     to = a["ob_t"] - t0
-    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    _, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for i, ax in enumerate(axes):
         if np.isfinite(a["d_true"][:, i]).any():
             ax.plot(to, a["d_true"][:, i], color="tab:green", lw=2, label="actual")
         ax.plot(to, a["d_hat"][:, i], "--", color="tab:red", lw=1, label="estimate")
         ax.set_ylabel(f"d_{AXES[i]} (m/s$^2$)")
-    axes[0].legend(loc="best")
-    axes[0].set_title(f"{vid}: disturbance estimate")
-    axes[-1].set_xlabel("t (s)")
-    return fig
+    return _titled(axes, f"{vid}: disturbance estimate")
 
 
 def _health(vid: str, a: Arrays, t0: float) -> Any:
-    if len(a["he_t"]) < 2:
-        return None
     th = a["he_t"] - t0
     fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
     axes[0].plot(th, a["loop_hz"], color="tab:blue")
@@ -261,14 +252,14 @@ def _health(vid: str, a: Arrays, t0: float) -> Any:
     return fig
 
 
-# file stem -> figure (None when the series lack what it shows), in the order written
+# file stem, the series the figure needs (two samples at least), the figure; in the order written
 _FIGURES = (
-    ("track3d", _track3d),
-    ("position", _position),
-    ("errors", _errors),
-    ("attitude", _attitude),
-    ("disturbance", _disturbance),
-    ("health", _health),
+    ("track3d", "st_t", _track3d),
+    ("position", "st_t", _position),
+    ("errors", "sp_t", _errors),
+    ("attitude", "sp_t", _attitude),
+    ("disturbance", "ob_t", _disturbance),
+    ("health", "he_t", _health),
 )
 
 
@@ -292,13 +283,8 @@ def write_figures(path: str | Path, out_dir: str | Path, vehicle: str = "all") -
         a = ser.arrays()
         if len(a["st_t"]) < 2:
             continue
-        for stem, figure in _FIGURES:
-            fig = figure(vid, a, a["st_t"][0])
-            if fig is None:
+        for stem, needs, figure in _FIGURES:
+            if len(a[needs]) < 2:
                 continue
-            p = out / f"{vid}-{stem}.png"
-            fig.tight_layout()
-            fig.savefig(p, dpi=110)
-            plt.close(fig)
-            written.append(p)
+            written.append(save_png(figure(vid, a, a["st_t"][0]), out / f"{vid}-{stem}.png"))
     return written
