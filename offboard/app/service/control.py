@@ -65,16 +65,17 @@ class ControlCore:
         self.last_d_hat = (0.0, 0.0, 0.0)
         self.steps = 0
 
-    def _resume(self, t: float, state: State) -> None:
+    def _resume(self, t: float, state: State) -> bool:
         """After a gap (the process stalled): the observer goes on from its last estimate at the
         present state (one without ``resume`` starts again from d0); nothing is integrated
-        across the gap."""
+        across the gap. True if it resumed (the estimate is then held for this tick)."""
         resume = getattr(self.obs, "resume", None)
         d = self.last_d_hat
         if resume is not None and all(math.isfinite(c) for c in d):
             resume(Measurement(t, state), d)
-        else:
-            self.obs.reset(self.gains.observer.d0)
+            return True
+        self.obs.reset(self.gains.observer.d0)
+        return False
 
     def step(
         self, t: float, dt: float, state: State, ref: TrajectoryPoint, gap: bool = False
@@ -85,9 +86,13 @@ class ControlCore:
         (``core.safety.limit_command``)."""
         p = self.params
         try:
-            if gap:
-                self._resume(t, state)
-            d_hat = self.obs.update(dt, Measurement(t, state), AppliedInput(self.last_thrust_n))
+            if gap and self._resume(t, state):
+                # held, not updated: an update from a resumed state sees no change of velocity,
+                # so d_hat would relax towards minus the known acceleration at rate L and, tick
+                # after tick of a settle, integrate the position law's own feedback
+                d_hat = self.last_d_hat
+            else:
+                d_hat = self.obs.update(dt, Measurement(t, state), AppliedInput(self.last_thrust_n))
             raw = self.ctl.position(dt, state, ref, d_hat)
         except (ArithmeticError, ValueError):
             nan = float("nan")
