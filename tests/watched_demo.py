@@ -22,6 +22,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from offboard.app.service.sched import normal_scheduling
+
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 DRIVER = shutil.which("chromedriver")
 REPO = Path(__file__).resolve().parents[1]
@@ -87,7 +89,14 @@ def watched_demo(
 ) -> dict[str, Any]:
     """Fly ``offboard demo`` watched (see the module doc); the demo's figures plus ``page``:
     ``jitter_cells`` (mode, jitter p99 text) per read of the health row, ``rows`` and
-    ``screenshot`` (taken ``shot_after_s`` into the circle)."""
+    ``screenshot`` (taken ``shot_after_s`` into the circle). Every process starts at normal
+    scheduling, as from a user's shell, even when the caller's thread runs real-time (a test
+    session in which an in-process flight raised it)."""
+    with normal_scheduling():
+        return _watched_demo(out_dir, hog, browser, shot_after_s)
+
+
+def _watched_demo(out_dir: Path, hog: bool, browser: bool, shot_after_s: float) -> dict[str, Any]:
     out_dir.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, PYTHONPATH=str(REPO))
     web_port = _free_tcp_port()

@@ -28,64 +28,82 @@ import sys
 import threading
 import time
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from offboard.app import args as checks
+from offboard.app.demo_figures import figures, load_trace, plot_flight
+from offboard.app.service.sched import Priorities, scheduling_kept
 
 REPO = Path(__file__).resolve().parents[2]
 DEMO_CONFIG = REPO / "mission_configs" / "flight" / "demo.yaml"
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", default=str(DEMO_CONFIG), help="run config of the service")
-    p.add_argument(
+# the command's options: (flags, add_argument's keywords)
+_OPTIONS: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("--config", {"default": str(DEMO_CONFIG), "help": "run config of the service"}),
+    (
         "--out",
-        type=checks.out_dir(),
-        default="out/demo",
-        help="directory for the log, truth and plots",
-    )
-    p.add_argument("--no-plot", action="store_true", help="skip the figures")
-    p.add_argument("--no-gust", action="store_true", help="fly in still air")
-    p.add_argument(
+        {
+            "type": checks.out_dir(),
+            "default": "out/demo",
+            "help": "directory for the log, truth and plots",
+        },
+    ),
+    ("--no-plot", {"action": "store_true", "help": "skip the figures"}),
+    ("--no-gust", {"action": "store_true", "help": "fly in still air"}),
+    (
         "--inner",
-        choices=("smc", "px4"),
-        default="smc",
-        help="the vehicle's attitude loop: the thesis SMC (default) or PX4's cascade",
-    )
-    p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
-    p.add_argument(
+        {
+            "choices": ("smc", "px4"),
+            "default": "smc",
+            "help": "the vehicle's attitude loop: the thesis SMC (default) or PX4's cascade",
+        },
+    ),
+    ("--json", {"action": "store_true", "help": "print the figures as one JSON object"}),
+    (
         "--profile",
-        choices=("default", "px4-sih"),
-        default="default",
-        help="the simulated vehicle's realism profile (px4-sih: PX4 SIH's airframe, IMU and "
-        "EKF-like estimate, PX4's factory attitude cascade; the gust from 0.5 m)",
-    )
-    p.add_argument(
-        "--seed", type=checks.seed(), default=0, help="the simulated vehicle's noise seed"
-    )
-    p.add_argument(
+        {
+            "choices": ("default", "px4-sih"),
+            "default": "default",
+            "help": "the simulated vehicle's realism profile (px4-sih: PX4 SIH's airframe, IMU "
+            "and EKF-like estimate, PX4's factory attitude cascade; the gust from 0.5 m)",
+        },
+    ),
+    ("--seed", {"type": checks.seed(), "default": 0, "help": "the simulated vehicle's noise seed"}),
+    (
         "--vehicle-priority",
-        type=checks.integer(ge=0, le=99),
-        default=None,
-        metavar="N",
-        help="SCHED_FIFO priority 1..99 of the simulated vehicle (it stands for the Pixhawk's own"
-        " CPU: on a loaded machine it must not starve; 0: normal scheduling; default: 10 above"
-        " the service's loop when its config raises it)",
-    )
-    p.add_argument(
+        {
+            "type": checks.integer(ge=0, le=99),
+            "default": None,
+            "metavar": "N",
+            "help": "SCHED_FIFO priority 1..99 of the simulated vehicle (it stands for the "
+            "Pixhawk's own CPU: on a loaded machine it must not starve; 0: normal scheduling; "
+            "default: 10 above the service's loop when its config raises it)",
+        },
+    ),
+    (
         "--vehicles",
-        type=checks.count(1, 4),
-        default=1,
-        metavar="N",
-        help="fly N (2-4) vehicles uav1..uavN at once (instances 7.., Zenoh tcp/127.0.0.1:7457..)"
-        " with ONE ground station recording all of them to OUT/fleet.mcap and plotting it; "
-        "to fit two cores the fleet's services take PX4's position estimate (no virtual "
-        "Kinect, no vision pipeline); each flies a 0.2 m circle around its own pad; "
-        "--config does not apply (default OUT: out/demo-fleet)",
-    )
+        {
+            "type": checks.count(1, 4),
+            "default": 1,
+            "metavar": "N",
+            "help": "fly N (2-4) vehicles uav1..uavN at once (instances 7.., Zenoh "
+            "tcp/127.0.0.1:7457..) with ONE ground station recording all of them to "
+            "OUT/fleet.mcap and plotting it; to fit two cores the fleet's services take PX4's "
+            "position estimate (no virtual Kinect, no vision pipeline); each flies a 0.2 m "
+            "circle around its own pad; --config does not apply (default OUT: out/demo-fleet)",
+        },
+    ),
+)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    for flag, kw in _OPTIONS:
+        p.add_argument(flag, **kw)
 
 
 def _free_port() -> int:
@@ -148,94 +166,6 @@ def _stop_vehicle(veh: subprocess.Popen[str]) -> dict[str, Any]:
     return {}
 
 
-def _load_trace(path: Path) -> dict[str, np.ndarray]:
-    rows = []
-    for line in path.read_text().splitlines():
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
-    return {
-        "t": np.array([r["t"] for r in rows]),
-        "p": np.array([r["p_L"] for r in rows]),
-        "armed": np.array([r["armed"] for r in rows]),
-    }
-
-
-def figures(log: Path, trace: dict[str, np.ndarray], from_s: float = 5.0) -> dict[str, Any]:
-    """Tracking of the scored segment: the vehicle's TRUE position (interpolated at each tick's
-    PX4 time) against the reference; the estimate against the truth."""
-    from offboard.io.flightlog import read_flight_log
-    from offboard.sim.metrics import tracking_figures
-
-    _meta, recs = read_flight_log(log)
-    t, ref, est, tp = [], [], [], []
-    for r in recs:
-        if r["type"] == "tick" and r.get("ctl") and r.get("scored") and "t_px4" in r:
-            t.append(r["t"])
-            tp.append(r["t_px4"])
-            ref.append(r["ref"]["p"])
-            est.append(r["state"]["p_L"])
-    if not t:
-        return {
-            "pos_rms_m": None,
-            "pos_max_m": None,
-            "est_pos_rms_m": None,
-            "own_pos_rms_m": None,
-            "scored_s": 0.0,
-        }
-    T = np.asarray(t) - t[0]
-    TP = np.asarray(tp)
-    truth = np.stack([np.interp(TP, trace["t"], trace["p"][:, i]) for i in range(3)], axis=1)
-    err = truth - np.asarray(ref)
-    out = tracking_figures(T, err, from_s)
-    sel = from_s <= T
-    e_est = np.linalg.norm(np.asarray(est)[sel] - truth[sel], axis=1)
-    out["est_pos_rms_m"] = float(np.sqrt(np.mean(e_est**2))) if len(e_est) else None
-    # the service's own view: its estimate against the reference (what it can correct)
-    e_own = np.linalg.norm(np.asarray(est)[sel] - np.asarray(ref)[sel], axis=1)
-    out["own_pos_rms_m"] = float(np.sqrt(np.mean(e_own**2))) if len(e_own) else None
-    out["scored_s"] = float(T[-1])
-    out["_series"] = {"t": T, "truth": truth, "ref": np.asarray(ref), "est": np.asarray(est)}
-    return out
-
-
-def _plot(out_dir: Path, fig: dict[str, Any]) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    s = fig.get("_series")
-    if s is None:
-        return []
-    paths = []
-    f, ax = plt.subplots(figsize=(5, 5))
-    ax.plot(s["ref"][:, 0], s["ref"][:, 1], "k--", label="reference (eq. 3.83)")
-    ax.plot(s["truth"][:, 0], s["truth"][:, 1], label="vehicle (truth)")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_aspect("equal")
-    ax.legend()
-    ax.set_title("offboard demo: chapter-3 circle under the gust")
-    p = out_dir / "demo_xy.png"
-    f.savefig(p, dpi=110, bbox_inches="tight")
-    plt.close(f)
-    paths.append(p)
-    f, axs = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
-    for i, a in enumerate("xyz"):
-        axs[i].plot(s["t"], s["truth"][:, i] - s["ref"][:, i], label="truth - ref")
-        axs[i].plot(s["t"], s["est"][:, i] - s["truth"][:, i], label="estimate - truth", lw=0.8)
-        axs[i].set_ylabel(f"e_{a} (m)")
-    axs[0].legend(loc="upper right")
-    axs[-1].set_xlabel("t in the circle (s)")
-    p = out_dir / "demo_errors.png"
-    f.savefig(p, dpi=110, bbox_inches="tight")
-    plt.close(f)
-    paths.append(p)
-    return paths
-
-
 def demo_flight(
     cfg: Any,
     out_dir: Path,
@@ -255,18 +185,15 @@ def demo_flight(
     ``start_xy``: the vehicle's pad in the lab (m). The virtual Kinect renders only when the
     service reads it (``camera.source: synthetic``). ``ground=False``: no ground station here
     (``offboard demo --vehicles N`` runs one for the whole fleet). ``vehicle_priority``: the
-    simulated vehicle's SCHED_FIFO priority (0: normal scheduling; None: 10 above the service's
-    loop when the config raises it). The vehicle stands for the Pixhawk and the Kinect, which
-    have CPUs of their own: a browser on the dashboard or a build beside the demo must not starve
-    the physics or the camera the service is tested on. Its renderer runs 5 below the service's
-    loop (above the service's vision worker), so a frame render never delays a control tick.
-    ``profile``: the vehicle's realism profile (``px4-sih`` flies PX4's factory cascade at
-    250 Hz whatever ``inner``)."""
+    simulated vehicle's SCHED_FIFO priority (0: normal scheduling; None: the table of
+    :class:`offboard.app.service.sched.Priorities`, above the service's loop when the config
+    raises it, its renderer below the loop). The vehicle stands for the Pixhawk and the Kinect,
+    which have CPUs of their own: a browser on the dashboard or a build beside the demo must not
+    starve the physics or the camera the service is tested on. ``profile``: the vehicle's
+    realism profile (``px4-sih`` flies PX4's factory cascade at 250 Hz whatever ``inner``)."""
     import dataclasses
 
     from offboard import children
-    from offboard.app.cmd_run import open_telemetry, source_factory
-    from offboard.app.service.service import FlightService
 
     def note(text: str) -> None:
         if say is not None:
@@ -279,47 +206,94 @@ def demo_flight(
     log_path = out_dir / "flight.jsonl"
     if profile == "px4-sih":
         inner = "px4"
-    inner_rate = 500.0 if inner == "smc" else 250.0
-    instance = cfg.link.target_system - 1
-    cmd = [
-        sys.executable,
-        "-m",
-        "offboard.app.service.sim_vehicle",
-        "--instance",
-        str(instance),
-        "--trace",
-        str(trace_path),
-        "--camera-port",
-        str(cam_port),
-        f"--start={start_xy[0]:g},{start_xy[1]:g}",
-        "--inner",
-        inner,
-        "--inner-rate",
-        str(inner_rate),
-        "--profile",
-        profile,
-        "--seed",
-        str(seed),
-    ]
-    if gust:
-        cmd.append("--gust")
-    if vehicle_priority is None:
-        vehicle_priority = min(cfg.realtime_priority + 10, 99) if cfg.realtime_priority else 0
-    if vehicle_priority:
-        cmd.append(f"--realtime-priority={vehicle_priority}")
-        if cam_port:
-            cmd.append(f"--camera-priority={max(cfg.realtime_priority - 5, 1)}")
+    veh = VehicleArgs(cfg.link.target_system - 1, cam_port, start_xy, inner, profile, seed, gust)
     note(
-        f"offboard demo: vehicle (instance {instance}, profile {profile}, "
-        f"inner {inner} {inner_rate:g} Hz, "
+        f"offboard demo: vehicle (instance {veh.instance}, profile {profile}, "
+        f"inner {inner} {veh.inner_rate:g} Hz, "
         f"{'gust' if gust else 'still air'}), "
         + (f"Kinect on port {cam_port}" if cam_port else f"sensing {cfg.camera.source}")
     )
+    cmd = veh.command(trace_path, cfg.realtime_priority, vehicle_priority)
     # dies with this process however it dies (children.popen): no vehicle is left flying
-    veh = children.popen(cmd, stdout=subprocess.PIPE, text=True, cwd=REPO)
+    proc = children.popen(cmd, stdout=subprocess.PIPE, text=True, cwd=REPO)
+    wall0 = time.monotonic()
+    flown = _fly(cfg, proc, log_path, ground, note)
+    wall = time.monotonic() - wall0
+    trace = load_trace(trace_path)
+    fig = figures(log_path, trace)
+    series = fig.pop("_series", None)
+    metrics: dict[str, Any] = {
+        "scenario": "ch3-circle-gust" if gust else cfg.mission.name,
+        "profile": profile,
+        "seed": seed,
+        "inner_rate_hz": veh.inner_rate,
+        **_metrics(cfg, flown, trace, fig, wall),
+        "log": str(log_path),
+    }
+    if plot and series is not None:
+        metrics["plots"] = [str(p) for p in plot_flight(out_dir, {"_series": series})]
+    return metrics, flown.ground
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleArgs:
+    """The simulated vehicle process of one demo flight."""
+
+    instance: int
+    cam_port: int
+    start_xy: tuple[float, float]
+    inner: str
+    profile: str
+    seed: int
+    gust: bool
+
+    @property
+    def inner_rate(self) -> float:
+        return 500.0 if self.inner == "smc" else 250.0
+
+    def command(self, trace: Path, loop_priority: int, priority: int | None) -> list[str]:
+        """Its command line; ``priority`` None: the vehicle's and its renderer's from the
+        loop's (:class:`Priorities`), else the vehicle's as given (0: normal scheduling)."""
+        plan = Priorities(loop_priority)
+        cmd = [
+            sys.executable,
+            "-m",
+            "offboard.app.service.sim_vehicle",
+            *("--instance", str(self.instance), "--trace", str(trace)),
+            *("--camera-port", str(self.cam_port)),
+            f"--start={self.start_xy[0]:g},{self.start_xy[1]:g}",
+            *("--inner", self.inner, "--inner-rate", str(self.inner_rate)),
+            *("--profile", self.profile, "--seed", str(self.seed)),
+        ]
+        if self.gust:
+            cmd.append("--gust")
+        vehicle = plan.vehicle if priority is None else priority
+        if vehicle:
+            cmd.append(f"--realtime-priority={vehicle}")
+            if self.cam_port:
+                cmd.append(f"--camera-priority={plan.camera or 1}")
+        return cmd
+
+
+@dataclass(slots=True)
+class _Flown:
+    """What one service run against the vehicle process left."""
+
+    res: Any
+    svc: Any
+    ground: Ground | None
+    cpu_percent: float
+    vehicle_stats: dict[str, Any]
+
+
+def _fly(cfg: Any, veh: subprocess.Popen[str], log_path: Path, ground: bool, note: Any) -> _Flown:
+    """Run the flight service (the very code of ``offboard run``) against ``veh`` once it says
+    ready, with telemetry and a ground station when the config publishes; stop the vehicle."""
+    from offboard.app.cmd_run import open_telemetry, source_factory
+    from offboard.app.service.service import FlightService
+
     ground_station: Ground | None = None
     pub = session = None
-    wall0 = time.monotonic()
     try:
         assert veh.stdout is not None
         if veh.stdout.readline().strip() != "ready":
@@ -341,7 +315,8 @@ def demo_flight(
             f"{cfg.rate_hz:g} Hz) ..."
         )
         cpu0, fly0 = os.times(), time.monotonic()
-        res = asyncio.run(svc.run())
+        with scheduling_kept():  # called in-process too (a fleet worker, a benchmark)
+            res = asyncio.run(svc.run())
         cpu1, fly1 = os.times(), time.monotonic()
     finally:
         if pub is not None:
@@ -352,30 +327,30 @@ def demo_flight(
             ground_station.close()
         if session is not None:
             session.close()
-    wall = time.monotonic() - wall0
-    trace = _load_trace(trace_path)
-    fig = figures(log_path, trace)
-    series = fig.pop("_series", None)
+    # the whole process while the service ran (all its threads; with the ground counter)
+    cpu = 100.0 * (cpu1.user + cpu1.system - cpu0.user - cpu0.system) / max(fly1 - fly0, 1e-9)
+    return _Flown(res, svc, ground_station, cpu, veh_stats)
+
+
+def _metrics(
+    cfg: Any, flown: _Flown, trace: dict[str, np.ndarray], fig: dict[str, Any], wall: float
+) -> dict[str, Any]:
+    """The ``offboard sim`` JSON object's figures of one demo flight, plus the service's own."""
+    res, svc = flown.res, flown.svc
     lat = np.asarray(svc.fix_latency) * 1e3 if svc.fix_latency else np.full(1, math.nan)
     sim_s = float(trace["t"][-1]) if len(trace["t"]) else 0.0
-    metrics: dict[str, Any] = {
-        "scenario": "ch3-circle-gust" if gust else cfg.mission.name,
-        "profile": profile,
-        "seed": seed,
+    gs = flown.ground
+    return {
         "controller": cfg.controller,
         "observer": cfg.observer,
         "rate_hz": cfg.rate_hz,
-        "inner_rate_hz": inner_rate,
         "plant_rate_hz": 1000.0,
         "duration_s": sim_s,
         "simulated_s": sim_s,
         "wall_s": wall,
         "realtime_factor": sim_s / wall if wall > 0 else None,
         "sensing": "kinect" if cfg.camera.source in ("synthetic", "kinect") else cfg.camera.source,
-        "pos_rms_m": fig["pos_rms_m"],
-        "pos_max_m": fig["pos_max_m"],
-        "est_pos_rms_m": fig["est_pos_rms_m"],
-        "own_pos_rms_m": fig["own_pos_rms_m"],
+        **{k: fig[k] for k in ("pos_rms_m", "pos_max_m", "est_pos_rms_m", "own_pos_rms_m")},
         "diverged": False,
         "landed": bool(res.landed and len(trace["armed"]) and not trace["armed"][-1]),
         "mission_completed": res.mission_completed,
@@ -387,17 +362,10 @@ def demo_flight(
         "camera_to_setpoint_p99_ms": float(np.percentile(lat, 99)),
         "camera_to_setpoint_p50_ms": float(np.percentile(lat, 50)),
         "camera_fixes": len(svc.fix_latency),
-        # the whole process while the service ran (all its threads; with the ground counter)
-        "service_cpu_percent": 100.0
-        * (cpu1.user + cpu1.system - cpu0.user - cpu0.system)
-        / max(fly1 - fly0, 1e-9),
-        "telemetry_received": dict(ground_station.counts) if ground_station is not None else {},
-        "vehicle_stats": veh_stats,
-        "log": str(log_path),
+        "service_cpu_percent": flown.cpu_percent,
+        "telemetry_received": dict(gs.counts) if gs is not None else {},
+        "vehicle_stats": flown.vehicle_stats,
     }
-    if plot and series is not None:
-        metrics["plots"] = [str(p) for p in _plot(out_dir, {"_series": series})]
-    return metrics, ground_station
 
 
 def run(args: argparse.Namespace) -> int:
@@ -412,22 +380,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"offboard demo: {exc}", file=sys.stderr)
         return 2
 
-    def say(text: str) -> None:
-        if not args.json:
-            print(text, file=sys.stderr)
-
+    opts = {"profile": args.profile, "seed": args.seed, "vehicle_priority": args.vehicle_priority}
     try:
-        metrics, ground = demo_flight(
-            cfg,
-            Path(args.out),
-            gust=not args.no_gust,
-            inner=args.inner,
-            plot=not args.no_plot,
-            say=say,
-            profile=args.profile,
-            seed=args.seed,
-            vehicle_priority=args.vehicle_priority,
-        )
+        metrics, ground = demo_flight(cfg, Path(args.out), **_common(args), **opts)
     except RuntimeError as exc:
         print(str(exc), file=sys.stderr)
         return 1
@@ -438,12 +393,18 @@ def run(args: argparse.Namespace) -> int:
     return 0 if metrics["landed"] else 1
 
 
-def _run_fleet(args: argparse.Namespace) -> int:
-    from offboard.app.demo_fleet import fly_fleet, print_table
+def _common(args: argparse.Namespace) -> dict[str, Any]:
+    """The options one vehicle and the fleet share, and the progress notes (not with --json)."""
 
     def say(text: str) -> None:
         if not args.json:
             print(text, file=sys.stderr)
+
+    return {"gust": not args.no_gust, "inner": args.inner, "plot": not args.no_plot, "say": say}
+
+
+def _run_fleet(args: argparse.Namespace) -> int:
+    from offboard.app.demo_fleet import fly_fleet, print_table
 
     def stop(*_: object) -> None:
         raise SystemExit(1)  # unwinds fly_fleet: the workers and their vehicles are stopped
@@ -451,14 +412,8 @@ def _run_fleet(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, stop)
 
     try:
-        m = fly_fleet(
-            args.vehicles,
-            Path(args.out) if args.out != "out/demo" else Path("out/demo-fleet"),
-            inner=args.inner,
-            gust=not args.no_gust,
-            plot=not args.no_plot,
-            say=say,
-        )
+        out = Path(args.out) if args.out != "out/demo" else Path("out/demo-fleet")
+        m = fly_fleet(args.vehicles, out, **_common(args))
     except (RuntimeError, ValueError) as exc:
         print(str(exc), file=sys.stderr)
         return 1

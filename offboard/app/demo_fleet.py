@@ -356,8 +356,8 @@ def main(argv: list[str] | None = None) -> int:
             start_xy=(sx, sy),
             ground=False,
             # 2N real-time processes on two cores: the vehicles (the Pixhawks, each with a CPU
-            # of its own in reality) come first, or the services' SCHED_FIFO starves them
-            vehicle_priority=min(cfg.realtime_priority + 10, 99) if cfg.realtime_priority else 0,
+            # of its own in reality) come first, or the services' SCHED_FIFO starves them: the
+            # default priority of demo_flight's vehicle (sched.Priorities)
         )
     except RuntimeError as exc:
         print(str(exc), file=sys.stderr)
