@@ -17,10 +17,11 @@ import time
 from typing import Any
 
 from offboard.core import frames, model
-from offboard.io.mavlink_vehicle import EndpointConfig, PymavlinkPilot
+from offboard.io.mavlink_vehicle import EndpointConfig
 from offboard.io.px4 import MavCmd, MavResult, Px4Mode
 from offboard.sim.vehicle import VehicleConfig, start_vehicle
 from offboard.sim.vehicle.response import attitude_step, thrust_step
+from tests.support.pilot import PymavlinkPilot
 
 CMD = "python -m benchmarks sitl"
 INSTANCE = 39

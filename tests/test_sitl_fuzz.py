@@ -11,9 +11,10 @@ import socket
 from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.core import model
-from offboard.io.mavlink_vehicle import EndpointConfig, PymavlinkPilot
+from offboard.io.mavlink_vehicle import EndpointConfig
 from offboard.io.px4 import MavResult, Px4Mode
 from offboard.sim.vehicle import VehicleConfig, start_vehicle
+from tests.support.pilot import PymavlinkPilot
 
 N_FRAMES = 10_000
 INSTANCE = 30

@@ -13,8 +13,8 @@ import sys
 
 import pytest
 
-from offboard.io.mavlink_vehicle import PymavlinkPilot
 from offboard.io.px4 import MavResult
+from tests.support.pilot import PymavlinkPilot
 
 
 def _start(instance: int, *extra: str) -> subprocess.Popen[str]:

@@ -17,10 +17,11 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from offboard.io.mavlink_vehicle import EndpointConfig, PymavlinkPilot
+from offboard.io.mavlink_vehicle import EndpointConfig
 from offboard.io.px4 import MavResult, Px4Mode
 from offboard.sim.vehicle import VehicleConfig, start_vehicle
 from offboard.sim.vehicle.params import ParamError, ParamStore
+from tests.support.pilot import PymavlinkPilot
 
 
 def test_offboard_loss_failsafe_holds_the_present_position_not_the_offboard_entry_point() -> None:
