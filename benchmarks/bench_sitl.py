@@ -17,9 +17,9 @@ import time
 from typing import Any
 
 from offboard.core import frames, model
-from offboard.io.mavlink_vehicle import EndpointConfig
 from offboard.io.px4 import MavCmd, MavResult, Px4Mode
 from offboard.sim.vehicle import VehicleConfig, start_vehicle
+from offboard.sim.vehicle.mavlink import EndpointConfig
 from offboard.sim.vehicle.response import attitude_step, thrust_step
 from tests.support.pilot import PymavlinkPilot
 

@@ -29,6 +29,8 @@ IMPURE = {"asyncio", "socket", "mavsdk", "pymavlink", "zenoh", "cv2", "threading
           "multiprocessing", "logging", "time", "os", "sys", "yaml", "matplotlib", "filterpy"}
 # the only layer allowed to import the link libraries
 LINK_LIBS = {"mavsdk", "pymavlink", "zenoh"}
+# and pymavlink in the simulated vehicle's MAVLink server: the vehicle's side of the same wire
+SIM_MAVLINK = "offboard.sim.vehicle.mavlink"
 
 
 def _layer(module: str) -> str | None:
@@ -72,4 +74,9 @@ def test_imports_flow_one_way(module: str, path: Path) -> None:
         if layer == "offboard.core":
             assert top not in IMPURE, f"{module} (pure core) imports {imp}"
         if top in LINK_LIBS:
-            assert layer in ("offboard.io",), f"{module} imports {imp}: only offboard.io may"
+            sim_server = top == "pymavlink" and (
+                module == SIM_MAVLINK or module.startswith(SIM_MAVLINK + ".")
+            )
+            assert layer == "offboard.io" or sim_server, (
+                f"{module} imports {imp}: only offboard.io (and pymavlink in {SIM_MAVLINK}) may"
+            )

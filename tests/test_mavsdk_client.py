@@ -20,7 +20,6 @@ from pymavlink.dialects.v20 import common as mav
 
 from offboard.app.service.actions import MavsdkRequired, VehicleActions
 from offboard.io.mavlink_link import CommandError, MavlinkLink
-from offboard.io.mavlink_vehicle import EndpointConfig
 from offboard.io.mavsdk_client import (
     MAVSDK_COMPONENT_ID,
     NOT_FORWARDED,
@@ -29,6 +28,7 @@ from offboard.io.mavsdk_client import (
     mavsdk_import_error,
 )
 from offboard.sim.vehicle import VehicleConfig, start_vehicle
+from offboard.sim.vehicle.mavlink import EndpointConfig
 
 INSTANCE = 35
 SYSID = 1 + INSTANCE

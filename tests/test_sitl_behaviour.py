@@ -13,7 +13,6 @@ from pathlib import Path
 import pytest
 
 from offboard.core import frames, model
-from offboard.io.mavlink_vehicle import EndpointConfig
 from offboard.io.px4 import (
     MAV_AUTOPILOT_PX4,
     MAV_TYPE_QUADROTOR,
@@ -24,6 +23,7 @@ from offboard.io.px4 import (
     decode_custom_mode,
 )
 from offboard.sim.vehicle import Faults, VehicleConfig, VehicleHandle, start_vehicle
+from offboard.sim.vehicle.mavlink import EndpointConfig
 from tests.support.pilot import PymavlinkPilot
 
 LEVEL_NORTH = (1.0, 0.0, 0.0, 0.0)  # q_ned_frd: level, nose North

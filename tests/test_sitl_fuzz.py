@@ -11,9 +11,9 @@ import socket
 from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.core import model
-from offboard.io.mavlink_vehicle import EndpointConfig
 from offboard.io.px4 import MavResult, Px4Mode
 from offboard.sim.vehicle import VehicleConfig, start_vehicle
+from offboard.sim.vehicle.mavlink import EndpointConfig
 from tests.support.pilot import PymavlinkPilot
 
 N_FRAMES = 10_000

@@ -13,10 +13,10 @@ import pytest
 
 from offboard.core import frames
 from offboard.core.geo import PX4_SITL_ORIGIN
-from offboard.io.mavlink_vehicle import EndpointConfig
 from offboard.io.px4 import SENSOR_PREARM_CHECK, MavCmd, MavResult
-from offboard.io.vehicle_global import SENSOR_GPS, SENSOR_VISION_POSITION
 from offboard.sim.vehicle import VehicleConfig, start_vehicle
+from offboard.sim.vehicle.mavlink import EndpointConfig
+from offboard.sim.vehicle.mavlink.global_position import SENSOR_GPS, SENSOR_VISION_POSITION
 from tests.support.pilot import PymavlinkPilot
 
 MSG_HOME_POSITION = 242

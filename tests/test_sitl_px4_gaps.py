@@ -17,9 +17,9 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from offboard.io.mavlink_vehicle import EndpointConfig
 from offboard.io.px4 import MavResult, Px4Mode
 from offboard.sim.vehicle import VehicleConfig, start_vehicle
+from offboard.sim.vehicle.mavlink import EndpointConfig
 from offboard.sim.vehicle.params import ParamError, ParamStore
 from tests.support.pilot import PymavlinkPilot
 

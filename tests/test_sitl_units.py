@@ -16,6 +16,7 @@ from offboard.sim.vehicle import VehicleConfig
 from offboard.sim.vehicle.estimator import EvEstimator
 from offboard.sim.vehicle.params import ParamError, ParamStore
 from offboard.sim.vehicle.response import attitude_step, thrust_step
+from offboard.sim.vehicle.targets import AttitudeTarget
 
 # --- custom mode ---------------------------------------------------------------------------------
 
@@ -147,9 +148,9 @@ def test_pwm_range_parameters_shape_the_inverse_motor_curve() -> None:
 
     v = SimVehicle(VehicleConfig())
     assert v.params.get("PWM_MAIN_MIN1") == v.vp.motor.pwm_min_us == 1000.0
-    assert v.set_attitude_target((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5, 7, (0, 0, 0)) is None
+    assert v.set_attitude_target(AttitudeTarget((1.0, 0.0, 0.0, 0.0), None, 0.5)) is None
     u_default = v.att_sp.thrust_n
     assert u_default == pytest.approx(model.force_from_thrust_norm(v.vp, 0.5))
     v.params.set("PWM_MAIN_MIN1", 1100, persist=False)
-    v.set_attitude_target((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5, 7, (0, 0, 0))
+    v.set_attitude_target(AttitudeTarget((1.0, 0.0, 0.0, 0.0), None, 0.5))
     assert v.att_sp.thrust_n > u_default  # PWM(0.5) is now 1550 us instead of 1500 us

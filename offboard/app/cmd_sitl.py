@@ -136,8 +136,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def build(args: argparse.Namespace) -> tuple[object, object]:
-    from offboard.io.mavlink_vehicle import EndpointConfig
     from offboard.sim.vehicle import Faults, VehicleConfig
+    from offboard.sim.vehicle.mavlink import EndpointConfig
 
     try:
         from offboard.config.vehicle import load_vehicle

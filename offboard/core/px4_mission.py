@@ -1,6 +1,6 @@
 """The simulated vehicle's mission (PX4's navigator, the part a MAVSDK mission uses): the stored
 items, the current one, and what AUTO.MISSION flies for it. Pure: no MAVLink here (the
-transfer protocol is ``offboard.io.vehicle_mission``), lab frame (z up) for positions.
+transfer protocol is ``offboard.sim.vehicle.mavlink.mission``), lab frame (z up) for positions.
 
 Items as MAVLink's MISSION_ITEM_INT: NAV_WAYPOINT (hold time param1, acceptance radius param2),
 NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH, NAV_LOITER_TIME / NAV_DELAY (wait param1 s),

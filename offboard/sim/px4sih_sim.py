@@ -20,6 +20,7 @@ import numpy as np
 from offboard.core import frames, model, px4sih
 from offboard.io.px4 import MavCmd, Px4Mode, set_mode_params
 from offboard.sim.vehicle.profiles import apply_profile
+from offboard.sim.vehicle.targets import AttitudeTarget
 from offboard.sim.vehicle.vehicle import SimVehicle, VehicleConfig
 
 NAN7 = (math.nan,) * 7
@@ -89,7 +90,7 @@ def replay_attitude(
 
     def send(i: int) -> None:
         q = frames.quat_from_euler((float(rs[i]), float(ps[i]), yaw_ned))
-        v.set_attitude_target(q, (0.0, 0.0, 0.0), float(th[i]), 7, (0.0, 0.0, 0.0))
+        v.set_attitude_target(AttitudeTarget(q, None, float(th[i])))
 
     send(0)
     v.command(MavCmd.COMPONENT_ARM_DISARM, (1.0, 21196.0, 0, 0, 0, 0, 0))

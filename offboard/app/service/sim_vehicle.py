@@ -173,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError:
         p.error(f"--start {a.start!r}: expected X,Y in metres, e.g. 0.5,-0.4")
 
-    from offboard.io.mavlink_vehicle import EndpointConfig
+    from offboard.sim.vehicle.mavlink import EndpointConfig
     from offboard.sim.vehicle.profiles import apply_profile, sih_vehicle
     from offboard.sim.vehicle.runner import SitlRunner
     from offboard.sim.vehicle.vehicle import VehicleConfig

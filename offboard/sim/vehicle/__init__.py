@@ -6,7 +6,7 @@ Modules: ``vehicle`` (airframe, sensors, modes' set-points, faults), ``commander
 mode requirements, land detector, auto-disarm, failsafes), ``inner`` (PX4-style attitude
 cascade or the thesis' SMC), ``position`` (PX4-style position control), ``estimator`` (EV fusion
 on a delayed horizon), ``params`` (PX4 parameters, persisted per instance), ``runner`` (pacing,
-lockstep, the MAVLink endpoint of ``offboard.io.mavlink_vehicle``), ``camera`` (virtual Kinect),
+lockstep, the MAVLink endpoint of ``offboard.sim.vehicle.mavlink``), ``camera`` (virtual Kinect),
 ``response`` (step responses against PX4 SIH's measured figures).
 """
 

@@ -9,6 +9,7 @@ from dataclasses import replace
 
 from offboard.core import frames, model
 from offboard.io.px4 import MavCmd, Px4Mode, set_mode_params
+from offboard.sim.vehicle.targets import AttitudeTarget
 from offboard.sim.vehicle.vehicle import SimVehicle, VehicleConfig
 
 
@@ -19,12 +20,12 @@ def _hover_vehicle(cfg: VehicleConfig) -> tuple[SimVehicle, float]:
     v.plant.reset(v.plant.state, 0.0, hover=True)
     hover_norm = model.thrust_norm_from_force(v.vp, v.vp.hover_thrust_n)
     q_level = frames.quat_lab_to_ned(frames.quat_from_euler((0.0, 0.0, cfg.start_yaw_L)))
-    v.set_attitude_target(q_level, (0.0, 0.0, 0.0), hover_norm, 7, (0.0, 0.0, 0.0))
+    v.set_attitude_target(AttitudeTarget(q_level, None, hover_norm))
     v.command(MavCmd.COMPONENT_ARM_DISARM, (1.0, 21196.0, 0, 0, 0, 0, 0))
     v.command(MavCmd.DO_SET_MODE, (*set_mode_params(Px4Mode.OFFBOARD), 0, 0, 0, 0))
     v.inner._thrust = v.vp.hover_thrust_n
     for _ in range(int(1.0 / v.dt)):
-        v.set_attitude_target(q_level, (0.0, 0.0, 0.0), hover_norm, 7, (0.0, 0.0, 0.0))
+        v.set_attitude_target(AttitudeTarget(q_level, None, hover_norm))
         v.step()
     return v, hover_norm
 
@@ -62,7 +63,7 @@ def attitude_step(
     ys: list[float] = []
     t0 = v.t
     for _ in range(int(duration_s / v.dt)):
-        v.set_attitude_target(q, (0.0, 0.0, 0.0), hover_norm, 7, (0.0, 0.0, 0.0))
+        v.set_attitude_target(AttitudeTarget(q, None, hover_norm))
         v.step()
         e = frames.euler_lab_to_ned(v.true_state.euler)
         d = frames.wrap_pi(e[axis] - e0[axis])
@@ -83,7 +84,7 @@ def thrust_step(
     ys: list[float] = []
     t0 = v.t
     for _ in range(int(duration_s / v.dt)):
-        v.set_attitude_target(q_level, (0.0, 0.0, 0.0), hover_norm + step, 7, (0.0, 0.0, 0.0))
+        v.set_attitude_target(AttitudeTarget(q_level, None, hover_norm + step))
         v.step()
         ts.append(v.t - t0)
         ys.append((v.plant.wrench()[0] - f0) / (f_target - f0))

@@ -20,7 +20,7 @@ import traceback
 from dataclasses import dataclass, field
 from typing import Any
 
-from offboard.io.mavlink_vehicle import RECEIVE_BATCH, EndpointConfig, MavlinkVehicleEndpoint
+from offboard.sim.vehicle.mavlink import RECEIVE_BATCH, EndpointConfig, MavlinkVehicleEndpoint
 from offboard.sim.vehicle.vehicle import SimVehicle, VehicleConfig
 
 RECEIVE_PER_TICK = 16

@@ -21,10 +21,6 @@ from offboard.core.px4_mission import STATE_COMPLETE as MISSION_COMPLETE
 from offboard.core.px4_mission import Mission
 from offboard.core.types import ZERO3, State, Vec3, Vec4, VehicleParams
 from offboard.io.px4 import (
-    ATT_IGNORE_ATTITUDE,
-    ATT_IGNORE_BODY_RATES,
-    ATT_IGNORE_THRUST,
-    ATT_THRUST_BODY_SET,
     EV_CTRL_HPOS,
     EV_CTRL_VEL,
     EV_CTRL_VPOS,
@@ -38,17 +34,6 @@ from offboard.io.px4 import (
     FAILURE_UNIT_SENSOR_VIO,
     FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL,
     FAILURE_UNIT_SYSTEM_MOTOR,
-    POS_IGNORE_AX,
-    POS_IGNORE_AY,
-    POS_IGNORE_AZ,
-    POS_IGNORE_VX,
-    POS_IGNORE_VY,
-    POS_IGNORE_VZ,
-    POS_IGNORE_X,
-    POS_IGNORE_Y,
-    POS_IGNORE_YAW,
-    POS_IGNORE_YAW_RATE,
-    POS_IGNORE_Z,
     LandedState,
     MavCmd,
     MavResult,
@@ -60,6 +45,7 @@ from offboard.sim.vehicle.estimator import EvEstimator
 from offboard.sim.vehicle.inner import InnerLoop, InnerSetpoint
 from offboard.sim.vehicle.params import ParamStore
 from offboard.sim.vehicle.position import PositionSetpoint, Px4PositionControl
+from offboard.sim.vehicle.targets import AttitudeTarget, PositionTarget
 
 EV_FRESH_S = 1.0  # local position stays valid this long after the last fused vision sample
 MAX_ABS_M = 1.0e4  # anything farther is not a set-point
@@ -181,7 +167,6 @@ class SimVehicle:
         self.offboard_kind = "none"  # "attitude" | "rates" | "position"
         self.att_sp = InnerSetpoint(None, ZERO3, 0.0)
         self.pos_sp = PositionSetpoint()
-        self.att_target_ned: tuple[Vec4, Vec3, float, int] = ((1.0, 0.0, 0.0, 0.0), ZERO3, 0.0, 0)
         self.applied_sp = InnerSetpoint(None, ZERO3, 0.0)
         self._dist_t0 = 0.0
         self._dist_block: list[tuple[float, ...]] = []
@@ -446,80 +431,46 @@ class SimVehicle:
         if self.mode == Px4Mode.AUTO_MISSION:
             self.mission.start(self.commander.landed)
 
-    def set_attitude_target(
-        self, q_ned_frd: Vec4, rates_frd: Vec3, thrust: float, type_mask: int, thrust_body: Vec3
-    ) -> str | None:
-        """SET_ATTITUDE_TARGET. Returns None when taken, else why it was rejected."""
-        use_att = not (type_mask & ATT_IGNORE_ATTITUDE)
-        use_rates = (type_mask & ATT_IGNORE_BODY_RATES) != ATT_IGNORE_BODY_RATES
-        if type_mask & ATT_THRUST_BODY_SET:
-            thrust = -thrust_body[2]
-        if type_mask & ATT_IGNORE_THRUST:
+    def set_attitude_target(self, sp: AttitudeTarget) -> str | None:
+        """SET_ATTITUDE_TARGET, decoded. Returns None when taken, else why it was rejected."""
+        if sp.thrust is None:
             thrust_n = self.att_sp.thrust_n
-            thrust = model.thrust_norm_from_force(self.thrust_params, thrust_n)
         else:
-            if not math.isfinite(thrust):
+            if not math.isfinite(sp.thrust):
                 return "thrust is NaN"
-            if thrust < -1e-3 or thrust > 1.0 + 1e-3:
-                return f"thrust {thrust:.3g} outside [0, 1]"
-            thrust_n = model.force_from_thrust_norm(self.thrust_params, thrust)
+            if sp.thrust < -1e-3 or sp.thrust > 1.0 + 1e-3:
+                return f"thrust {sp.thrust:.3g} outside [0, 1]"
+            thrust_n = model.force_from_thrust_norm(self.thrust_params, sp.thrust)
         q_sp: Vec4 | None = None
-        if use_att:
-            if not all(math.isfinite(c) for c in q_ned_frd):
+        if sp.q_ned_frd is not None:
+            if not all(math.isfinite(c) for c in sp.q_ned_frd):
                 return "quaternion is not finite"
-            n = math.sqrt(sum(c * c for c in q_ned_frd))
+            n = math.sqrt(sum(c * c for c in sp.q_ned_frd))
             if not 0.9 < n < 1.1:
                 return f"quaternion norm {n:.3g} is not 1"
-            q_sp = frames.quat_ned_to_lab(q_ned_frd)
+            q_sp = frames.quat_ned_to_lab(sp.q_ned_frd)
         rates: Vec3 = ZERO3
-        if use_rates:
-            if not all(math.isfinite(c) for c in rates_frd):
+        if sp.rates_frd is not None:
+            if not all(math.isfinite(c) for c in sp.rates_frd):
                 return "body rates are not finite"
-            if max(abs(c) for c in rates_frd) > 20.0:
+            if max(abs(c) for c in sp.rates_frd) > 20.0:
                 return "body rates out of range"
-            rates = frames.frd_to_flu(rates_frd)
-        if q_sp is None and not use_rates:
+            rates = frames.frd_to_flu(sp.rates_frd)
+        if q_sp is None and sp.rates_frd is None:
             return "neither attitude nor rates"
-        yaw_ff = rates[2] if (q_sp is not None and use_rates) else 0.0
+        yaw_ff = rates[2] if (q_sp is not None and sp.rates_frd is not None) else 0.0
         self.att_sp = InnerSetpoint(q_sp, rates, thrust_n, yaw_ff)
-        self.att_target_ned = (
-            q_ned_frd if q_sp is not None else self.att_target_ned[0],
-            rates_frd,
-            thrust,
-            type_mask,
-        )
         self.offboard_kind = "attitude" if q_sp is not None else "rates"
         self.commander.t_last_setpoint = self.t
         return None
 
-    def set_position_target_ned(
-        self,
-        frame: int,
-        type_mask: int,
-        p_ned: Vec3,
-        v_ned: Vec3,
-        a_ned: Vec3,
-        yaw_ned: float,
-        yaw_rate_ned: float,
-    ) -> str | None:
-        """SET_POSITION_TARGET_LOCAL_NED (MAV_FRAME_LOCAL_NED). None when taken."""
-        if frame not in (1, 8):
-            return f"frame {frame} not supported (LOCAL_NED or BODY_NED)"
-
-        def pick(v: Vec3, bits: tuple[int, int, int]) -> Vec3:
-            return (
-                math.nan if type_mask & bits[0] else v[0],
-                math.nan if type_mask & bits[1] else v[1],
-                math.nan if type_mask & bits[2] else v[2],
-            )
-
-        p = pick(p_ned, (POS_IGNORE_X, POS_IGNORE_Y, POS_IGNORE_Z))
-        v = pick(v_ned, (POS_IGNORE_VX, POS_IGNORE_VY, POS_IGNORE_VZ))
-        a = pick(a_ned, (POS_IGNORE_AX, POS_IGNORE_AY, POS_IGNORE_AZ))
+    def set_position_target(self, sp: PositionTarget) -> str | None:
+        """SET_POSITION_TARGET_LOCAL_NED, decoded (NaN: ignored). None when taken."""
+        p, v, a = sp.p_ned, sp.v_ned, sp.a_ned
         vals = [*p, *v, *a]
         if any(math.isinf(c) or (math.isfinite(c) and abs(c) > MAX_ABS_M) for c in vals):
             return "set-point out of range"
-        if frame == 8:  # MAV_FRAME_BODY_NED: velocity/acceleration in the yaw-rotated frame
+        if sp.body:  # MAV_FRAME_BODY_NED: velocity/acceleration in the yaw-rotated frame
             if any(math.isfinite(c) for c in p):
                 return "position set-points in BODY_NED not supported"
             psi = frames.yaw_lab_to_ned(self._meas_state.euler[2])
@@ -528,8 +479,7 @@ class SimVehicle:
             a = (c * a[0] - s_ * a[1], s_ * a[0] + c * a[1], a[2])
         if not any(math.isfinite(c) for c in vals):
             return "no finite set-point component"
-        yaw = math.nan if type_mask & POS_IGNORE_YAW else yaw_ned
-        yaw_rate = math.nan if type_mask & POS_IGNORE_YAW_RATE else yaw_rate_ned
+        yaw, yaw_rate = sp.yaw_ned, sp.yaw_rate_ned
         if math.isinf(yaw) or math.isinf(yaw_rate):
             return "yaw out of range"
         self.pos_sp = PositionSetpoint(

@@ -8,6 +8,7 @@ are acknowledged (MAVSDK clears them), others refused. What the items mean is
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,49 +43,62 @@ class MissionServer:
 
     def handle(self, link: Any, msg: Any) -> bool:
         """Handle ``msg`` if it is a mission message; True when it was one."""
-        mtype = msg.get_type()
-        tx = link.tx
-        src = (msg.get_srcSystem(), msg.get_srcComponent())
-        mission_type = int(getattr(msg, "mission_type", 0))
-        if mtype == "MISSION_COUNT":
-            if mission_type != MISSION_TYPE_MISSION:
-                result = MAV_MISSION_ACCEPTED if msg.count == 0 else MAV_MISSION_UNSUPPORTED
-                link.send(tx.mission_ack_encode(src[0], src[1], result, mission_type))
-            elif msg.count == 0:
-                self._install(link, src, [])
-            elif msg.count > MAX_ITEMS:
-                link.send(tx.mission_ack_encode(src[0], src[1], MAV_MISSION_ERROR, 0))
-            else:
-                self._upload = _Upload(int(msg.count), [], src)
-                link.send(tx.mission_request_int_encode(src[0], src[1], 0, 0))
-        elif mtype in ("MISSION_ITEM_INT", "MISSION_ITEM"):
-            self._item(link, msg, src, mtype == "MISSION_ITEM_INT")
-        elif mtype == "MISSION_REQUEST_LIST":
-            n = len(self.mission.items) if mission_type == MISSION_TYPE_MISSION else 0
-            link.send(tx.mission_count_encode(src[0], src[1], n, mission_type))
-        elif mtype in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-            items = self.mission.items
-            if mission_type != MISSION_TYPE_MISSION or not 0 <= msg.seq < len(items):
-                link.send(tx.mission_ack_encode(src[0], src[1], MAV_MISSION_INVALID_SEQUENCE,
-                                                mission_type))
-                return True
-            it = items[msg.seq]
-            link.send(tx.mission_item_int_encode(
-                src[0], src[1], it.seq, it.frame, it.command, int(it.seq == self.mission.current),
-                it.autocontinue, it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, 0,
-            ))
-        elif mtype == "MISSION_CLEAR_ALL":
-            if mission_type in (MISSION_TYPE_MISSION, MISSION_TYPE_ALL):
-                self.mission.set_items([])
-            link.send(tx.mission_ack_encode(src[0], src[1], MAV_MISSION_ACCEPTED, mission_type))
-        elif mtype == "MISSION_SET_CURRENT":
-            if self.mission.set_current(int(msg.seq)):
-                link.send(self.current_message(tx))
-            else:
-                link.send(tx.mission_ack_encode(src[0], src[1], MAV_MISSION_INVALID_SEQUENCE, 0))
-        else:
+        handler = _HANDLERS.get(msg.get_type())
+        if handler is None:
             return False
+        mission_type = int(getattr(msg, "mission_type", 0))
+        handler(self, link, msg, (msg.get_srcSystem(), msg.get_srcComponent()), mission_type)
         return True
+
+    def _count(self, link: Any, msg: Any, src: tuple[int, int], mission_type: int) -> None:
+        tx = link.tx
+        if mission_type != MISSION_TYPE_MISSION:
+            result = MAV_MISSION_ACCEPTED if msg.count == 0 else MAV_MISSION_UNSUPPORTED
+            link.send(tx.mission_ack_encode(src[0], src[1], result, mission_type))
+        elif msg.count == 0:
+            self._install(link, src, [])
+        elif msg.count > MAX_ITEMS:
+            link.send(tx.mission_ack_encode(src[0], src[1], MAV_MISSION_ERROR, 0))
+        else:
+            self._upload = _Upload(int(msg.count), [], src)
+            link.send(tx.mission_request_int_encode(src[0], src[1], 0, 0))
+
+    def _request_list(
+        self, link: Any, msg: Any, src: tuple[int, int], mission_type: int
+    ) -> None:
+        n = len(self.mission.items) if mission_type == MISSION_TYPE_MISSION else 0
+        link.send(link.tx.mission_count_encode(src[0], src[1], n, mission_type))
+
+    def _request(self, link: Any, msg: Any, src: tuple[int, int], mission_type: int) -> None:
+        items = self.mission.items
+        tx = link.tx
+        if mission_type != MISSION_TYPE_MISSION or not 0 <= msg.seq < len(items):
+            link.send(tx.mission_ack_encode(src[0], src[1], MAV_MISSION_INVALID_SEQUENCE,
+                                            mission_type))
+            return
+        it = items[msg.seq]
+        link.send(tx.mission_item_int_encode(
+            src[0], src[1], it.seq, it.frame, it.command, int(it.seq == self.mission.current),
+            it.autocontinue, it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, 0,
+        ))
+
+    def _clear_all(self, link: Any, msg: Any, src: tuple[int, int], mission_type: int) -> None:
+        if mission_type in (MISSION_TYPE_MISSION, MISSION_TYPE_ALL):
+            self.mission.set_items([])
+        link.send(link.tx.mission_ack_encode(src[0], src[1], MAV_MISSION_ACCEPTED, mission_type))
+
+    def _set_current(self, link: Any, msg: Any, src: tuple[int, int], mission_type: int) -> None:
+        tx = link.tx
+        if self.mission.set_current(int(msg.seq)):
+            link.send(self.current_message(tx))
+        else:
+            link.send(tx.mission_ack_encode(src[0], src[1], MAV_MISSION_INVALID_SEQUENCE, 0))
+
+    def _item_float(self, link: Any, msg: Any, src: tuple[int, int], mission_type: int) -> None:
+        self._item(link, msg, src, False)
+
+    def _item_int(self, link: Any, msg: Any, src: tuple[int, int], mission_type: int) -> None:
+        self._item(link, msg, src, True)
 
     def _item(self, link: Any, msg: Any, src: tuple[int, int], is_int: bool) -> None:
         up = self._upload
@@ -129,3 +143,16 @@ class MissionServer:
         if reached:
             for link in links:
                 link.send(self.current_message(link.tx))
+
+
+# message type -> handler(server, link, msg, (src system, src component), mission type)
+_HANDLERS: dict[str, Callable[[MissionServer, Any, Any, tuple[int, int], int], None]] = {
+    "MISSION_COUNT": MissionServer._count,
+    "MISSION_ITEM_INT": MissionServer._item_int,
+    "MISSION_ITEM": MissionServer._item_float,
+    "MISSION_REQUEST_LIST": MissionServer._request_list,
+    "MISSION_REQUEST_INT": MissionServer._request,
+    "MISSION_REQUEST": MissionServer._request,
+    "MISSION_CLEAR_ALL": MissionServer._clear_all,
+    "MISSION_SET_CURRENT": MissionServer._set_current,
+}
