@@ -30,12 +30,12 @@ POLL_SLICE = 8  # datagrams per link between two looks at the clock
 
 @dataclass
 class RunStats:
-    sim_s: float = 0.0
-    wall_s: float = 0.0
-    ticks: int = 0
-    lag_events: int = 0
-    internal_errors: int = 0
-    counters: dict[str, int] = field(default_factory=dict)
+    sim_s: float = 0.0  # simulated time run
+    wall_s: float = 0.0  # wall time it took
+    ticks: int = 0  # inner-loop ticks
+    lag_events: int = 0  # times the paced loop fell max_lag_s behind and re-based its clock
+    internal_errors: int = 0  # exceptions a tick caught (the vehicle went on)
+    counters: dict[str, int] = field(default_factory=dict)  # the vehicle's Counters at the end
 
     @property
     def real_time_factor(self) -> float:

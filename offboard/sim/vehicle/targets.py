@@ -31,3 +31,15 @@ class PositionTarget:
     yaw_ned: float = math.nan
     yaw_rate_ned: float = math.nan
     body: bool = False  # MAV_FRAME_BODY_NED: velocity and acceleration in the yaw-rotated frame
+
+
+@dataclass(frozen=True, slots=True)
+class VisionSample:
+    """VISION_POSITION_ESTIMATE / ODOMETRY: position NED (m) and its variances (m^2), the
+    velocity NED (m/s) when the message has one."""
+
+    t_usec: int | None  # the sender's timestamp (time-synced), or None: now
+    p_ned: Vec3
+    pos_var: Vec3
+    v_ned: Vec3 | None = None
+    vel_var: Vec3 = (0.01, 0.01, 0.01)

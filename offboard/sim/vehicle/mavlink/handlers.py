@@ -15,6 +15,7 @@ from offboard.core.types import Vec3
 from offboard.sim.vehicle.mavlink import commands, parameters, setpoints
 from offboard.sim.vehicle.mavlink.encoders import ID
 from offboard.sim.vehicle.mavlink.link import UdpLink
+from offboard.sim.vehicle.targets import VisionSample
 
 if TYPE_CHECKING:
     from offboard.sim.vehicle.mavlink.endpoint import MavlinkVehicleEndpoint
@@ -74,8 +75,8 @@ def _vision_refused(ep: MavlinkVehicleEndpoint, why: str | None) -> None:
 
 def _vision_position(ep: MavlinkVehicleEndpoint, link: UdpLink, msg: Any) -> None:
     cov = list(msg.covariance)
-    why = ep.vehicle.vision(int(msg.usec), (msg.x, msg.y, msg.z), (cov[0], cov[6], cov[11]))
-    _vision_refused(ep, why)
+    sample = VisionSample(int(msg.usec), (msg.x, msg.y, msg.z), (cov[0], cov[6], cov[11]))
+    _vision_refused(ep, ep.vehicle.vision(sample))
 
 
 def _odometry(ep: MavlinkVehicleEndpoint, link: UdpLink, msg: Any) -> None:
@@ -96,9 +97,10 @@ def _odometry(ep: MavlinkVehicleEndpoint, link: UdpLink, msg: Any) -> None:
             vel = frames.apply(R, vel)
         except ValueError:
             vel = None
-    why = v.vision(int(msg.time_usec), (msg.x, msg.y, msg.z), (pc[0], pc[6], pc[11]), vel,
-                   (vc[0] if math.isfinite(vc[0]) and vc[0] > 0 else 0.01,) * 3)
-    _vision_refused(ep, why)
+    vel_var = vc[0] if math.isfinite(vc[0]) and vc[0] > 0 else 0.01
+    sample = VisionSample(int(msg.time_usec), (msg.x, msg.y, msg.z), (pc[0], pc[6], pc[11]), vel,
+                          (vel_var, vel_var, vel_var))
+    _vision_refused(ep, v.vision(sample))
 
 
 def _timesync(ep: MavlinkVehicleEndpoint, link: UdpLink, msg: Any) -> None:
