@@ -20,7 +20,7 @@ import pytest
 _IO = re.compile(
     r"^\s*(?:from|import)\s+(?:socket|subprocess|asyncio|zenoh|pymavlink|mavsdk|multiprocessing|"
     r"selenium|ray|offboard\.io|offboard\.app|offboard\.sim\.vehicle|vision\.(?:transport|live)|"
-    r"sitl_tests|tests\.waiting)\b",
+    r"sitl_tests|tests\.waiting|tests\.support\.pilot)\b",
     re.MULTILINE,
 )
 _TIERS = ("unit", "integration", "sitl", "browser")
