@@ -5,10 +5,12 @@ BIN := $(VENV)/bin
 
 .PHONY: venv demo test lint bench clean sysdeps docs test-unit test-integration test-sitl soak
 
-$(BIN)/offboard: pyproject.toml
+# constraints.txt: the versions the suite was last green with (ruff, mypy and numpy's stubs
+# change what the checks report), so a fresh clone checks what was checked here.
+$(BIN)/offboard: pyproject.toml constraints.txt
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev]'
+	$(BIN)/pip install --quiet -e '.[dev]' -c constraints.txt
 	touch $(BIN)/offboard
 
 venv: $(BIN)/offboard

@@ -24,7 +24,7 @@ from offboard.app.service.link import (
     MSG_LOCAL_POSITION_NED,
 )
 from offboard.core import frames
-from offboard.core.types import ZERO3, Vec3, Vec4
+from offboard.core.types import Vec3, Vec4
 from offboard.io import px4
 from offboard.io.mavlink_link import (
     Attitude,
@@ -37,6 +37,7 @@ from offboard.io.mavlink_link import (
 )
 from offboard.io.px4 import ARM_FORCE_MAGIC, MavCmd, MavResult
 from offboard.sim.vehicle import SimVehicle, VehicleConfig
+from offboard.sim.vehicle.targets import AttitudeTarget, VisionSample
 
 T = TypeVar("T")
 MSG_HEARTBEAT = 0
@@ -206,14 +207,14 @@ class FakeLink:
         if self.lost is not None:
             return False
         self.setpoints_sent += 1
-        self.vehicle.set_attitude_target(q_ned_frd, ZERO3, thrust_norm, 0b111, ZERO3)
+        self.vehicle.set_attitude_target(AttitudeTarget(q_ned_frd, None, thrust_norm))
         return True
 
     def send_vision_position(
         self, t_capture_usec: int, p_ned: Vec3, rpy_ned: Vec3, pos_var_m2: Vec3, ang_var_rad2: float
     ) -> bool:
         self.vision_sent += 1
-        self.vehicle.vision(None, p_ned, pos_var_m2)
+        self.vehicle.vision(VisionSample(None, p_ned, pos_var_m2))
         return self.lost is None
 
     def send_odometry(
@@ -221,7 +222,7 @@ class FakeLink:
         vel_var_m2_s2: Vec3, ang_var_rad2: float = math.nan,
     ) -> bool:
         self.vision_sent += 1
-        self.vehicle.vision(None, p_ned, pos_var_m2, v_ned, vel_var_m2_s2)
+        self.vehicle.vision(VisionSample(None, p_ned, pos_var_m2, v_ned, vel_var_m2_s2))
         return self.lost is None
 
     # --- commands -------------------------------------------------------------------------------

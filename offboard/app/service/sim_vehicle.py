@@ -186,7 +186,7 @@ def _runner(
     p: argparse.ArgumentParser, a: argparse.Namespace, params: list[tuple[str, float]],
     start: tuple[float, float],
 ) -> Any:
-    from offboard.io.mavlink_vehicle import EndpointConfig
+    from offboard.sim.vehicle.mavlink import EndpointConfig
     from offboard.sim.vehicle.profiles import apply_profile
     from offboard.sim.vehicle.runner import SitlRunner
     from offboard.sim.vehicle.vehicle import VehicleConfig
