@@ -209,8 +209,6 @@ def checked(
     return dataclasses.field(default=default, metadata={_RULES: rules})
 
 
-
-
 def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
@@ -236,13 +234,17 @@ def _read_int(value: object, where: str, rules: _Rules) -> int:
     return value
 
 
+def _read_choice(value: object, where: str, choices: Sequence[str]) -> str:
+    if not isinstance(value, str) or value not in choices:
+        raise SpecError(where, f"expected one of: {', '.join(choices)}; got {value!r}")
+    return value
+
+
 def _read_str(value: object, where: str, rules: _Rules) -> str:
     if not isinstance(value, str):
         raise SpecError(where, f"expected a string, got {describe(value)}")
     choices = rules.get("choices")
-    if choices is not None and value not in choices:
-        raise SpecError(where, f"expected one of: {', '.join(choices)}; got {value!r}")
-    return value
+    return value if choices is None else _read_choice(value, where, choices)
 
 
 def _read_value(tp: Any, value: object, where: str, base: object, rules: _Rules) -> object:
@@ -250,7 +252,7 @@ def _read_value(tp: Any, value: object, where: str, base: object, rules: _Rules)
     args = typing.get_args(tp)
     bounds = {k: rules.get(k) for k in ("min", "max", "gt")}
     if origin is typing.Literal:
-        return _read_str(value, where, {"choices": [str(a) for a in args]})
+        return _read_choice(value, where, [str(a) for a in args])
     if origin in (typing.Union, types.UnionType):
         return _read_union(tp, value, where, base, rules)
     if origin is tuple:
