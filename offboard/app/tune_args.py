@@ -18,8 +18,6 @@ _WEIGHTS = (
     ("--w-sat", "w_sat", "the saturated fraction of inner ticks"),
     ("--w-feas", "w_feas", "the infeasible fraction of outer ticks"),
 )
-
-
 _SAT_LIMIT = (
     "constraint: saturated ticks <= REL x trial 0's (the baseline, or the --around "
     "gains; e.g. 1: no more rotor saturation than the thesis gains)"
