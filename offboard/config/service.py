@@ -306,9 +306,7 @@ def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
     vehicle_id = _header(m)
     link = _link(_section(m, "link"))
     camera = _camera(base, _section(m, "camera"))
-    loop = read_dataclass(_Loop, _section(m, "loop"), "loop")
     safety = read_dataclass(_Safety, _section(m, "safety"), "safety").limits()
-    telemetry = read_dataclass(TelemetryConfig, _section(m, "telemetry"), "telemetry")
     commands = _commands(base, _section(m, "commands"))
     log = read_dataclass(_Log, _section(m, "log"), "log")
     mission_path, mission = _included(base, m, "mission", load_mission, None)
@@ -319,6 +317,9 @@ def service_from_mapping(m: Mapping[str, object], path: Path) -> ServiceConfig:
         raise SpecError("mission", f"{mission_path}: {out}")
     vehicle_path, vehicle = _included(base, m, "vehicle", load_vehicle, VehicleParams())
     gains_path, gains = _included(base, m, "gains", load_gains, Gains())
+    # the loop's and telemetry's values are judged once the files they drive are known good
+    loop = read_dataclass(_Loop, _section(m, "loop"), "loop")
+    telemetry = read_dataclass(TelemetryConfig, _section(m, "telemetry"), "telemetry")
     log_dir = _resolve(base, log.dir, "log.dir", must_exist=False) or Path("out/flights")
     return ServiceConfig(
         path=path, mission=mission, mission_path=mission_path, vehicle_path=vehicle_path,
