@@ -204,20 +204,20 @@ def test_a_lost_link_latches_land(tmp_path: Path) -> None:
 
 
 def stall_in_hover(stall_s: float) -> Callable[[FlightService], Awaitable[None]]:
-    """2 s into the hover the process stops for ``stall_s`` (the clock jumps, the vehicle
+    """1 s into the hover the process stops for ``stall_s`` (the clock jumps, the vehicle
     flies on)."""
 
     async def stall(svc: FlightService) -> None:
-        await until(lambda: hovering(svc, 2.0))
+        await until(lambda: hovering(svc, 1.0))
         assert isinstance(svc.clock, VirtualClock)
         svc.clock.t += stall_s
 
     return stall
 
 
-def test_one_130_ms_stall_is_flown_through(tmp_path: Path) -> None:
+def test_one_140_ms_stall_is_flown_through(tmp_path: Path) -> None:
     svc, _link = service(tmp_path)
-    res = fly(svc, during=stall_in_hover(0.13))
+    res = fly(svc, during=stall_in_hover(0.14))  # at least 130 ms past a deadline
     assert res.ok and res.mission_completed, res.reason
     assert res.overruns >= 12 and "safety-land" not in names(res)
 
