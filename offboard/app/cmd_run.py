@@ -42,18 +42,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--no-telemetry", action="store_true", help="do not open a Zenoh session")
     p.add_argument("--json", action="store_true", help="print the flight result as JSON")
-    p.add_argument(
-        "--preflight-timeout",
-        type=checks.real(gt=0.0, le=3600.0, unit="s"),
-        default=15.0,
-        help="s (default 15)",
-    )
-    p.add_argument(
-        "--time-scale",
-        type=checks.real(gt=0.0, le=100.0),
-        default=1.0,
-        help="simulated vehicles only: the vehicle runs this many times real time",
-    )
+    timeout, scale = checks.real(gt=0.0, le=3600.0, unit="s"), checks.real(gt=0.0, le=100.0)
+    p.add_argument("--preflight-timeout", type=timeout, default=15.0, help="s (default 15)")
+    p.add_argument("--time-scale", type=scale, default=1.0,
+                   help="simulated vehicles only: the vehicle runs this many times real time")
     p.add_argument("-v", "--verbose", action="store_true")
 
 
