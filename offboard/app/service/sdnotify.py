@@ -2,7 +2,7 @@
 
 Writes datagrams to ``$NOTIFY_SOCKET`` (absolute path or abstract ``@name``); a no-op outside
 systemd. The service pets the watchdog only while the control loop is healthy (see
-``FlightService._notify_task``), so a stalled loop gets the process restarted by systemd.
+``tasks.notify_task``), so a stalled loop gets the process restarted by systemd.
 """
 
 from __future__ import annotations
