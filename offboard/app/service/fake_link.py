@@ -213,7 +213,7 @@ class FakeLink:
         self, t_capture_usec: int, p_ned: Vec3, rpy_ned: Vec3, pos_var_m2: Vec3, ang_var_rad2: float
     ) -> bool:
         self.vision_sent += 1
-        self.vehicle.vision(None, p_ned, pos_var_m2)
+        self.vehicle.vision(self._vehicle_usec(t_capture_usec), p_ned, pos_var_m2)
         return self.lost is None
 
     def send_odometry(
@@ -221,8 +221,14 @@ class FakeLink:
         vel_var_m2_s2: Vec3, ang_var_rad2: float = math.nan,
     ) -> bool:
         self.vision_sent += 1
-        self.vehicle.vision(None, p_ned, pos_var_m2, v_ned, vel_var_m2_s2)
+        t_usec = self._vehicle_usec(t_capture_usec)
+        self.vehicle.vision(t_usec, p_ned, pos_var_m2, v_ned, vel_var_m2_s2)
         return self.lost is None
+
+    def _vehicle_usec(self, t_capture_usec: int) -> int:
+        """A capture time on the service's clock in the vehicle's time base (PX4 maps it
+        through TIMESYNC)."""
+        return int(round((t_capture_usec * 1e-6 - self._t0) * 1e6))
 
     # --- commands -------------------------------------------------------------------------------
 
