@@ -42,6 +42,7 @@ ONBOARD_STREAMS: dict[int, float] = {
     ID.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
     ID.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
 }
+# the ground-station link's "normal" mode: the same messages, these at other rates (0: off)
 GCS_STREAMS: dict[int, float] = {
     **ONBOARD_STREAMS,
     ID.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
