@@ -7,8 +7,11 @@ ch3-circle-gust, so every branch sees realistic values.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import os
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -73,14 +76,29 @@ def step_costs() -> list[dict[str, Any]]:
     return rows
 
 
+@contextlib.contextmanager
+def gc_paused() -> Iterator[None]:
+    """The cyclic collector paused for a timed run: a simulation keeps ~10^6 objects alive (the
+    references, disturbance samples, records) that a collection would rescan again and again.
+    The harness decides this, not the library (gc is process-wide)."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
 def sim_speed() -> list[dict[str, Any]]:
     sc = load_scenario("ch3-circle-gust")
     walls, loops = [], []
     load = os.getloadavg()[0]
     for _ in range(3):
-        t0 = time.perf_counter()
-        res = simulate(sc, controller="bsmc", observer="ndo", rate_hz=1000, inner_rate_hz=1000)
-        walls.append(time.perf_counter() - t0)
+        with gc_paused():
+            t0 = time.perf_counter()
+            res = simulate(sc, controller="bsmc", observer="ndo", rate_hz=1000, inner_rate_hz=1000)
+            walls.append(time.perf_counter() - t0)
         loops.append(float(res.metrics["wall_s"]))
     best = min(walls)
     return [
