@@ -159,35 +159,14 @@ def plan(
     at ``z_ground`` (the ground it took off from). On the floor the landing ends at the start's
     height."""
     yaw = mission.yaw if yaw_start is None else yaw_start
-    x0, y0, z0 = p_start_L
-    alt = mission.takeoff_altitude_m
     phases: list[Phase] = []
-    here: Vec3 = p_start_L
+    here = p_start_L
+    alt = mission.takeoff_altitude_m
     if airborne:
-        first = mission.segments[0].trajectory.at(0.0).p
-        if first[2] < AIRBORNE_MIN_Z_M:
-            raise ValueError(
-                f"mission {mission.name!r} starts on the floor (z = {first[2]:.2f} m): "
-                "it cannot be started in the air"
-            )
-        if not z0 > 0.05:
-            raise ValueError(f"start height {z0:g} m: not in the air")
-        alt = None
-    if alt is not None:
-        if not alt > z0 + 0.1:
-            raise ValueError(f"take-off altitude {alt:g} m must be above the start height {z0:g} m")
-        phases.append(
-            Phase(
-                "takeoff",
-                Takeoff((x0, y0, z0), alt, mission.takeoff_s, yaw),
-                mission.takeoff_s,
-                mission.takeoff_tolerance_m,
-                mission.end_tolerance_m,
-                mission.settle_timeout_s,
-                "takeoff",
-            )
-        )
-        here = (x0, y0, alt)
+        _check_airborne(mission, p_start_L)
+    elif alt is not None:
+        phases.append(_takeoff(mission, p_start_L, alt, yaw))
+        here = (p_start_L[0], p_start_L[1], alt)
     for seg in mission.segments:
         start = seg.trajectory.at(0.0)
         if math.dist(here, start.p) > 1e-3 or abs(yaw - start.yaw) > 1e-6:
@@ -208,7 +187,38 @@ def plan(
         here, yaw = end.p, end.yaw
     # down to the ground the vehicle stood on (its estimate's z there, not z = 0): a real
     # PX4's estimate reads -0.2 m or so on the ground
-    zg = z_ground if airborne else z0
+    phases.append(_landing(mission, here, yaw, z_ground if airborne else p_start_L[2]))
+    return tuple(phases)
+
+
+def _check_airborne(mission: Mission, p_start_L: Vec3) -> None:
+    first = mission.segments[0].trajectory.at(0.0).p
+    if first[2] < AIRBORNE_MIN_Z_M:
+        raise ValueError(
+            f"mission {mission.name!r} starts on the floor (z = {first[2]:.2f} m): "
+            "it cannot be started in the air"
+        )
+    if not p_start_L[2] > 0.05:
+        raise ValueError(f"start height {p_start_L[2]:g} m: not in the air")
+
+
+def _takeoff(mission: Mission, p_start_L: Vec3, alt: float, yaw: float) -> Phase:
+    z0 = p_start_L[2]
+    if not alt > z0 + 0.1:
+        raise ValueError(f"take-off altitude {alt:g} m must be above the start height {z0:g} m")
+    return Phase(
+        "takeoff",
+        Takeoff(p_start_L, alt, mission.takeoff_s, yaw),
+        mission.takeoff_s,
+        mission.takeoff_tolerance_m,
+        mission.end_tolerance_m,
+        mission.settle_timeout_s,
+        "takeoff",
+    )
+
+
+def _landing(mission: Mission, here: Vec3, yaw: float, zg: float) -> Phase:
+    """Down from ``here`` to the ground at height ``zg``."""
     if not here[2] > zg + 0.05:
         raise ValueError(f"the last segment ends at z = {here[2]:g} m: nothing left to land")
     landing: Trajectory = Landing(here, mission.landing_s, yaw)
@@ -216,18 +226,15 @@ def plan(
         landing = Shifted(
             Landing((here[0], here[1], here[2] - zg), mission.landing_s, yaw), (0.0, 0.0, zg)
         )
-    phases.append(
-        Phase(
-            "landing",
-            landing,
-            mission.landing_s,
-            mission.takeoff_tolerance_m,
-            1.0,
-            0.0,
-            "landing",
-        )
+    return Phase(
+        "landing",
+        landing,
+        mission.landing_s,
+        mission.takeoff_tolerance_m,
+        1.0,
+        0.0,
+        "landing",
     )
-    return tuple(phases)
 
 
 FENCE_SAMPLE_S = 0.02  # the references are checked against the fence this often (s)
