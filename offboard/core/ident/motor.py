@@ -145,6 +145,9 @@ def _find_columns(header: Sequence[str]) -> dict[str, tuple[int, float]]:
     return found
 
 
+Columns = dict[str, tuple[int, float]]  # role -> (column index, factor to SI)
+
+
 def parse_bench_table(
     header: Sequence[str],
     rows: Sequence[Sequence[str]],
@@ -154,11 +157,68 @@ def parse_bench_table(
     """Validate and convert a dynamometer table. ``first_line`` is the CSV line of ``rows[0]``."""
     lim = limits or BenchLimits()
     cols = _find_columns(header)
+    values, lines, excluded = _read_rows(header, rows, cols, first_line)
+    arr = {r: np.asarray(v, dtype=np.float64) for r, v in values.items()}
+    notes: list[str] = []
+    # Sign conventions: a pusher mount or a CW propeller reads negative; flip whole columns.
+    for role in ("thrust", "torque"):
+        if role in arr and np.nanmedian(arr[role]) < 0.0:
+            arr[role] = -arr[role]
+            notes.append(f"column {header[cols[role][0]]!r} is negative overall: sign flipped")
+    keep = _screen(arr, lim, _Flagger(header, cols, arr, lines, excluded))
+    excluded.sort(key=lambda e: e.line)
+    idx = np.flatnonzero(keep)
+
+    def opt(role: str) -> FloatArray | None:
+        if role not in arr:
+            return None
+        a = arr[role][idx]
+        return a if bool(np.all(np.isfinite(a))) else None
+
+    speed = opt("speed")
+    if "speed" in arr and speed is None:
+        notes.append(f"column {header[cols['speed'][0]]!r} has gaps: b not fitted")
+    if speed is not None and float(np.min(speed)) <= 0.0:
+        notes.append(f"column {header[cols['speed'][0]]!r} reads zero while thrust is produced:"
+                     " b not fitted")
+        speed = None
+    return BenchData(
+        line=tuple(lines[j] for j in idx),
+        pwm_us=arr["pwm"][idx],
+        force_n=arr["thrust"][idx],
+        torque_nm=opt("torque"),
+        speed_rad_s=speed,
+        voltage_v=opt("voltage"),
+        current_a=opt("current"),
+        columns={r: header[i] for r, (i, _f) in cols.items()},
+        excluded=tuple(excluded),
+        notes=tuple(notes),
+    )
+
+
+def _cell_value(cell: str, line: int, column: str) -> float:
+    """A cell as a float: empty or NaN spellings give NaN, one decimal comma is accepted."""
+    if cell == "" or cell.lower() in ("nan", "-nan", "n/a", "na"):
+        return math.nan
+    try:
+        v = float(cell.replace(",", ".")) if cell.count(",") == 1 and "." not in cell \
+            else float(cell)
+    except ValueError:
+        raise BenchDataError(f"line {line}, column {column!r}: {cell!r} is not a number") from None
+    if math.isinf(v):
+        raise BenchDataError(f"line {line}, column {column!r}: infinite value")
+    return v
+
+
+def _read_rows(
+    header: Sequence[str], rows: Sequence[Sequence[str]], cols: Columns, first_line: int
+) -> tuple[dict[str, list[float]], list[int], list[Excluded]]:
+    """The rows' values per role (SI), their CSV lines, and the rows left out (a NaN in the
+    PWM, thrust or torque column)."""
     n_cols = len(header)
     values: dict[str, list[float]] = {r: [] for r in cols}
     lines: list[int] = []
     excluded: list[Excluded] = []
-    notes: list[str] = []
     for k, row in enumerate(rows):
         line = first_line + k
         if len(row) == 0 or all(not c.strip() for c in row):
@@ -168,18 +228,7 @@ def parse_bench_table(
         vals: dict[str, float] = {}
         bad: Excluded | None = None
         for role, (i, factor) in cols.items():
-            cell = row[i].strip()
-            if cell == "" or cell.lower() in ("nan", "-nan", "n/a", "na"):
-                v = math.nan
-            else:
-                try:
-                    v = float(cell.replace(",", ".")) if cell.count(",") == 1 and "." not in cell \
-                        else float(cell)
-                except ValueError:
-                    raise BenchDataError(
-                        f"line {line}, column {header[i]!r}: {cell!r} is not a number") from None
-            if math.isinf(v):
-                raise BenchDataError(f"line {line}, column {header[i]!r}: infinite value")
+            v = _cell_value(row[i].strip(), line, header[i])
             if math.isnan(v) and bad is None and role in ("pwm", "thrust", "torque"):
                 bad = Excluded(line, header[i], "empty or NaN")
             vals[role] = v * factor
@@ -191,23 +240,37 @@ def parse_bench_table(
         lines.append(line)
     if not lines:
         raise BenchDataError("no data rows")
+    return values, lines, excluded
 
-    arr = {r: np.asarray(v, dtype=np.float64) for r, v in values.items()}
-    # Sign conventions: a pusher mount or a CW propeller reads negative; flip whole columns.
-    for role in ("thrust", "torque"):
-        if role in arr and np.nanmedian(arr[role]) < 0.0:
-            arr[role] = -arr[role]
-            notes.append(f"column {header[cols[role][0]]!r} is negative overall: sign flipped")
-    keep = np.ones(len(lines), dtype=bool)
 
-    def flag(mask: npt.NDArray[np.bool_], role: str, reason: str) -> None:
-        for j in np.flatnonzero(mask & keep):
-            excluded.append(Excluded(lines[j], header[cols[role][0]], reason.format(
-                v=arr[role][j] / cols[role][1])))
-        keep[mask] = False
+class _Flagger:
+    """Marks rows as excluded, once each, with the first reason that applies."""
 
+    def __init__(
+        self,
+        header: Sequence[str],
+        cols: Columns,
+        arr: dict[str, FloatArray],
+        lines: list[int],
+        excluded: list[Excluded],
+    ) -> None:
+        self.header, self.cols, self.arr, self.lines = header, cols, arr, lines
+        self.excluded = excluded
+        self.keep = np.ones(len(lines), dtype=bool)
+
+    def __call__(self, mask: npt.NDArray[np.bool_], role: str, reason: str) -> None:
+        i, factor = self.cols[role]
+        for j in np.flatnonzero(mask & self.keep):
+            v = self.arr[role][j] / factor
+            self.excluded.append(Excluded(self.lines[j], self.header[i], reason.format(v=v)))
+        self.keep[mask] = False
+
+
+def _screen(arr: dict[str, FloatArray], lim: BenchLimits, flag: _Flagger) -> npt.NDArray[np.bool_]:
+    """Exclude implausible (wrong unit), saturated, wrong-sign and idle rows; the rows kept."""
     pwm = arr["pwm"]
     f = arr["thrust"]
+    keep = flag.keep
     flag((pwm < lim.pwm_min_us) | (pwm > 2500.0), "pwm",
          "PWM {v:g} outside the plausible pulse range (wrong unit?)")
     flag(pwm >= lim.pwm_max_us, "pwm", "PWM {v:g} at the ESC's maximum: saturated")
@@ -231,34 +294,7 @@ def parse_bench_table(
         flag(arr["torque"] < -0.05 * max(tmax, 1e-9), "torque", "torque {v:g} of the wrong sign")
     flag(f < lim.min_force_fraction * fmax, "thrust",
          "thrust {v:g} below the start-up threshold: motor idle")
-    excluded.sort(key=lambda e: e.line)
-    idx = np.flatnonzero(keep)
-
-    def opt(role: str) -> FloatArray | None:
-        if role not in arr:
-            return None
-        a = arr[role][idx]
-        return a if bool(np.all(np.isfinite(a))) else None
-
-    speed = opt("speed")
-    if "speed" in arr and speed is None:
-        notes.append(f"column {header[cols['speed'][0]]!r} has gaps: b not fitted")
-    if speed is not None and float(np.min(speed)) <= 0.0:
-        notes.append(f"column {header[cols['speed'][0]]!r} reads zero while thrust is produced:"
-                     " b not fitted")
-        speed = None
-    return BenchData(
-        line=tuple(lines[j] for j in idx),
-        pwm_us=pwm[idx],
-        force_n=f[idx],
-        torque_nm=opt("torque"),
-        speed_rad_s=speed,
-        voltage_v=opt("voltage"),
-        current_a=opt("current"),
-        columns={r: header[i] for r, (i, _f) in cols.items()},
-        excluded=tuple(excluded),
-        notes=tuple(notes),
-    )
+    return keep
 
 
 # --- fits -----------------------------------------------------------------------------------
