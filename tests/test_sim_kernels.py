@@ -177,3 +177,19 @@ def test_the_one_source_is_the_matrix_form_of_eq_3_2(
     # the controllers' Phi is the same source with no torque, to the bit
     phi = model.phi_trig(c, e, de, wr)
     assert phi[:3] == model.rotational_accel(c, cph, sph, cth, sth, *de, -0.0, -0.0, -0.0, wr)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.tuples(small, small, small, rates, rates, rates, angles, angles, angles, rates, rates,
+              rates),
+    st.tuples(st.floats(0.0, 30.0), small, small, small, st.floats(-400.0, 400.0), vec3s,
+              vec3s),
+)
+def test_the_derived_rk4_step_is_the_readable_one(x: tuple[float, ...], s: tuple) -> None:
+    """rk4_step is rk4_step_readable with the one source inlined (offboard.core.inline), not
+    the readable function itself, and gives its floats to the bit."""
+    assert model.rk4_step is not model.rk4_step_readable
+    s_mid = (s[0] * 1.01, s[2], s[3], s[1], -s[4], s[6], s[5])
+    got = model.rk4_step(model.constants(PX), x, 0.002, s, s_mid, s)
+    assert got == model.rk4_step_readable(model.constants(PX), x, 0.002, s, s_mid, s)

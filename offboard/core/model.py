@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from offboard.core.inline import inlined
 from offboard.core.types import MotorCurve, Vec3, Vec4, VehicleParams
 
 State12 = tuple[float, ...]  # (x, y, z, vx, vy, vz, phi, theta, psi, dphi, dtheta, dpsi)
@@ -420,7 +421,7 @@ def motor_lag_step(f: Vec4, f_cmd: Vec4, decay: float) -> Vec4:
 StageInput = tuple[float, float, float, float, float, Vec3, Vec3]
 
 
-def rk4_step(
+def rk4_step_readable(
     c: Constants,
     x: State12Like,
     h: float,
@@ -481,3 +482,8 @@ def rk4_step(
         x10 + h6 * q10,
         x11 + h6 * q11,
     )
+
+
+#: :func:`rk4_step_readable` with :func:`thrust_accel` and :func:`rotational_accel` inlined: the
+#: same operations in the same order (bit-identical), without eight Python calls per step.
+rk4_step = inlined(rk4_step_readable, (thrust_accel, rotational_accel))
