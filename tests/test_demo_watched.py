@@ -5,6 +5,7 @@ health row shows a finite loop jitter p99 from its first health sample to the en
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -12,11 +13,7 @@ import pytest
 
 from tests.watched_demo import CHROMIUM, DRIVER, watched_demo
 
-# slow: out of `make test` (run it with `make soak` or `pytest -m slow`) until it holds on every
-# run: on a quiet 2-core CI machine it failed 1 run in about 7 on the late-tick rule, the service
-# landing safely when the hog and the browser took the loop's core for 6 ticks in 100
 pytestmark = [
-    pytest.mark.slow,
     pytest.mark.browser,
     pytest.mark.sitl,
     pytest.mark.timeout(600),
@@ -45,7 +42,12 @@ def test_the_demo_completes_watched_in_a_browser_beside_a_cpu_bound_job(tmp_path
     first = next((i for i, c in enumerate(cells) if _finite(c)), None)
     assert first is not None, f"the page never showed a jitter p99: {cells[:20]}"
     shown = cells[first:]
-    assert len(shown) >= 20, cells  # the page was read all through the flight
     assert all(_finite(c) for c in shown), [c for c in shown if not _finite(c)][:10]
+    # the page was read all through the flight: over the circle (40 s) and the landing, never
+    # more than 5 s between two reads (a browser on a loaded machine answers in 0.5-3 s)
+    read = page["read_s"][first:]
+    assert read[-1] - read[0] >= 40.0, (read[-1] - read[0], len(read))
+    gaps = [b - a for a, b in itertools.pairwise(read)]
+    assert max(gaps) <= 5.0, max(gaps)
     assert page["screenshot"] is not None
     assert Path(page["screenshot"]).stat().st_size > 10_000

@@ -88,7 +88,8 @@ def watched_demo(
     out_dir: Path, hog: bool = True, browser: bool = True, shot_after_s: float = 15.0
 ) -> dict[str, Any]:
     """Fly ``offboard demo`` watched (see the module doc); the demo's figures plus ``page``:
-    ``jitter_cells`` (mode, jitter p99 text) per read of the health row, ``rows`` and
+    ``jitter_cells`` (mode, jitter p99 text) per read of the health row, ``read_s`` (when each
+    was read, s on the monotonic clock), ``rows`` and
     ``screenshot`` (taken ``shot_after_s`` into the circle). Every process starts at normal
     scheduling, as from a user's shell, even when the caller's thread runs real-time (a test
     session in which an in-process flight raised it)."""
@@ -102,7 +103,7 @@ def _watched_demo(out_dir: Path, hog: bool, browser: bool, shot_after_s: float) 
     web_port = _free_tcp_port()
     procs: list[subprocess.Popen[Any]] = []
     driver = None
-    page: dict[str, Any] = {"jitter_cells": [], "rows": 0, "screenshot": None}
+    page: dict[str, Any] = {"jitter_cells": [], "read_s": [], "rows": 0, "screenshot": None}
     user_dir = tempfile.mkdtemp(prefix="chromium-", dir=out_dir)
     try:
         if hog:  # a CPU-bound job on one core, as a test run beside the demo
@@ -151,6 +152,7 @@ def _watched_demo(out_dir: Path, hog: bool, browser: bool, shot_after_s: float) 
                     jit = cells.get("jitter p99 ms")
                     mode = cells.get("mode", "")
                     page["jitter_cells"].append((mode, jit))
+                    page["read_s"].append(time.monotonic())
                     if page["screenshot"] is None and circle.seconds() >= shot_after_s:
                         driver.save_screenshot(str(shot))
                         page["screenshot"] = str(shot)

@@ -549,7 +549,10 @@ class FlightService:
         self._t_last_ctl = t
         if gap:
             dt = period
-            self._t_est_restart = t
+            # this tick the observer resumes at the present state; it holds through a settle
+            # only after the estimator restarted (held EST_SETTLE_S, it would miss the gust's
+            # change of 1-2 m/s^2 in that time)
+            self._resume_core = True
             if t - self.t_pred > self.cfg.safety.max_stall_s and not self._est_gap:
                 self._start_est_gap(t)
         if self._est_gap and self._resend_last(t, k, mode):
