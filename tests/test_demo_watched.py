@@ -48,6 +48,6 @@ def test_the_demo_completes_watched_in_a_browser_beside_a_cpu_bound_job(tmp_path
     read = page["read_s"][first:]
     assert read[-1] - read[0] >= 40.0, (read[-1] - read[0], len(read))
     gaps = [b - a for a, b in itertools.pairwise(read)]
-    assert max(gaps) <= 5.0, max(gaps)
+    assert max(gaps) <= 5.0, (max(gaps), page["slow"])
     assert page["screenshot"] is not None
     assert Path(page["screenshot"]).stat().st_size > 10_000

@@ -103,7 +103,13 @@ def _watched_demo(out_dir: Path, hog: bool, browser: bool, shot_after_s: float) 
     web_port = _free_tcp_port()
     procs: list[subprocess.Popen[Any]] = []
     driver = None
-    page: dict[str, Any] = {"jitter_cells": [], "read_s": [], "rows": 0, "screenshot": None}
+    page: dict[str, Any] = {
+        "jitter_cells": [],
+        "read_s": [],
+        "rows": 0,
+        "screenshot": None,
+        "slow": [],  # (what, s) of every browser call over 1 s, and the screenshot's
+    }
     user_dir = tempfile.mkdtemp(prefix="chromium-", dir=out_dir)
     try:
         if hog:  # a CPU-bound job on one core, as a test run beside the demo
@@ -142,10 +148,14 @@ def _watched_demo(out_dir: Path, hog: bool, browser: bool, shot_after_s: float) 
             shot = out_dir / "dashboard.png"
             circle = _CircleClock(out_dir / "flight.jsonl")
             while demo.poll() is None:
+                t_read = time.monotonic()
                 try:
                     row = driver.execute_script(_READ_ROW)
-                except Exception:
+                except Exception as exc:
                     row = None
+                    page["slow"].append(("read failed", type(exc).__name__))
+                if time.monotonic() - t_read > 1.0:
+                    page["slow"].append(("read", round(time.monotonic() - t_read, 2)))
                 if row:
                     cells = dict(zip(row["head"], row["cells"], strict=False))
                     page["rows"] += 1
@@ -154,8 +164,10 @@ def _watched_demo(out_dir: Path, hog: bool, browser: bool, shot_after_s: float) 
                     page["jitter_cells"].append((mode, jit))
                     page["read_s"].append(time.monotonic())
                     if page["screenshot"] is None and circle.seconds() >= shot_after_s:
+                        t_shot = time.monotonic()
                         driver.save_screenshot(str(shot))
                         page["screenshot"] = str(shot)
+                        page["slow"].append(("screenshot", round(time.monotonic() - t_shot, 2)))
                 time.sleep(0.5)
         out, _ = demo.communicate(timeout=600)
         res: dict[str, Any] = json.loads(out.strip().splitlines()[-1]) if out.strip() else {}
