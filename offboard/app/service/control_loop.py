@@ -79,7 +79,10 @@ class ControlLoop:
         feed.t_last_ctl = t
         if gap:
             dt = self.svc.ticker.period
-            feed.t_restart = t
+            # this tick the observer resumes at the present state; it holds through a settle
+            # only after the estimator restarted (held EST_SETTLE_S, it would miss the gust's
+            # change of 1-2 m/s^2 in that time)
+            self._resume_core = True
             if t - feed.t_pred > self.svc.cfg.safety.max_stall_s and not feed.gap:
                 feed.start_gap(t)
         return dt
