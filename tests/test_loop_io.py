@@ -89,7 +89,9 @@ def test_the_ticker_reports_a_finite_live_jitter_from_the_first_tick() -> None:
     seen: list[float] = []
 
     async def go() -> None:
-        for _ in range(60):
+        # 76 ticks: the live figure is recomputed every 25 ticks from the first, so the last
+        # read (tick 76) covers every tick the exact figures cover
+        for _ in range(76):
             await ticker.wait_next()
             seen.append(ticker.recent_jitter_s()[0])
 
