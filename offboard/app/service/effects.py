@@ -21,6 +21,7 @@ class Effects:
     def __init__(self, svc: FlightService) -> None:
         self.svc = svc
         self.px4_land_tried = False  # NAV_LAND is asked for once per flight
+        self.kill_started = False
         self.kill_result: tuple[bool, str] | None = None
         self.killed = asyncio.Event()
 
@@ -28,6 +29,9 @@ class Effects:
         svc = self.svc
         try:
             if effect == Effect.KILL_MOTORS:
+                if self.kill_started:  # latched: one kill per flight
+                    return
+                self.kill_started = True
                 stopped, how = await self.kill_motors()
                 self.kill_result = (stopped, how)
                 self.killed.set()

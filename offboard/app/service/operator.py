@@ -51,9 +51,9 @@ class Operator:
         self.running = False  # the operator task takes jobs
 
     async def submit(self, job: Callable[[], Awaitable[T]]) -> T:
-        """Run ``job`` in the operator task (at once when the flight is over) and return its
-        result."""
-        if not self.running and self.svc.done.is_set():
+        """Run ``job`` in the operator task and return its result; while the service starts
+        or after its TaskGroup ended (no flight to change), here and now."""
+        if not self.running:
             return await job()
         fut: asyncio.Future[T] = asyncio.get_running_loop().create_future()
         self.jobs.put_nowait((job, fut))

@@ -27,6 +27,7 @@ forwarding are callbacks on the loop (:mod:`.estimator_feed`); the flight log an
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import os
 import signal
 import sys
@@ -149,7 +150,6 @@ class FlightService:
         self.signal_name = ""
         self._tg: asyncio.TaskGroup | None = None
         self._pending: list[Effect] = []  # effects asked for before the TaskGroup started
-        self._finished = False
         # off where every start meets a freshly started simulated vehicle (offboard demo)
         self.marker = FlightMarker(cfg.log_dir, cfg.vehicle_id, enabled=restart_marker)
 
@@ -241,7 +241,9 @@ class FlightService:
         (MAV_CMD_COMPONENT_ARM_DISARM param2 21196: motors off, in the air too). Returns
         (motors stopped, how). The service never arms again after it."""
         self.request_kill(reason)
-        if self._finished and not self.effects.killed.is_set():  # no TaskGroup to run it
+        if self._tg is None and not self.effects.kill_started:  # no TaskGroup (yet, any more)
+            with contextlib.suppress(ValueError):
+                self._pending.remove(Effect.KILL_MOTORS)
             await self.effects.run(Effect.KILL_MOTORS)
         await self.effects.killed.wait()
         assert self.effects.kill_result is not None
@@ -310,7 +312,6 @@ class FlightService:
                     self._start(effect)
         finally:
             self._tg = None
-            self._finished = True
             await self._tear_down(loop)
         return self._result()
 
