@@ -115,3 +115,22 @@ def test_a_nominal_flight_and_a_landing_from_the_companion() -> None:
 def test_architecture_doc_carries_the_table_of_the_code() -> None:
     doc = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
     assert render_table() in doc
+
+
+def test_the_service_changes_the_phase_only_through_the_machine() -> None:
+    """No ``x.mode = ...`` or ``x.phase = ...`` in the service: its mode is the machine's
+    output (``FlightService.fire`` is the one way in)."""
+    import ast
+
+    found = []
+    for path in sorted((ROOT / "offboard" / "app" / "service").glob("*.py")):
+        if path.name == "actions.py":  # VehicleActions.mode is link.mavsdk's auto / on / off
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            targets = node.targets if isinstance(node, ast.Assign) else (
+                [node.target] if isinstance(node, ast.AnnAssign | ast.AugAssign) else []
+            )
+            for t in targets:
+                if isinstance(t, ast.Attribute) and t.attr in ("mode", "phase"):
+                    found.append(f"{path.name}:{node.lineno}")
+    assert found == []
