@@ -4,12 +4,14 @@ headless Chromium on the dashboard and a CPU-bound job pinned to one core (the t
 dashboard's jitter p99 cells (all finite once the first health sample is shown), and the CPU of
 the demo's service process (all its threads: utime + stime over the flight, with the demo's
 own ground counter), plus the machine's load average: the figures are for the machine as it
-was. Run inside ``/work/bin/isolated`` or any private network namespace (fixed Zenoh port)."""
+was. The logs of a flight that did not complete are kept in ``out/bench-watched/runN``. Run
+inside a private network namespace (fixed Zenoh port)."""
 
 from __future__ import annotations
 
 import math
 import os
+import shutil
 import statistics
 import tempfile
 from pathlib import Path
@@ -18,6 +20,7 @@ from typing import Any
 from tests.watched_demo import watched_demo
 
 CMD = "python -m benchmarks watched"
+KEEP = Path(__file__).resolve().parents[1] / "out" / "bench-watched"  # failed flights' logs
 RUNS = 5
 
 
@@ -40,6 +43,9 @@ def run() -> list[dict[str, Any]]:
             ok = bool(r.get("mission_completed")) and (r.get("pos_rms_m") or {}).get(
                 "norm", math.inf
             ) <= 0.06
+            if not ok:  # the logs of a failed flight are kept for its diagnosis
+                shutil.copytree(Path(tmp) / f"run{i}", KEEP / f"run{i}", dirs_exist_ok=True,
+                                ignore=shutil.ignore_patterns("chromium-*"))
             done += ok
             rms.append((r.get("pos_rms_m") or {}).get("norm", math.nan))
             cpu.append(float(r.get("service_cpu_percent", math.nan)))
