@@ -95,11 +95,18 @@ def to_float(
         raise SpecError(where, f"must be finite, got {x}")
     if gt is not None and not x > gt:
         raise SpecError(where, f"must be > {gt:g}, got {x:g}")
-    if min is not None and x < min:
-        raise SpecError(where, f"must be >= {min:g}, got {x:g}")
-    if max is not None and x > max:
-        raise SpecError(where, f"must be <= {max:g}, got {x:g}")
+    _check_range(where, x, min, max, "g")
     return x
+
+
+def _check_range(
+    where: str, x: float, lo: float | None, hi: float | None, fmt: str
+) -> None:
+    """lo <= x <= hi where given; the message formats the numbers with ``fmt``."""
+    if lo is not None and x < lo:
+        raise SpecError(where, f"must be >= {lo:{fmt}}, got {x:{fmt}}")
+    if hi is not None and x > hi:
+        raise SpecError(where, f"must be <= {hi:{fmt}}, got {x:{fmt}}")
 
 
 def get_float(
@@ -136,10 +143,7 @@ def get_int(
     where = join(path, key)
     if isinstance(value, bool) or not isinstance(value, int):
         raise SpecError(where, f"expected an integer, got {describe(value)}")
-    if min is not None and value < min:
-        raise SpecError(where, f"must be >= {min}, got {value}")
-    if max is not None and value > max:
-        raise SpecError(where, f"must be <= {max}, got {value}")
+    _check_range(where, value, min, max, "")
     return value
 
 

@@ -14,6 +14,7 @@ import numpy as np
 from offboard.core.gains import Gains
 from offboard.sim.closed_loop import NEAR_SATURATION_N
 from offboard.tune.evaluate import SimTask, run_task
+from offboard.tune.figures import pyplot, save
 from offboard.tune.problem import EvalSettings, make_tasks
 
 REPORT_FIGURES = ("pos_rms_norm", "pos_max_norm", "saturation_ticks", "near_saturation_ticks",
@@ -101,11 +102,7 @@ def markdown(cmp: Mapping[str, Any], title: str, seeds: Sequence[int],
 
 def progress_plot(values: Sequence[float], path: str | Path, title: str) -> Path:
     """Cost of every completed trial (dots) and the best so far (line), log scale."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     v = np.asarray(values, dtype=float)
     best = np.minimum.accumulate(v) if len(v) else v
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -118,12 +115,7 @@ def progress_plot(values: Sequence[float], path: str | Path, title: str) -> Path
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
-    fig.tight_layout()
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    return p
+    return save(fig, path, 110)
 
 
 def write_gains(g: Gains, families: Sequence[str], path: str | Path, header: str) -> Path:

@@ -37,6 +37,7 @@ from offboard.config.scenario import load_scenario
 from offboard.core.gains import Gains
 from offboard.core.types import ModelError
 from offboard.tune.evaluate import SimTask, run_task
+from offboard.tune.figures import pyplot, save
 
 SWEEP_SEED0 = 20_000
 RANGES: dict[str, tuple[float, float]] = {
@@ -162,11 +163,7 @@ def summarise(s: SweepSettings, results: Sequence[Mapping[str, Any]],
 
 def plot(summary: Mapping[str, Any], path: str | Path) -> Path:
     """Histogram of the RMS error and its scatter against every uncertainty (PNG)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     samples = summary["samples"]
     keys = [*RANGES, "imu_bias_norm"]
     rms = np.array([x["pos_rms_norm"] if x["pos_rms_norm"] is not None else np.nan
@@ -196,12 +193,7 @@ def plot(summary: Mapping[str, Any], path: str | Path) -> Path:
     axes[0][1].legend(fontsize=7)
     fig.suptitle(f"offboard sweep {summary['scenario']} {summary['controller']}/"
                  f"{summary['observer']} ({summary['sensing']})")
-    fig.tight_layout()
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=100)
-    plt.close(fig)
-    return p
+    return save(fig, path, 100)
 
 
 def with_gains(s: SweepSettings, g: Gains) -> SweepSettings:

@@ -68,7 +68,8 @@ class DelayFit:
     samples: int
 
 
-def _interp(t_src: FloatArray, x_src: FloatArray, t: FloatArray) -> FloatArray:
+def interp_columns(t_src: FloatArray, x_src: FloatArray, t: FloatArray) -> FloatArray:
+    """Every column of ``x_src`` (sampled at ``t_src``) linearly interpolated at ``t``."""
     return np.column_stack([np.interp(t, t_src, x_src[:, j]) for j in range(x_src.shape[1])])
 
 
@@ -100,7 +101,7 @@ def estimate_delay(
     xs = x_sent.reshape(t_sent.size, -1)
 
     def rms(d: float) -> float:
-        e = xr - _interp(t_sent, xs, tr - d)
+        e = xr - interp_columns(t_sent, xs, tr - d)
         return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
 
     lags = np.arange(-max_delay_s, max_delay_s + 0.5 * step_s, step_s)

@@ -37,6 +37,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import stats
 
+from offboard.core.ident.align import interp_columns
 from offboard.core.ident.flight import Estimate, FlightDataError
 
 FloatArray = npt.NDArray[np.float64]
@@ -133,7 +134,7 @@ def identify_mass(
     gravity_m_s2: float = 9.81,
 ) -> MassFit:
     """theta = 1 / m from -a_z^FRD = theta T_MAX sum(lag(u)) on the samples flagged in ``use``."""
-    ui = np.column_stack([np.interp(t_acc, t_u, u[:, j]) for j in range(u.shape[1])])
+    ui = interp_columns(t_u, u, t_acc)
     thrust = model.t_max_n * first_order_lag(t_acc, ui, model.lag_s()).sum(axis=1)
     x, y = thrust[use], -acc_z_frd[use]
     beta, half, nb = batch_lstsq(y, x[:, None], blocks)
@@ -206,7 +207,7 @@ def identify_inertia(
     blocks: int = 10,
 ) -> InertiaFit:
     """I_i from the torque impulse regressed on the rate increment (module docstring)."""
-    ti = np.column_stack([np.interp(t_w, t_tau, tau_frd[:, j]) for j in range(3)])
+    ti = interp_columns(t_tau, tau_frd[:, :3], t_w)
     tau = first_order_lag(t_w, ti, model.lag_s())
     t, w, tau = t_w[use], w_frd[use], tau[use]
     if t.size < 8 * blocks:

@@ -32,7 +32,7 @@ def _solve(a: FloatArray, b: FloatArray) -> FloatArray:
     """Batched solve a x = b, (C, n, n) and (C, n); NaN rows where a is singular (the caller
     falls back to alpha = 0 there; the 1/cond_max floor keeps a regular in practice)."""
     try:
-        out: FloatArray = np.linalg.solve(a, b[:, :, None])[:, :, 0]
+        out: FloatArray = np.asarray(np.linalg.solve(a, b[:, :, None])[:, :, 0], np.float64)
     except np.linalg.LinAlgError:
         out = np.full(b.shape, np.nan)
         for ch in range(b.shape[0]):
