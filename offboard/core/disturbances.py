@@ -20,7 +20,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
-from offboard.core.sampling import as_times
+from offboard.core.sampling import Table, as_times
 from offboard.core.spec import (
     SpecError,
     as_mapping,
@@ -155,63 +155,6 @@ class Constant:
 # --- tabulated models (integrated or drawn once) --------------------------------------------------
 
 
-class _Table:
-    """Values y_k (and optionally slopes) of m channels on the grid t_k = k h, k = 0..n-1.
-    Evaluation clamps t to [0, t_end]: cubic Hermite with slopes, else linear."""
-
-    hdy: FloatArray | None
-
-    def __init__(self, h: float, y: FloatArray, dy: FloatArray | None) -> None:
-        self.h = h
-        self.n = y.shape[0]
-        self.t_end = (self.n - 1) * h
-        self.y = y
-        self.hdy = None if dy is None else h * dy
-        self._y_rows: list[tuple[float, ...]] = [tuple(r) for r in y.tolist()]
-        self._hdy_rows: list[tuple[float, ...]] | None = (
-            None if self.hdy is None else [tuple(r) for r in self.hdy.tolist()]
-        )
-
-    def at(self, t: float) -> list[float]:
-        if t <= 0.0:
-            return list(self._y_rows[0])
-        if t >= self.t_end:
-            return list(self._y_rows[-1])
-        x = t / self.h
-        k = int(x)
-        if k >= self.n - 1:
-            k = self.n - 2
-        u = x - k
-        y0, y1 = self._y_rows[k], self._y_rows[k + 1]
-        if self._hdy_rows is None:
-            return [a + u * (b - a) for a, b in zip(y0, y1)]
-        d0, d1 = self._hdy_rows[k], self._hdy_rows[k + 1]
-        um = 1.0 - u
-        h00 = (1.0 + 2.0 * u) * um * um
-        h10 = u * um * um
-        h01 = u * u * (3.0 - 2.0 * u)
-        h11 = u * u * (u - 1.0)
-        return [h00 * a + h10 * da + h01 * b + h11 * db for a, da, b, db in zip(y0, d0, y1, d1)]
-
-    def sample(self, t: FloatArray) -> FloatArray:
-        tc = np.clip(t, 0.0, self.t_end)
-        x = tc / self.h
-        k = np.minimum(x.astype(np.int64), self.n - 2)
-        u = (x - k)[:, None]
-        y0, y1 = self.y[k], self.y[k + 1]
-        if self.hdy is None:
-            out: FloatArray = y0 + u * (y1 - y0)
-        else:
-            um = 1.0 - u
-            out = (
-                (1.0 + 2.0 * u) * um * um * y0
-                + u * um * um * self.hdy[k]
-                + u * u * (3.0 - 2.0 * u) * y1
-                + u * u * (u - 1.0) * self.hdy[k + 1]
-            )
-        return out
-
-
 _LORENZ_SIGMA = 10.0
 _LORENZ_RHO = 28.0
 _LORENZ_BETA = 8.0 / 3.0
@@ -256,7 +199,7 @@ class Chaotic:
     a0: Vec6 = _CHAOTIC_A0
     time_scale: float = 0.15
     grid_s: float = 0.01
-    _table: _Table = field(init=False, repr=False, compare=False)
+    _table: Table = field(init=False, repr=False, compare=False)
     _phases: Vec6 = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -293,7 +236,7 @@ class Chaotic:
             raise ValueError(f"Chaotic: Lorenz integration failed: {sol.message}")
         y = np.ascontiguousarray(sol.y.T)
         dy = np.ascontiguousarray(_lorenz_pair(y.T, ts).T)  # exact slopes at the grid points
-        object.__setattr__(self, "_table", _Table(self.grid_s, y, dy))
+        object.__setattr__(self, "_table", Table(self.grid_s, y, dy))
 
     def amplitudes(self, t: float) -> Vec6:
         """a_1..a_6 at time t (the Lorenz states)."""
@@ -341,7 +284,7 @@ class Turbulence:
     correlation_s: float = 1.0
     seed: int = 0
     horizon_s: float = 200.0
-    _table: _Table = field(init=False, repr=False, compare=False)
+    _table: Table = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         sig = np.asarray([*self.sigma_p, *self.sigma_euler], dtype=np.float64)
@@ -368,7 +311,7 @@ class Turbulence:
         from scipy.signal import lfilter  # here: ~0.6 s to import, only Turbulence needs it
 
         y = np.asarray(lfilter([1.0], [1.0, -phi], step, axis=0), dtype=np.float64)
-        object.__setattr__(self, "_table", _Table(h, y, None))
+        object.__setattr__(self, "_table", Table(h, y, None))
 
     def at(self, t: float) -> tuple[Vec3, Vec3]:
         d = self._table.at(t)
