@@ -28,7 +28,7 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = {
-    "kinect": ROOT / "mission_configs" / "flight" / "demo.yaml",
+    "kinect": ROOT / "mission_configs" / "flight" / "demo-px4sih.yaml",
     "px4": ROOT / "mission_configs" / "flight" / "demo-px4sih-px4.yaml",
     "pid": ROOT / "mission_configs" / "flight" / "demo-px4sih-px4-pid.yaml",
 }

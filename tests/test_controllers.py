@@ -9,8 +9,9 @@ import pytest
 
 from offboard.core import model
 from offboard.core.controllers import CONTROLLERS, make_controller
-from offboard.core.controllers.common import CommandFilter, position_law
-from offboard.core.gains import ControllerGains, PositionGains
+from offboard.core.controllers.common import CommandFilter, make_command, position_law
+from offboard.core.controllers.lag import InnerLagCompensator, lead_times
+from offboard.core.gains import ControllerGains, InnerLagGains, PositionGains
 from offboard.core.types import State, TrajectoryPoint, VehicleParams
 from offboard.sim.plant import Plant
 
@@ -142,3 +143,69 @@ def test_ff_acc_weighs_only_the_command_filters_second_derivative(ff: float) -> 
         assert abs(ddph) > 1.0  # the filter did see a step
         assert t_full[0] - t_w[0] == pytest.approx(P.inertia_kg_m2[0] * (1.0 - ff) * ddph)
         assert t_full[1:] == pytest.approx(t_w[1:], abs=1e-12)
+
+
+# --- the inner loop's lag (controllers.lag) -------------------------------------------------------
+
+LAG = InnerLagGains(delay_s=0.07, tau_s=0.07, observer_s=1.0 / 15.0, filter_rad_s=30.0)
+
+
+def _chain_residual(lag: InnerLagGains, w: float = 4.0, dt: float = 0.01) -> float:
+    """Amplitude of a - d when a unit sinusoid d at w rad/s goes through the observer
+    (L_p / (s + L_p)), the compensator and PX4's attitude loop (dead time, then a first
+    order): what the feed-forward fails to cancel."""
+    comp = InnerLagCompensator(lag)
+    l_p, dead, tau = 15.0, 0.07, 0.07
+    d_hat = 0.0
+    fifo = [0.0] * round(dead / dt)
+    a = 0.0
+    worst = 0.0
+    for k in range(int(20.0 / dt)):
+        t = k * dt
+        d = math.sin(w * t)
+        d_hat += (1.0 - math.exp(-l_p * dt)) * (d - d_hat)
+        fifo.append(comp.step(dt, (d_hat, 0.0, 0.0))[0])
+        a += (1.0 - math.exp(-dt / tau)) * (fifo.pop(0) - a)
+        if t > 10.0:
+            worst = max(worst, abs(a - d))
+    return worst
+
+
+def test_inner_lag_is_off_by_default_and_the_law_is_the_thesis_one() -> None:
+    assert not InnerLagCompensator(InnerLagGains()).enabled
+    ctl = make_controller("bsmc", P, ControllerGains())
+    s = State((0.1, -0.2, 0.9), (0.05, 0.0, -0.1))
+    ref = TrajectoryPoint((0.0, 0.0, 1.0))
+    for k in range(20):
+        d = (math.sin(0.4 * k), math.cos(0.4 * k), 0.3)
+        got = ctl.position(0.01, s, ref, d)
+        want = make_command(G, P, s, ref, d, thrust_measured=True)
+        assert got == want
+
+
+def test_inner_lag_prediction_cancels_what_the_lag_lets_through() -> None:
+    # the thesis gust's 4 rad/s: uncompensated, 70-80 % of it gets through the chain
+    assert _chain_residual(InnerLagGains()) > 0.6
+    assert _chain_residual(LAG) < 0.3
+
+
+def test_inner_lag_leaves_the_vertical_alone_and_recovers_from_nan() -> None:
+    comp = InnerLagCompensator(LAG)
+    assert lead_times(LAG) == pytest.approx((0.2067, 0.07 * 0.07 + 0.14 / 15.0), abs=1e-4)
+    for k in range(50):
+        out = comp.step(0.01, (math.sin(0.1 * k), 0.0, 0.2 * k))
+        assert out[2] == 0.2 * k
+    comp.step(0.01, (math.nan, 0.0, 0.0))
+    assert all(math.isfinite(c) for c in comp.step(0.01, (0.5, 0.5, 0.0)))
+    comp.reset()
+    assert comp.step(0.01, (0.5, -0.5, 1.0)) == (0.5, -0.5, 1.0)  # at rest after a reset
+
+
+def test_the_px4sih_gains_lead_over_the_calibrated_inner_loop() -> None:
+    from offboard.config.gains import load_gains
+
+    g = load_gains("px4sih").controller
+    assert g.inner_lag.delay_s > 0.0 and g.inner_lag.tau_s > 0.0
+    assert g.inner_lag.observer_s == pytest.approx(1.0 / load_gains("px4sih").observer.ndo.l_p,
+                                                   rel=1e-3)
+    assert load_gains("thesis").controller.inner_lag == InnerLagGains()

@@ -6,7 +6,7 @@
 schema: offboard.service/1
 vehicle_id: s500-demo
 vehicle: ../vehicles/s500.yaml
-gains: ../gains/thesis.yaml
+gains: ../gains/px4sih.yaml
 link: {url: "udpin://127.0.0.1:14547", target_system: 8, vision_message: none}
 camera: {source: px4}
 estimator: {name: imu}
@@ -19,6 +19,7 @@ safety:
   geofence_max_m: [3.0, 3.0, 3.0]
   hold_after_s: 0.3
   land_after_s: 2.0
+  max_tilt_deg: 45   # PX4's MPC_TILTMAX_AIR
 telemetry: {enabled: true, endpoint: "tcp/127.0.0.1:7457", rate_hz: 100}
 commands: {enabled: false}
 log: {dir: ../../out/flights}

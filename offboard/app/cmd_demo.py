@@ -37,10 +37,17 @@ from offboard.app import args as checks
 
 REPO = Path(__file__).resolve().parents[2]
 DEMO_CONFIG = REPO / "mission_configs" / "flight" / "demo.yaml"
+# the default with --profile px4-sih: the same pipeline, led over PX4's attitude lag
+PX4SIH_CONFIG = REPO / "mission_configs" / "flight" / "demo-px4sih.yaml"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", default=str(DEMO_CONFIG), help="run config of the service")
+    p.add_argument(
+        "--config",
+        default=None,
+        help="run config of the service (default: mission_configs/flight/demo.yaml; with "
+        "--profile px4-sih: demo-px4sih.yaml)",
+    )
     p.add_argument(
         "--out",
         type=checks.out_dir(),
@@ -406,6 +413,8 @@ def run(args: argparse.Namespace) -> int:
     from offboard.config.errors import ConfigError
     from offboard.config.service import load_service_config
 
+    if args.config is None:
+        args.config = str(PX4SIH_CONFIG if args.profile == "px4-sih" else DEMO_CONFIG)
     try:
         cfg = load_service_config(args.config)
     except ConfigError as exc:

@@ -63,10 +63,24 @@ class PIDGains:
 
 
 @dataclass(frozen=True, slots=True)
+class InnerLagGains:
+    """The inner loop's lag as the position law compensates it (controllers.lag,
+    docs/design/control.md): the attitude loop's dead time and time constant (s) and the
+    observer's time constant 1/L_p (s) to lead by; all 0 (the default) is the thesis' law.
+    ``filter_rad_s``: the bandwidth of the derivatives the lead is made of."""
+
+    delay_s: float = 0.0
+    tau_s: float = 0.0
+    observer_s: float = 0.0
+    filter_rad_s: float = 30.0
+
+
+@dataclass(frozen=True, slots=True)
 class ControllerGains:
     position: PositionGains = field(default_factory=PositionGains)
     attitude: AttitudeGains = field(default_factory=AttitudeGains)
     pid: PIDGains = field(default_factory=PIDGains)
+    inner_lag: InnerLagGains = field(default_factory=InnerLagGains)
 
 
 @dataclass(frozen=True, slots=True)

@@ -95,7 +95,8 @@ def _second_order(u: Array, dt: float, wn: float, zeta: float, delay_n: int) -> 
     ud = u - u0
     if delay_n:
         ud = np.concatenate([np.zeros(delay_n), ud[: len(ud) - delay_n]])
-    return np.asarray(lfilter(b, a, ud), dtype=float) + u0
+    out: Array = np.asarray(lfilter(b, a, ud), dtype=float) + u0
+    return out
 
 
 @dataclass(frozen=True, slots=True)

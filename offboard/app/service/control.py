@@ -68,7 +68,10 @@ class ControlCore:
     def _resume(self, t: float, state: State) -> None:
         """After a gap (the process stalled): the observer goes on from its last estimate at the
         present state (one without ``resume`` starts again from d0); nothing is integrated
-        across the gap."""
+        across the gap, nor differentiated (a controller's ``resume``)."""
+        ctl_resume = getattr(self.ctl, "resume", None)
+        if ctl_resume is not None:
+            ctl_resume()
         resume = getattr(self.obs, "resume", None)
         d = self.last_d_hat
         if resume is not None and all(math.isfinite(c) for c in d):

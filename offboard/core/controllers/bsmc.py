@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from offboard.core import model
 from offboard.core.controllers.common import CommandFilter, attitude_smc_c, make_command
+from offboard.core.controllers.lag import InnerLagCompensator
 from offboard.core.gains import ControllerGains
 from offboard.core.types import AttitudeCommand, State, TrajectoryPoint, Vec3, VehicleParams
 
@@ -20,15 +21,29 @@ class BSMC:
         self.gains = gains
         self.filter = CommandFilter(gains.attitude.filter_rad_s)
         self._c = model.constants(params)
+        self.lag = InnerLagCompensator(gains.inner_lag)
 
     def reset(self) -> None:
         self.filter.reset()
+        self.lag.reset()
+
+    def resume(self) -> None:
+        """After missed ticks: the lag compensator's derivatives start again (the estimate
+        jumps across a gap, and its derivative would tilt the vehicle to the limit)."""
+        self.lag.reset()
 
     def position(
         self, dt: float, state: State, ref: TrajectoryPoint, d_hat_p: Vec3
     ) -> AttitudeCommand:
+        lag = self.lag
         return make_command(
-            self.gains.position, self.params, state, ref, d_hat_p, self.thrust_measured
+            self.gains.position,
+            self.params,
+            state,
+            ref,
+            d_hat_p,
+            self.thrust_measured,
+            (lambda u: lag.step(dt, u)) if lag.enabled else None,
         )
 
     def attitude(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 from offboard.core import model
 from offboard.core.gains import AttitudeGains, PositionGains
@@ -210,9 +211,13 @@ def make_command(
     ref: TrajectoryPoint,
     d_hat: Vec3,
     thrust_measured: bool,
+    lead: Callable[[Vec3], Vec3] | None = None,
 ) -> AttitudeCommand:
-    """Position law -> virtual attitude -> thrust: the outer loop of bsmc, smc, backstepping."""
+    """Position law -> virtual attitude -> thrust: the outer loop of bsmc, smc, backstepping.
+    ``lead``: predicts the disturbance estimate over the inner loop's lag (controllers.lag)."""
     m = params.mass_kg
+    if lead is not None:
+        d_hat = lead(d_hat)
     u = position_law(g, params.gravity_m_s2, state, ref, d_hat)
     phi_r, theta_r, uzd, feasible = virtual_attitude(g, m, u, ref.yaw)
     if thrust_measured:
