@@ -209,3 +209,17 @@ def test_the_px4sih_gains_lead_over_the_calibrated_inner_loop() -> None:
     assert g.inner_lag.observer_s == pytest.approx(1.0 / load_gains("px4sih").observer.ndo.l_p,
                                                    rel=1e-3)
     assert load_gains("thesis").controller.inner_lag == InnerLagGains()
+
+
+def test_a_held_estimate_feeds_forward_only_its_slow_part() -> None:
+    comp = InnerLagCompensator(LAG)
+    dt = 0.01
+    for k in range(1000):  # 10 s of a gust like the thesis': mean 1.5, 2.5 at 4 rad/s
+        d = 1.5 + 2.5 * math.sin(4.0 * k * dt)
+        comp.step(dt, (d, d, 0.3))
+    comp.hold()
+    held = comp.step(dt, (4.0, -1.0, 0.3))  # the observer held a peak across a gap
+    assert held[0] == pytest.approx(1.5, abs=0.5) and held[1] == pytest.approx(1.5, abs=0.5)
+    assert held[2] == 0.3
+    # the next tick is not held: the estimate and its (restarted) lead again
+    assert comp.step(dt, (4.0, -1.0, 0.3))[:2] == (4.0, -1.0)

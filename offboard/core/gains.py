@@ -67,12 +67,15 @@ class InnerLagGains:
     """The inner loop's lag as the position law compensates it (controllers.lag,
     docs/design/control.md): the attitude loop's dead time and time constant (s) and the
     observer's time constant 1/L_p (s) to lead by; all 0 (the default) is the thesis' law.
-    ``filter_rad_s``: the bandwidth of the derivatives the lead is made of."""
+    ``filter_rad_s``: the bandwidth of the derivatives the lead is made of. ``hold_tau_s``:
+    the time constant of the estimate's slow part, fed forward while the observer holds its
+    estimate across missed ticks."""
 
     delay_s: float = 0.0
     tau_s: float = 0.0
     observer_s: float = 0.0
     filter_rad_s: float = 30.0
+    hold_tau_s: float = 1.0
 
 
 @dataclass(frozen=True, slots=True)

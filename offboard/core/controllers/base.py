@@ -25,12 +25,9 @@ class Controller(Protocol):
         ...
 
     def attitude(
-        self,
-        dt: float,
-        state: State,
-        cmd: AttitudeCommand,
-        d_hat_euler: Vec3,
-        rotor_speed_sum: float = 0.0,
+        self, dt: float, state: State, cmd: AttitudeCommand, d_hat_a: Vec3, omega_r: float = 0.0
     ) -> Vec3:
-        """Inner loop: dt is the inner period (s). Returns body torques (N m, FLU)."""
+        """Inner loop: dt is the inner period (s), d_hat_a the attitude disturbance estimate
+        (rad/s^2, Euler), omega_r the rotor speed sum of the gyroscopic term (rad/s). Returns
+        body torques (N m, FLU)."""
         ...

@@ -28,9 +28,8 @@ class BSMC:
         self.lag.reset()
 
     def resume(self) -> None:
-        """After missed ticks: the lag compensator's derivatives start again (the estimate
-        jumps across a gap, and its derivative would tilt the vehicle to the limit)."""
-        self.lag.reset()
+        """The next tick follows missed ones and its estimate is held (controllers.lag)."""
+        self.lag.hold()
 
     def position(
         self, dt: float, state: State, ref: TrajectoryPoint, d_hat_p: Vec3
@@ -47,12 +46,7 @@ class BSMC:
         )
 
     def attitude(
-        self,
-        dt: float,
-        state: State,
-        cmd: AttitudeCommand,
-        d_hat_euler: Vec3,
-        rotor_speed_sum: float = 0.0,
+        self, dt: float, state: State, cmd: AttitudeCommand, d_hat_a: Vec3, omega_r: float = 0.0
     ) -> Vec3:
         # Theta_r itself is the virtual attitude (eq. 3.65: e3 = Theta_1r - Theta_1); the command
         # filter supplies only its derivatives, which the thesis never says how to get
@@ -67,7 +61,7 @@ class BSMC:
             self.attitude_form == "ch3",
             state,
             ref,
-            d_hat_euler,
-            rotor_speed_sum,
+            d_hat_a,
+            omega_r,
             self.sliding,
         )

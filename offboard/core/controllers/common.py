@@ -131,30 +131,6 @@ def sat(s: float, varsigma: float) -> float:
     return s / (abs(s) + varsigma)
 
 
-def attitude_smc(
-    params: VehicleParams,
-    g: AttitudeGains,
-    form: str,
-    state: State,
-    ref: tuple[Vec3, Vec3, Vec3],
-    d_hat: Vec3,
-    rotor_speed_sum: float,
-    sliding: bool = True,
-) -> Vec3:
-    """Attitude law -> body torques T_prop = I W U_Theta (eq. 4.92).
-
-    form "ch3" (eq. 3.74 with 3.69 corrected): s = e3' + K3 e3,
-        U_Theta = e3 + K3 e3' - Phi + Theta_r'' - d_hat + K4 s + A sign(s)
-    form "ch5" (eq. 5.81): U_Theta = (K1 + K2) e' + K1 K2 e + Theta_r'' - d_hat - Phi
-        + A sign(e' + K1 e)
-    ``sliding=False`` drops the A sign(s) term: the standard backstepping attitude law.
-    ref = (Theta_r, Theta_r', Theta_r'').
-    """
-    return attitude_smc_c(
-        model.constants(params), g, form == "ch3", state, ref, d_hat, rotor_speed_sum, sliding
-    )
-
-
 def attitude_smc_c(
     c: model.Constants,
     g: AttitudeGains,
@@ -165,7 +141,15 @@ def attitude_smc_c(
     rotor_speed_sum: float,
     sliding: bool = True,
 ) -> Vec3:
-    """:func:`attitude_smc` with the model constants pre-extracted (the controllers' hot path)."""
+    """Attitude law -> body torques T_prop = I W U_Theta (eq. 4.92), with the model constants
+    ``c`` pre-extracted (the controllers' hot path).
+
+    ch3 (eq. 3.74 with 3.69 corrected): s = e3' + K3 e3,
+        U_Theta = e3 + K3 e3' - Phi + Theta_r'' - d_hat + K4 s + A sign(s)
+    otherwise (eq. 5.81): U_Theta = (K1 + K2) e' + K1 K2 e + Theta_r'' - d_hat - Phi
+        + A sign(e' + K1 e)
+    ``sliding=False`` drops the A sign(s) term: the standard backstepping attitude law.
+    ref = (Theta_r, Theta_r', Theta_r'')."""
     (r0, r1, r2), (w0, w1, w2), (a0, a1, a2) = ref
     ph, th, ps = state.euler
     dph, dth, dps = state.euler_rate

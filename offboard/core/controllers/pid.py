@@ -61,12 +61,7 @@ class PID:
         )
 
     def attitude(
-        self,
-        dt: float,
-        state: State,
-        cmd: AttitudeCommand,
-        d_hat_euler: Vec3,
-        rotor_speed_sum: float = 0.0,
+        self, dt: float, state: State, cmd: AttitudeCommand, d_hat_a: Vec3, omega_r: float = 0.0
     ) -> Vec3:
         g = self.gains.pid
         ph, th, ps = state.euler
@@ -92,7 +87,7 @@ class PID:
             alpha[i] = rate_p[i] * err[i] + ri[i] + rate_d[i] * de
         self._rate_err_prev = err
         # Angular-acceleration feed-forward of the Euler-rate disturbance, in body axes.
-        a, b, c = d_hat_euler
+        a, b, c = d_hat_a
         dff = (a - sth * c, cph * b + sph * cth * c, -sph * b + cph * cth * c)
         ix, iy, iz = self.params.inertia_kg_m2
         return (
