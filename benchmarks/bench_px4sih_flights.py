@@ -55,6 +55,18 @@ def _norm(d: Any) -> float:
     return float(d["norm"]) if isinstance(d, dict) and d.get("norm") is not None else math.nan
 
 
+def gap_ticks(out: Path, which: str, seed: int) -> int:
+    """Control ticks of the flight that followed missed ones (the loaded machine stalled the
+    service): across those the observer holds its estimate while the gust goes on."""
+    from offboard.io.flightlog import read_flight_log
+
+    f = out / f"{which}-{seed}" / "flight.jsonl"
+    if not f.exists():
+        return -1
+    _meta, recs = read_flight_log(f)
+    return sum(1 for r in recs if r.get("type") == "tick" and r.get("ctl") and r.get("gap"))
+
+
 def load(out: Path, which: str, seeds: tuple[int, ...]) -> list[dict[str, Any] | None]:
     res: list[dict[str, Any] | None] = []
     for s in seeds:
@@ -67,7 +79,7 @@ def report(out: Path, seeds: tuple[int, ...]) -> list[dict[str, Any]]:
     """Print the side-by-side table; return the benchmark rows."""
     data = {w: load(out, w, seeds) for w in CONFIGS}
     print(f"{'seed':>4} | {'kinect: landed done rms max':>30} | {'px4: done own-rms':>20} | "
-          f"{'pid: done own-rms':>20} | pid/px4")
+          f"{'pid: done own-rms':>20} | pid/px4 | gap ticks k/px4/pid")
     for i, s in enumerate(seeds):
         k, p, q = data["kinect"][i], data["px4"][i], data["pid"][i]
 
@@ -86,7 +98,8 @@ def report(out: Path, seeds: tuple[int, ...]) -> list[dict[str, Any]]:
         ratio = math.nan
         if p and q and p.get("own_pos_rms_m") and q.get("own_pos_rms_m"):
             ratio = q["own_pos_rms_m"] / p["own_pos_rms_m"]
-        print(f"{s:>4} | {ks(k):>30} | {ps(p):>20} | {ps(q):>20} | {ratio:6.2f}")
+        gaps = "/".join(str(gap_ticks(out, w, s)) for w in CONFIGS)
+        print(f"{s:>4} | {ks(k):>30} | {ps(p):>20} | {ps(q):>20} | {ratio:7.2f} | {gaps}")
     rows: list[dict[str, Any]] = []
     ks_ = [r for r in data["kinect"] if r]
     if ks_:
@@ -113,6 +126,10 @@ def report(out: Path, seeds: tuple[int, ...]) -> list[dict[str, Any]]:
                  "value": max(own) if own else math.nan, "unit": "m",
                  "budget": "<= 0.10" if w == "px4" else ">= 3x bsmc's"},
             ]
+    flown = [(w, s) for w in CONFIGS for i, s in enumerate(seeds) if data[w][i]]
+    rows.append({"name": "px4-sih flights with missed control ticks (of all flown)",
+                 "value": float(sum(gap_ticks(out, w, s) > 0 for w, s in flown)),
+                 "unit": "flights", "budget": f"of {len(flown)}"})
     for r in rows:
         r["command"] = "python -m benchmarks.bench_px4sih_flights"
     return rows

@@ -39,3 +39,18 @@ def test_hover_on_the_px4_sih_profile_tracks_its_own_drifting_estimate(tmp_path:
     ez = np.array([p[2] for _, p in est])
     tz = np.interp(tt, [s["t"] for s in truth], [s["p_L"][2] for s in truth])
     assert float(np.sqrt(np.mean((ez - tz) ** 2))) > 0.05
+
+
+@needs_sim
+def test_hover_on_the_px4_sih_profile_flies_within_the_lab_fence(tmp_path: Path) -> None:
+    # PX4's local z on the floor reads 0.2-0.3 m off after boot (baro, EKF2), as far as the lab
+    # fence's floor is below it; the floor is judged against the ground the vehicle took off
+    # from, so the hover flies inside the default (lab) fence on the drifting estimate
+    cfg = run_config(tmp_path, "hover", 43)
+    assert cfg.safety.geofence_min_L == (-1.0, -1.0, -0.2)  # the lab fence, not widened
+    with vehicle(43, tmp_path, profile="px4-sih") as h:
+        res = fly(make_service(cfg, tmp_path))
+    assert h is not None
+    assert res.ok and res.mission_completed and res.landed, res.reason
+    truth = h.trace()
+    assert not truth[-1]["armed"] and abs(truth[-1]["p_L"][2]) < 0.05
