@@ -40,11 +40,20 @@ from offboard.app.service.sched import Priorities, scheduling_kept
 
 REPO = Path(__file__).resolve().parents[2]
 DEMO_CONFIG = REPO / "mission_configs" / "flight" / "demo.yaml"
+# the default with --profile px4-sih: the same pipeline, led over PX4's attitude lag
+PX4SIH_CONFIG = REPO / "mission_configs" / "flight" / "demo-px4sih.yaml"
 
 
 # the command's options: (flags, add_argument's keywords)
 _OPTIONS: tuple[tuple[str, dict[str, Any]], ...] = (
-    ("--config", {"default": str(DEMO_CONFIG), "help": "run config of the service"}),
+    (
+        "--config",
+        {
+            "default": None,
+            "help": "run config of the service (default: mission_configs/flight/demo.yaml; "
+            "with --profile px4-sih: demo-px4sih.yaml)",
+        },
+    ),
     (
         "--out",
         {
@@ -374,6 +383,8 @@ def run(args: argparse.Namespace) -> int:
     from offboard.config.errors import ConfigError
     from offboard.config.service import load_service_config
 
+    if args.config is None:
+        args.config = str(PX4SIH_CONFIG if args.profile == "px4-sih" else DEMO_CONFIG)
     try:
         cfg = load_service_config(args.config)
     except ConfigError as exc:

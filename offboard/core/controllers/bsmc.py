@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from offboard.core import model
 from offboard.core.controllers.common import CommandFilter, attitude_smc_c, make_command
+from offboard.core.controllers.lag import InnerLagCompensator
 from offboard.core.gains import ControllerGains
 from offboard.core.types import AttitudeCommand, State, TrajectoryPoint, Vec3, VehicleParams
 
@@ -20,24 +21,32 @@ class BSMC:
         self.gains = gains
         self.filter = CommandFilter(gains.attitude.filter_rad_s)
         self._c = model.constants(params)
+        self.lag = InnerLagCompensator(gains.inner_lag)
 
     def reset(self) -> None:
         self.filter.reset()
+        self.lag.reset()
+
+    def resume(self) -> None:
+        """The next tick follows missed ones and its estimate is held (controllers.lag)."""
+        self.lag.hold()
 
     def position(
         self, dt: float, state: State, ref: TrajectoryPoint, d_hat_p: Vec3
     ) -> AttitudeCommand:
+        lag = self.lag
         return make_command(
-            self.gains.position, self.params, state, ref, d_hat_p, self.thrust_measured
+            self.gains.position,
+            self.params,
+            state,
+            ref,
+            d_hat_p,
+            self.thrust_measured,
+            (lambda u: lag.step(dt, u)) if lag.enabled else None,
         )
 
     def attitude(
-        self,
-        dt: float,
-        state: State,
-        cmd: AttitudeCommand,
-        d_hat_euler: Vec3,
-        rotor_speed_sum: float = 0.0,
+        self, dt: float, state: State, cmd: AttitudeCommand, d_hat_a: Vec3, omega_r: float = 0.0
     ) -> Vec3:
         # Theta_r itself is the virtual attitude (eq. 3.65: e3 = Theta_1r - Theta_1); the command
         # filter supplies only its derivatives, which the thesis never says how to get
@@ -52,7 +61,7 @@ class BSMC:
             self.attitude_form == "ch3",
             state,
             ref,
-            d_hat_euler,
-            rotor_speed_sum,
+            d_hat_a,
+            omega_r,
             self.sliding,
         )

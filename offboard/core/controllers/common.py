@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 from offboard.core import model
 from offboard.core.gains import AttitudeGains, PositionGains
@@ -130,30 +131,6 @@ def sat(s: float, varsigma: float) -> float:
     return s / (abs(s) + varsigma)
 
 
-def attitude_smc(
-    params: VehicleParams,
-    g: AttitudeGains,
-    form: str,
-    state: State,
-    ref: tuple[Vec3, Vec3, Vec3],
-    d_hat: Vec3,
-    rotor_speed_sum: float,
-    sliding: bool = True,
-) -> Vec3:
-    """Attitude law -> body torques T_prop = I W U_Theta (eq. 4.92).
-
-    form "ch3" (eq. 3.74 with 3.69 corrected): s = e3' + K3 e3,
-        U_Theta = e3 + K3 e3' - Phi + Theta_r'' - d_hat + K4 s + A sign(s)
-    form "ch5" (eq. 5.81): U_Theta = (K1 + K2) e' + K1 K2 e + Theta_r'' - d_hat - Phi
-        + A sign(e' + K1 e)
-    ``sliding=False`` drops the A sign(s) term: the standard backstepping attitude law.
-    ref = (Theta_r, Theta_r', Theta_r'').
-    """
-    return attitude_smc_c(
-        model.constants(params), g, form == "ch3", state, ref, d_hat, rotor_speed_sum, sliding
-    )
-
-
 def attitude_smc_c(
     c: model.Constants,
     g: AttitudeGains,
@@ -164,7 +141,15 @@ def attitude_smc_c(
     rotor_speed_sum: float,
     sliding: bool = True,
 ) -> Vec3:
-    """:func:`attitude_smc` with the model constants pre-extracted (the controllers' hot path)."""
+    """Attitude law -> body torques T_prop = I W U_Theta (eq. 4.92), with the model constants
+    ``c`` pre-extracted (the controllers' hot path).
+
+    ch3 (eq. 3.74 with 3.69 corrected): s = e3' + K3 e3,
+        U_Theta = e3 + K3 e3' - Phi + Theta_r'' - d_hat + K4 s + A sign(s)
+    otherwise (eq. 5.81): U_Theta = (K1 + K2) e' + K1 K2 e + Theta_r'' - d_hat - Phi
+        + A sign(e' + K1 e)
+    ``sliding=False`` drops the A sign(s) term: the standard backstepping attitude law.
+    ref = (Theta_r, Theta_r', Theta_r'')."""
     (r0, r1, r2), (w0, w1, w2), (a0, a1, a2) = ref
     ph, th, ps = state.euler
     dph, dth, dps = state.euler_rate
@@ -210,9 +195,13 @@ def make_command(
     ref: TrajectoryPoint,
     d_hat: Vec3,
     thrust_measured: bool,
+    lead: Callable[[Vec3], Vec3] | None = None,
 ) -> AttitudeCommand:
-    """Position law -> virtual attitude -> thrust: the outer loop of bsmc, smc, backstepping."""
+    """Position law -> virtual attitude -> thrust: the outer loop of bsmc, smc, backstepping.
+    ``lead``: predicts the disturbance estimate over the inner loop's lag (controllers.lag)."""
     m = params.mass_kg
+    if lead is not None:
+        d_hat = lead(d_hat)
     u = position_law(g, params.gravity_m_s2, state, ref, d_hat)
     phi_r, theta_r, uzd, feasible = virtual_attitude(g, m, u, ref.yaw)
     if thrust_measured:
