@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from offboard import children
+from offboard.app.service.sched import Priorities
 from offboard.app.service.service import FlightResult, FlightService
 from offboard.app.service.sources import Px4PositionSource
 from offboard.config.service import ServiceConfig, load_service_config
@@ -34,6 +35,10 @@ SPEED = float(os.environ.get("OFFBOARD_SITL_SPEED", "1.0"))  # real time: honest
 # the simulated vehicle's realism profile for every test (px4-sih: PX4 SIH's airframe, IMU,
 # EKF-like drifting estimate and factory attitude cascade)
 PROFILE = os.environ.get("OFFBOARD_SITL_PROFILE", "default")
+# the service's loop priority in every run config, and the simulated vehicle's above it: the
+# vehicle stands for the Pixhawk, which has a CPU of its own (a busy machine starving the
+# physics would test the machine, not the service)
+PRIORITIES = Priorities(50)
 
 
 def run_config(tmp: Path, mission: str | Path, instance: int, **safety: Any) -> ServiceConfig:
@@ -54,7 +59,7 @@ link: {{url: "{url}", target_system: {1 if REAL_PX4 else 1 + instance}, vision_m
 camera: {{source: px4}}
 controller: {{name: bsmc}}
 observer: {{name: ndo}}
-loop: {{rate_hz: 100, realtime_priority: 50}}
+loop: {{rate_hz: 100, realtime_priority: {PRIORITIES.loop}}}
 mission: {mission_path}
 telemetry: {{enabled: false}}
 log: {{dir: {tmp}}}
@@ -157,7 +162,7 @@ def vehicle(
     profile: str = PROFILE,
     extra: tuple[str, ...] = (),
     truth_port: int = 0,
-    realtime_priority: int = 0,
+    realtime_priority: int = PRIORITIES.vehicle,
 ) -> Iterator[Vehicle | None]:
     """A simulated vehicle paced at ``speed`` x real time (None when flying real PX4);
     ``profile``: its realism profile (default: ``OFFBOARD_SITL_PROFILE`` or "default");
