@@ -13,24 +13,43 @@ only ``return`` and never assigns a parameter. Without the source (a byte-code-o
 from __future__ import annotations
 
 import ast
+import functools
 import inspect
-import textwrap
+import linecache
 from collections.abc import Callable, Sequence
+from copy import deepcopy
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 
+@functools.lru_cache(maxsize=16)
+def _module_tree(filename: str) -> ast.Module:
+    """The parsed source file (one parse per module, however many functions it derives)."""
+    source = "".join(linecache.getlines(filename))
+    if not source:
+        raise OSError(f"no source for {filename}")
+    return ast.parse(source)
+
+
 def _function_def(fn: Callable[..., Any]) -> ast.FunctionDef:
-    tree = ast.parse(textwrap.dedent(inspect.getsource(fn)))
-    node = tree.body[0]
-    if not isinstance(node, ast.FunctionDef):
-        raise TypeError(f"{fn.__name__}: not a plain function")
-    node.decorator_list = []
-    node.returns = None  # annotations are not needed to run (and may name TYPE_CHECKING types)
-    for a in node.args.args:
-        a.annotation = None
-    return node
+    """A fresh copy of the definition of ``fn``, found in its module's source by line."""
+    filename = inspect.getsourcefile(fn)
+    if filename is None:
+        raise OSError(f"{fn.__name__}: no source file")
+    line = fn.__code__.co_firstlineno
+    for node in _module_tree(filename).body:
+        if isinstance(node, ast.FunctionDef) and node.name == fn.__name__ and (
+            min([node.lineno, *(d.lineno for d in node.decorator_list)]) == line
+        ):
+            copy = deepcopy(node)
+            copy.decorator_list = []
+            # annotations are not needed to run (and may name TYPE_CHECKING-only types)
+            copy.returns = None
+            for a in copy.args.args:
+                a.annotation = None
+            return copy
+    raise TypeError(f"{fn.__name__}: not a module-level function")
 
 
 def _body(node: ast.FunctionDef) -> list[ast.stmt]:
@@ -61,7 +80,7 @@ def _expand(callee: ast.FunctionDef, call: ast.Call, targets: list[ast.expr], ta
     params = [a.arg for a in callee.args.args]
     if call.keywords or len(call.args) != len(params) or callee.args.vararg:
         raise TypeError(f"{callee.name}: inline only positional calls with every argument")
-    body = [_copy(s) for s in _body(callee)]
+    body = [deepcopy(s) for s in _body(callee)]
     ret = body.pop()
     if not isinstance(ret, ast.Return) or ret.value is None:
         raise TypeError(f"{callee.name}: must end in its only return")
@@ -82,10 +101,6 @@ def _expand(callee: ast.FunctionDef, call: ast.Call, targets: list[ast.expr], ta
     out += [rename.visit(s) for s in body]
     out.append(ast.Assign(targets, rename.visit(ret.value)))
     return out
-
-
-def _copy(node: ast.stmt) -> ast.stmt:
-    return ast.parse(ast.unparse(node)).body[0]
 
 
 class _Inline(ast.NodeTransformer):
