@@ -95,8 +95,7 @@ def _second_order(u: Array, dt: float, wn: float, zeta: float, delay_n: int) -> 
     ud = u - u0
     if delay_n:
         ud = np.concatenate([np.zeros(delay_n), ud[: len(ud) - delay_n]])
-    out: Array = np.asarray(lfilter(b, a, ud), dtype=np.float64) + u0
-    return out
+    return np.asarray(lfilter(b, a, ud), dtype=np.float64) + u0
 
 
 @dataclass(frozen=True, slots=True)
