@@ -105,6 +105,21 @@ def test_sample_equals_at(name: str) -> None:
         )
 
 
+@settings(max_examples=80, deadline=None)
+@given(st.sampled_from(list(CASES)), st.lists(st.floats(-5.0, 90.0), min_size=1, max_size=8))
+def test_at_and_sample_evaluate_one_formula(name: str, times: list[float]) -> None:
+    """at(t) (plain floats) and sample(t) (numpy) evaluate each trajectory's one formula: they
+    agree to the rounding of sin, cos and ** between libm and numpy, at any times."""
+    traj = CASES[name][0]
+    s = traj.sample(times)
+    for i, ti in enumerate(times):
+        pt = traj.at(ti)
+        got = np.array([*pt.p, *pt.v, *pt.a, pt.yaw, pt.yaw_rate, pt.yaw_acc])
+        row = np.concatenate([s.p[i], s.v[i], s.a[i], [s.yaw[i], s.yaw_rate[i], s.yaw_acc[i]]])
+        np.testing.assert_allclose(got, row, rtol=1e-14, atol=1e-15, err_msg=f"t={ti}")
+        assert all(type(v) is float for v in (*pt.p, *pt.v, *pt.a, pt.yaw, pt.yaw_rate))
+
+
 @pytest.mark.parametrize("name", [n for n in CASES if math.isfinite(CASES[n][0].duration_s)])
 def test_beyond_duration_holds_final_point_at_rest(name: str) -> None:
     traj = CASES[name][0]
