@@ -25,6 +25,9 @@ rates = st.floats(-3.0, 3.0)
 small = st.floats(-0.5, 0.5)
 forces = st.floats(-1.0, 9.0)
 vec3s = st.tuples(small, small, small)
+# Euler angles and rates, a torque, omega_r and a thrust
+known_inputs = (st.tuples(angles, angles, angles), st.tuples(rates, rates, rates), vec3s,
+                st.floats(-400.0, 400.0), st.floats(0.0, 30.0))
 
 
 def _generic_rk4(
@@ -120,8 +123,7 @@ def test_plant_step_is_the_generic_step_bit_for_bit(
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.tuples(angles, angles, angles), st.tuples(rates, rates, rates), vec3s,
-       st.floats(-400.0, 400.0), st.floats(0.0, 30.0))
+@given(*known_inputs)
 def test_known_accelerations_are_the_generic_forms(
     e: Vec3, de: Vec3, tau: Vec3, wr: float, u1: float
 ) -> None:
@@ -144,3 +146,50 @@ def test_known_accelerations_are_the_generic_forms(
 def test_allocator_is_allocate(thrust: float, tau: Vec3) -> None:
     for params in (P, PX):
         assert model.allocator(params)(thrust, tau) == model.allocate(params, thrust, tau)
+
+
+@settings(max_examples=60, deadline=None)
+@given(*known_inputs)
+def test_the_one_source_is_the_matrix_form_of_eq_3_2(
+    e: Vec3, de: Vec3, tau: Vec3, wr: float, u1: float
+) -> None:
+    """thrust_accel and rotational_accel, which every fast path evaluates, against eq. (3.2a-b)
+    written with matrices: p'' = R e_z U1/m - g e_z, Theta'' = (I W)^-1 [T - I N - Omega x I
+    Omega - T_g]."""
+    import numpy as np
+
+    from offboard.core.frames import rotation_from_euler
+
+    c = model.constants(P)
+    inertia = np.diag(P.inertia_kg_m2)
+    w = np.array(model.euler_rate_matrix(e))
+    omega = w @ np.array(de)
+    t_g = np.cross(omega, [0.0, 0.0, P.rotor_inertia_kg_m2 * wr])
+    rhs = np.array(tau) - inertia @ np.array(model.n_term(e, de)) - np.cross(
+        omega, inertia @ omega) - t_g
+    expected_rot = np.linalg.solve(inertia @ w, rhs)
+    cph, sph, cth, sth = math.cos(e[0]), math.sin(e[0]), math.cos(e[1]), math.sin(e[1])
+    got_rot = model.rotational_accel(c, cph, sph, cth, sth, *de, *tau, wr)
+    np.testing.assert_allclose(got_rot, expected_rot, rtol=1e-9, atol=1e-9)
+    expected_tr = np.array(rotation_from_euler(e))[:, 2] * u1 / P.mass_kg - [0.0, 0.0, 9.81]
+    got_tr = model.thrust_accel(c, cph, sph, cth, sth, e[2], u1)
+    np.testing.assert_allclose(got_tr, expected_tr, rtol=1e-12, atol=1e-12)
+    # the controllers' Phi is the same source with no torque, to the bit
+    phi = model.phi_trig(c, e, de, wr)
+    assert phi[:3] == model.rotational_accel(c, cph, sph, cth, sth, *de, -0.0, -0.0, -0.0, wr)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.tuples(small, small, small, rates, rates, rates, angles, angles, angles, rates, rates,
+              rates),
+    st.tuples(st.floats(0.0, 30.0), small, small, small, st.floats(-400.0, 400.0), vec3s,
+              vec3s),
+)
+def test_the_derived_rk4_step_is_the_readable_one(x: tuple[float, ...], s: tuple) -> None:
+    """rk4_step is rk4_step_readable with the one source inlined (offboard.core.inline), not
+    the readable function itself, and gives its floats to the bit."""
+    assert model.rk4_step is not model.rk4_step_readable
+    s_mid = (s[0] * 1.01, s[2], s[3], s[1], -s[4], s[6], s[5])
+    got = model.rk4_step(model.constants(PX), x, 0.002, s, s_mid, s)
+    assert got == model.rk4_step_readable(model.constants(PX), x, 0.002, s, s_mid, s)
