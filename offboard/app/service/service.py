@@ -48,7 +48,7 @@ from offboard.app.service.operator import Operator
 from offboard.app.service.preflight import PreflightError, Waiter
 from offboard.app.service.recorder import Recorder
 from offboard.app.service.restart import FlightMarker
-from offboard.app.service.sched import raise_helper_threads
+from offboard.app.service.sched import raise_helper_threads, scheduling_kept
 from offboard.app.service.sdnotify import Notifier
 from offboard.app.service.timing import Ticker
 from offboard.config.service import ServiceConfig
@@ -292,6 +292,12 @@ class FlightService:
         self.done.set()
 
     async def run(self) -> FlightResult:
+        # run in-process (a test session, a benchmark), a flight leaves no thread real-time: a
+        # thread left at the loop's priority starves every control loop on the machine
+        with scheduling_kept():
+            return await self._run()
+
+    async def _run(self) -> FlightResult:
         loop = asyncio.get_running_loop()
         await self._start_up(loop)
         try:
