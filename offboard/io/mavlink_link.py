@@ -14,7 +14,9 @@ Link URLs are written as MAVSDK writes them:
 - ``serial:///dev/ttyACM0:921600``: a serial port (USB or UART) at the given baud rate.
 
 Everything here is asyncio on the event loop thread: UDP through a datagram endpoint, serial
-through ``loop.add_reader`` on a raw tty file descriptor. pymavlink is used only as the codec.
+through ``loop.add_reader`` on a raw tty file descriptor (``offboard.io.mavlink_transport``).
+pymavlink is used only as the codec, and on receipt only for the messages something reads
+(``offboard.io.mavlink_rx``); the streams are kept by ``offboard.io.mavlink_streams``.
 Frames: the caller passes NED/FRD values (convert in ``offboard.core.frames``); telemetry comes
 back in NED/FRD too, with the monotonic receive time ``t`` of this process.
 
@@ -28,256 +30,55 @@ from __future__ import annotations
 
 import asyncio
 import math
-import os
 import struct
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from typing import Any, Generic, TypeVar
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
 
-from offboard.config.links import BAUDS, LinkError, LinkUrl, parse_url
+from offboard.config.links import LinkError, LinkUrl, parse_url
 from offboard.core.types import Vec3, Vec4
+from offboard.io.mavlink_rx import FrameSplitter, RxMessage
+from offboard.io.mavlink_streams import StreamState
+from offboard.io.mavlink_transport import Serial, UdpProtocol
+from offboard.io.mavlink_types import (
+    MAV_RESULT_NAMES,
+    Attitude,
+    Battery,
+    CommandError,
+    Heartbeat,
+    Imu,
+    Latest,
+    LocalPosition,
+    command_name,
+    upper_triangle_cov,
+)
 
-__all__ = ["LinkError", "LinkUrl", "MavlinkLink", "parse_url"]
-
-T = TypeVar("T")
+__all__ = [
+    "Attitude",
+    "Battery",
+    "CommandError",
+    "Heartbeat",
+    "Imu",
+    "Latest",
+    "LinkError",
+    "LinkUrl",
+    "LocalPosition",
+    "MavlinkLink",
+    "parse_url",
+    "upper_triangle_cov",
+]
 
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
 # SET_ATTITUDE_TARGET type_mask: ignore the three body rates, use attitude + thrust.
 ATT_IGNORE_BODY_RATES = 0b0000_0111
-MAV_RESULT_NAMES = {
-    0: "ACCEPTED",
-    1: "TEMPORARILY_REJECTED",
-    2: "DENIED",
-    3: "UNSUPPORTED",
-    4: "FAILED",
-    5: "IN_PROGRESS",
-    6: "CANCELLED",
-}
-
-
-class CommandError(RuntimeError):
-    """A COMMAND_LONG that was refused or never acknowledged."""
-
-    def __init__(self, command: int, result: int | None, detail: str) -> None:
-        super().__init__(detail)
-        self.command = command
-        self.result = result
-
-
-class Latest(Generic[T]):
-    """The newest value of a stream and its receive time (STYLE 7: no queue for state)."""
-
-    __slots__ = ("count", "t", "value")
-
-    def __init__(self) -> None:
-        self.value: T | None = None
-        self.t: float = -math.inf
-        self.count = 0
-
-    def set(self, value: T, t: float) -> None:
-        self.value, self.t = value, t
-        self.count += 1
-
-    def age(self, now: float) -> float:
-        return now - self.t
-
-
-@dataclass(frozen=True, slots=True)
-class Attitude:
-    q_ned_frd: Vec4
-    rates_frd: Vec3  # rad/s
-    t_boot_ms: int
-
-
-@dataclass(frozen=True, slots=True)
-class Imu:
-    accel_frd: Vec3  # specific force, m/s^2
-    gyro_frd: Vec3  # rad/s
-    t_usec: int
-
-
-@dataclass(frozen=True, slots=True)
-class Heartbeat:
-    base_mode: int
-    custom_mode: int
-    system_status: int
-
-    @property
-    def armed(self) -> bool:
-        return bool(self.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
-
-
-@dataclass(frozen=True, slots=True)
-class Battery:
-    """SYS_STATUS's battery: voltage (NaN when unknown) and remaining % (NaN when unknown)."""
-
-    voltage_v: float
-    remaining_pct: float
-
-
-@dataclass(frozen=True, slots=True)
-class LocalPosition:
-    p_ned: Vec3
-    v_ned: Vec3
-    t_boot_ms: int
-
-
-# --- transports ----------------------------------------------------------------------------------
-
-
-class _UdpProtocol(asyncio.DatagramProtocol):
-    def __init__(
-        self, on_data: Callable[[bytes], None], fixed_peer: tuple[str, int] | None
-    ) -> None:
-        self.on_data = on_data
-        self.peer = fixed_peer
-        self.fixed = fixed_peer is not None
-        self.transport: asyncio.DatagramTransport | None = None
-
-    def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        self.transport = transport  # type: ignore[assignment]
-
-    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
-        if not self.fixed:
-            self.peer = addr
-        self.on_data(data)
-
-    def error_received(self, exc: Exception) -> None:  # ICMP port unreachable etc.: keep going
-        pass
-
-    def send(self, data: bytes) -> bool:
-        if self.transport is None or self.peer is None:
-            return False
-        self.transport.sendto(data, self.peer)
-        return True
-
-
-class _Serial:
-    """A raw tty on the event loop: reads through ``add_reader``; writes never block and never
-    cut a frame. What the UART cannot take now waits in a bounded buffer, written out by an
-    ``add_writer`` callback; a frame that does not fit in it is dropped whole (the stream is
-    setpoints: a newer one follows). A read or write error, or end of file, is a lost device
-    (USB unplugged): reported once through ``on_lost`` and the port closed."""
-
-    MAX_PENDING = 16 * 1024  # bytes: ~0.18 s of line time at 921600 baud
-
-    def __init__(
-        self,
-        device: str,
-        baud: int,
-        on_data: Callable[[bytes], None],
-        on_lost: Callable[[str], None] = lambda _why: None,
-        max_pending: int = MAX_PENDING,
-    ) -> None:
-        import termios
-        import tty
-
-        self.name = f"serial://{device}:{baud}"
-        try:
-            self.fd = os.open(device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
-        except OSError as exc:
-            raise LinkError(f"{self.name}: cannot open: {exc.strerror}") from exc
-        try:
-            tty.setraw(self.fd)
-            attrs = termios.tcgetattr(self.fd)
-            attrs[4] = attrs[5] = BAUDS[baud]
-            termios.tcsetattr(self.fd, termios.TCSANOW, attrs)
-        except (OSError, termios.error) as exc:
-            os.close(self.fd)
-            raise LinkError(f"{self.name}: not a serial port: {exc}") from exc
-        self.on_data = on_data
-        self.on_lost = on_lost
-        self.max_pending = max_pending
-        self.pending = bytearray()  # the tail of a frame being written, then whole frames
-        self.frames_dropped = 0
-        self.partial_writes = 0
-        self.lost: str | None = None
-        self._writing = False
-        self.loop = asyncio.get_running_loop()
-        self.loop.add_reader(self.fd, self._readable)
-
-    def _readable(self) -> None:
-        try:
-            data = os.read(self.fd, 4096)
-        except (BlockingIOError, InterruptedError):
-            return
-        except OSError as exc:
-            self._lose(f"read failed: {exc.strerror or exc}")
-            return
-        if not data:
-            self._lose("end of file")
-            return
-        self.on_data(data)
-
-    def send(self, data: bytes) -> bool:
-        """Queue one or more whole frames; False when they were dropped (buffer full, lost)."""
-        if self.lost is not None:
-            return False
-        if self.pending:
-            if len(self.pending) + len(data) > self.max_pending:
-                self.frames_dropped += 1
-                return False
-            self.pending += data
-            return True
-        try:
-            n = os.write(self.fd, data)
-        except (BlockingIOError, InterruptedError):
-            n = 0
-        except OSError as exc:
-            self._lose(f"write failed: {exc.strerror or exc}")
-            return False
-        if n < len(data):
-            self.partial_writes += 1
-            self.pending += data[n:]
-            self._want_writes(True)
-        return True
-
-    def _writable(self) -> None:
-        try:
-            n = os.write(self.fd, self.pending)
-        except (BlockingIOError, InterruptedError):
-            return
-        except OSError as exc:
-            self._lose(f"write failed: {exc.strerror or exc}")
-            return
-        del self.pending[:n]
-        if not self.pending:
-            self._want_writes(False)
-
-    def _want_writes(self, on: bool) -> None:
-        if on and not self._writing:
-            self.loop.add_writer(self.fd, self._writable)
-        elif not on and self._writing:
-            self.loop.remove_writer(self.fd)
-        self._writing = on
-
-    def _lose(self, why: str) -> None:
-        if self.lost is not None:
-            return
-        self.lost = f"{self.name}: {why}"
-        self._release()
-        self.on_lost(self.lost)
-
-    def _release(self) -> None:
-        if self.fd < 0:
-            return
-        self.loop.remove_reader(self.fd)
-        self._want_writes(False)
-        self.pending.clear()
-        os.close(self.fd)
-        self.fd = -1
-
-    def close(self) -> None:
-        self._release()
 
 
 # --- the link ------------------------------------------------------------------------------------
 
 
-class MavlinkLink:
+class MavlinkLink(StreamState):
     """MAVLink 2 to one PX4 over one URL. Open with ``await link.open()``; close with
     ``link.close()``. ``clock`` is the service's monotonic clock (s)."""
 
@@ -295,20 +96,12 @@ class MavlinkLink:
         self.url_text = url
         self.clock = clock
         self.t0 = clock()
-        self.target_system = target_system
         self.target_component = target_component
         self.mav = mav.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
-        self.mav.robust_parsing = True
-        self._udp: _UdpProtocol | None = None
-        self._serial: _Serial | None = None
-        self.attitude: Latest[Attitude] = Latest()
-        self.imu: Latest[Imu] = Latest()
-        self.heartbeat: Latest[Heartbeat] = Latest()
-        self.landed_state: Latest[int] = Latest()
-        self.local_position: Latest[LocalPosition] = Latest()
-        self.attitude_target: Latest[Any] = Latest()
-        self.battery: Latest[Battery] = Latest()
-        self.statustext: asyncio.Queue[str] = asyncio.Queue(maxsize=100)
+        self._rx = FrameSplitter(mav.MAVLink(None))
+        self._udp: UdpProtocol | None = None
+        self._serial: Serial | None = None
+        StreamState.__init__(self, target_system)
         self.setpoints_sent = 0
         self.last_setpoint_t = -math.inf
         self.vision_sent = 0
@@ -321,6 +114,7 @@ class MavlinkLink:
         self._param_waits: dict[str, asyncio.Future[float]] = {}
         self.lost: str | None = None  # why the device went away (serial: unplugged), or None
         self._lost_listeners: list[Callable[[str], None]] = []
+        self._handlers = self._handler_table()
 
     # --- open / close ---------------------------------------------------------------------------
 
@@ -330,15 +124,15 @@ class MavlinkLink:
         try:
             if u.kind == "udpin":
                 _, proto = await loop.create_datagram_endpoint(
-                    lambda: _UdpProtocol(self._on_data, None), local_addr=(u.host, u.port)
+                    lambda: UdpProtocol(self._on_data, None), local_addr=(u.host, u.port)
                 )
             elif u.kind == "udpout":
                 _, proto = await loop.create_datagram_endpoint(
-                    lambda: _UdpProtocol(self._on_data, (u.host, u.port)),
+                    lambda: UdpProtocol(self._on_data, (u.host, u.port)),
                     local_addr=("0.0.0.0", 0),
                 )
             else:
-                self._serial = _Serial(u.device, u.baud, self._on_data, self._on_lost)
+                self._serial = Serial(u.device, u.baud, self._on_data, self._on_lost)
                 return
         except OSError as exc:
             raise LinkError(f"link url {self.url_text!r}: cannot open: {exc.strerror}") from exc
@@ -527,7 +321,7 @@ class MavlinkLink:
             break
         if result == mav.MAV_RESULT_ACCEPTED:
             return int(mav.MAV_RESULT_ACCEPTED)
-        name = _command_name(command)
+        name = command_name(command)
         if result is None:
             raise CommandError(command, None, f"{name}: no COMMAND_ACK after {retries} tries")
         raise CommandError(command, result, f"{name}: {MAV_RESULT_NAMES.get(result, str(result))}")
@@ -609,124 +403,69 @@ class MavlinkLink:
 
     def _on_data(self, data: bytes) -> None:
         t = self.clock()
-        try:
-            msgs = self.mav.parse_buffer(data) or []
-        except Exception:  # a corrupt frame never stops the link
-            self.rx_errors += 1
-            return
+        rx = self._rx
+        errors, unknown = rx.errors, rx.unknown
+        msgs = rx.feed(data)
+        bad = rx.errors - errors
+        self.rx_errors += bad
+        self.rx_count += len(msgs) + bad + rx.unknown - unknown
         for msg in msgs:
-            self.rx_count += 1
             try:
                 self._dispatch(msg, t)
             except Exception:
                 self.rx_errors += 1
         if not self._taps or not msgs:
             return
-        ids = [m.get_msgId() for m in msgs]  # once per datagram, whatever the number of taps
         for fn, skip in self._taps:
             try:
-                frames = b"".join(
-                    m.get_msgbuf()
-                    for m, i in zip(msgs, ids, strict=True)
-                    if i >= 0 and i not in skip
-                )
+                frames = b"".join([m.get_msgbuf() for m in msgs if m.msg_id not in skip])
                 if frames:
                     fn(frames)
             except Exception:  # a second client's trouble never stops the link
                 self.rx_errors += 1
 
-    def _dispatch(self, msg: Any, t: float) -> None:
-        kind = msg.get_type()
-        if kind == "BAD_DATA":
-            self.rx_errors += 1
+    def _dispatch(self, msg: RxMessage, t: float) -> None:
+        mid = msg.msg_id
+        if msg.sys != self.target_system and mid != mav.MAVLINK_MSG_ID_HEARTBEAT:
             return
-        if msg.get_srcSystem() != self.target_system and kind != "HEARTBEAT":
-            return
-        if kind == "ATTITUDE_QUATERNION":
-            self.attitude.set(
-                Attitude(
-                    (msg.q1, msg.q2, msg.q3, msg.q4),
-                    (msg.rollspeed, msg.pitchspeed, msg.yawspeed),
-                    msg.time_boot_ms,
-                ),
-                t,
-            )
-        elif kind == "HIGHRES_IMU":
-            self.imu.set(
-                Imu(
-                    (msg.xacc, msg.yacc, msg.zacc), (msg.xgyro, msg.ygyro, msg.zgyro), msg.time_usec
-                ),
-                t,
-            )
-        elif kind == "HEARTBEAT":
-            if (
-                msg.get_srcSystem() == self.target_system
-                and msg.autopilot != mav.MAV_AUTOPILOT_INVALID
-            ):
-                self.heartbeat.set(Heartbeat(msg.base_mode, msg.custom_mode, msg.system_status), t)
-        elif kind == "EXTENDED_SYS_STATE":
-            self.landed_state.set(int(msg.landed_state), t)
-        elif kind == "LOCAL_POSITION_NED":
-            self.local_position.set(
-                LocalPosition((msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz), msg.time_boot_ms), t
-            )
-        elif kind == "ATTITUDE_TARGET":
-            self.attitude_target.set(msg, t)
-        elif kind == "SYS_STATUS":
-            mv, rem = int(msg.voltage_battery), int(msg.battery_remaining)
-            self.battery.set(
-                Battery(
-                    mv * 1e-3 if mv not in (0, 0xFFFF) else math.nan,
-                    float(rem) if rem >= 0 else math.nan,
-                ),
-                t,
-            )
-        elif kind == "COMMAND_ACK":
-            # an ACK addressed to another component (MAVSDK on the same link) is not ours
-            ts, tc = int(getattr(msg, "target_system", 0)), int(getattr(msg, "target_component", 0))
-            fut = self._acks.get(msg.command)
-            if (
-                fut is not None
-                and not fut.done()
-                and ts in (0, self.mav.srcSystem)
-                and tc in (0, self.mav.srcComponent)
-            ):
-                fut.set_result((int(msg.result), int(getattr(msg, "progress", 0))))
-        elif kind == "PARAM_VALUE":
-            pname = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
-            pname = pname.split("\x00", 1)[0]
-            if msg.param_type == mav.MAV_PARAM_TYPE_INT32:
-                value = float(struct.unpack("<i", struct.pack("<f", msg.param_value))[0])
-            else:
-                value = float(msg.param_value)
-            self.params[pname] = value
-            pfut = self._param_waits.pop(pname, None)
-            if pfut is not None and not pfut.done():
-                pfut.set_result(value)
-        elif kind == "STATUSTEXT":
-            text = (
-                msg.text if isinstance(msg.text, str) else bytes(msg.text).decode(errors="replace")
-            )
-            if self.statustext.full():
-                self.statustext.get_nowait()
-            self.statustext.put_nowait(text.rstrip("\x00"))
-        elif kind == "TIMESYNC" and msg.tc1 == 0:
-            # answer PX4's time-sync request so it can map our capture timestamps
-            self._send(self.mav.timesync_encode(time.monotonic_ns(), msg.ts1))
+        handler = self._handlers.get(mid)
+        if handler is not None:
+            handler(msg, t)
         for fn in self._listeners:
             fn(msg, t)
 
+    def _handler_table(self) -> dict[int, Callable[[RxMessage, float], None]]:
+        return {
+            **self.stream_handlers(),
+            mav.MAVLINK_MSG_ID_COMMAND_ACK: self._on_command_ack,
+            mav.MAVLINK_MSG_ID_PARAM_VALUE: self._on_param_value,
+            mav.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
+        }
 
-def upper_triangle_cov(diag: Sequence[float]) -> list[float]:
-    """The 21-element upper triangle (row-major) of a diagonal 6x6 covariance."""
-    out: list[float] = []
-    for i in range(6):
-        for j in range(i, 6):
-            out.append(float(diag[i]) if i == j else 0.0)
-    return out
+    def _on_command_ack(self, msg: RxMessage, _t: float) -> None:
+        # an ACK addressed to another component (MAVSDK on the same link) is not ours
+        ts, tc = int(getattr(msg, "target_system", 0)), int(getattr(msg, "target_component", 0))
+        fut = self._acks.get(msg.command)
+        if (
+            fut is not None
+            and not fut.done()
+            and ts in (0, self.mav.srcSystem)
+            and tc in (0, self.mav.srcComponent)
+        ):
+            fut.set_result((int(msg.result), int(getattr(msg, "progress", 0))))
 
+    def _on_param_value(self, msg: RxMessage, _t: float) -> None:
+        pname = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
+        pname = pname.split("\x00", 1)[0]
+        if msg.param_type == mav.MAV_PARAM_TYPE_INT32:
+            value = float(struct.unpack("<i", struct.pack("<f", msg.param_value))[0])
+        else:
+            value = float(msg.param_value)
+        self.params[pname] = value
+        pfut = self._param_waits.pop(pname, None)
+        if pfut is not None and not pfut.done():
+            pfut.set_result(value)
 
-def _command_name(command: int) -> str:
-    enum = mav.enums.get("MAV_CMD", {})
-    entry = enum.get(command)
-    return entry.name if entry is not None else f"MAV_CMD {command}"
+    def _on_timesync(self, msg: RxMessage, _t: float) -> None:
+        if msg.tc1 == 0:  # answer PX4's time-sync request so it can map our capture timestamps
+            self._send(self.mav.timesync_encode(time.monotonic_ns(), msg.ts1))
