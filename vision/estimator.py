@@ -1,7 +1,7 @@
 """Position and velocity of the drone in the lab frame from camera fixes (and the IMU).
 
-Two implementations of :class:`offboard.core.estimation.PositionEstimator`, both built on
-filterpy's ``KalmanFilter`` and both pure (every call carries its time; no clocks):
+Two implementations of :class:`offboard.core.estimation.PositionEstimator`, both pure (every
+call carries its time; no clocks):
 
 ``ImuKalmanEstimator``
     State ``x = [p_L, v_L, b_L]`` (position, velocity, accelerometer bias in L). The measured
@@ -17,11 +17,14 @@ filterpy's ``KalmanFilter`` and both pure (every call carries its time; no clock
     ``gate_chi2`` (chi-square, 3 dof) are rejected; after ``reacquire_after`` rejections in a
     row the filter re-initialises on the camera (the track was lost, not the camera wrong).
     Without fixes it keeps predicting (its covariance grows) and reports ``stale`` once the last
-    fused fix is older than ``stale_after_s``.
+    fused fix is older than ``stale_after_s``. The three axes share one 3x3 covariance block,
+    so the filter runs on plain floats (tests/test_estimator_axes.py: equal to filterpy's 9-state
+    ``KalmanFilter`` of the same model).
 
 ``ConstantVelocityEstimator``
-    The position-only baseline (the thesis' Kalman filter): ``x = [p_L, v_L]`` with white
-    acceleration noise of spectral density ``q_m2_s3``; it ignores the IMU. Fixes are fused at
+    The position-only baseline (the thesis' Kalman filter, on filterpy's ``KalmanFilter``):
+    ``x = [p_L, v_L]`` with white acceleration noise of spectral density ``q_m2_s3``; it ignores
+    the IMU. Fixes are fused at
     their capture time and the estimate is predicted forward to the query time.
 """
 
@@ -90,21 +93,71 @@ def _mahalanobis2(y: np.ndarray, S: np.ndarray) -> float:
     return float((y.T @ np.linalg.solve(S, y)).item())
 
 
-def _patterns(s: ImuKalmanSpec) -> tuple[np.ndarray, ...]:
-    """The constant parts of the [p, v, b] model: F = I + dt F1 - dt^2/2 F2, B = dt^2/2 B2 +
-    dt B1, Q = dt^4/4 Q4 + dt^3/2 Q3 + dt^2 Q2 + dt Q1 (white acceleration, piecewise constant
-    over dt, plus the bias random walk)."""
-    I3, Z3 = np.eye(3), np.zeros((3, 3))
-    qa = s.accel_sigma_m_s2**2
-    F1 = np.block([[Z3, I3, Z3], [Z3, Z3, -I3], [Z3, Z3, Z3]])
-    F2 = np.block([[Z3, Z3, I3], [Z3, Z3, Z3], [Z3, Z3, Z3]])
-    B1 = np.vstack([Z3, I3, Z3])
-    B2 = np.vstack([I3, Z3, Z3])
-    Q4 = np.block([[qa * I3, Z3, Z3], [Z3, Z3, Z3], [Z3, Z3, Z3]])
-    Q3 = np.block([[Z3, qa * I3, Z3], [qa * I3, Z3, Z3], [Z3, Z3, Z3]])
-    Q2 = np.block([[Z3, Z3, Z3], [Z3, qa * I3, Z3], [Z3, Z3, Z3]])
-    Q1 = np.block([[Z3, Z3, Z3], [Z3, Z3, Z3], [Z3, Z3, s.bias_walk_m_s2_sqrt_s**2 * I3]])
-    return np.eye(9), F1, F2, B1, B2, Q4, Q3, Q2, Q1
+# The [p, v, b] model separates into the three axes of L: F, B, Q, H and R act on each axis
+# alike (F = kron(F3, I3), ...) and the initial covariance is the same on each, so the 9x9
+# covariance stays kron(P3, I3) with ONE 3x3 block P3 for all axes. The filter below runs that
+# block (six numbers: it is symmetric) and the three axes' states on plain floats; the 9x9
+# matrices of the model (F = I + dt F1 - dt^2/2 F2, B = dt^2/2 B2 + dt B1,
+# Q = dt^4/4 Q4 + dt^3/2 Q3 + dt^2 Q2 + dt Q1) are rebuilt from it in the tests.
+State9 = tuple[float, float, float, float, float, float, float, float, float]  # p, v, b (x y z)
+Cov3 = tuple[float, float, float, float, float, float]  # P3: pp, pv, pb, vv, vb, bb
+
+
+def _predict(x: State9, P: Cov3, dt: float, a: Vec3, qa: float, qb: float) -> tuple[State9, Cov3]:
+    """One Kalman prediction step of dt with the measured acceleration a (per axis:
+    p+ = p + dt v + dt^2/2 (a - b), v+ = v + dt (a - b), b+ = b; P+ = F3 P F3' + Q3)."""
+    h = 0.5 * dt * dt
+    p0, p1, p2, v0, v1, v2, b0, b1, b2 = x
+    u0, u1, u2 = a[0] - b0, a[1] - b1, a[2] - b2
+    xn: State9 = (
+        p0 + dt * v0 + h * u0, p1 + dt * v1 + h * u1, p2 + dt * v2 + h * u2,
+        v0 + dt * u0, v1 + dt * u1, v2 + dt * u2,
+        b0, b1, b2,
+    )
+    pp, pv, pb, vv, vb, bb = P
+    # A = F3 P with F3 = [[1, dt, -h], [0, 1, -dt], [0, 0, 1]]; then A F3' + Q3
+    a00, a01, a02 = pp + dt * pv - h * pb, pv + dt * vv - h * vb, pb + dt * vb - h * bb
+    a11, a12 = vv - dt * vb, vb - dt * bb
+    Pn: Cov3 = (
+        a00 + dt * a01 - h * a02 + h * h * qa,
+        a01 - dt * a02 + h * dt * qa,
+        a02,
+        a11 - dt * a12 + dt * dt * qa,
+        a12,
+        bb + dt * qb,
+    )
+    return xn, Pn
+
+
+def _fuse3(x: State9, P: Cov3, z: Vec3, r: float) -> tuple[State9, Cov3]:
+    """The Kalman update with a position fix z of variance r per axis (Joseph form:
+    P = (I - k e1') P (I - k e1')' + r k k', k = P e1 / (P00 + r))."""
+    pp, pv, pb, vv, vb, bb = P
+    s = pp + r
+    k0, k1, k2 = pp / s, pv / s, pb / s
+    y = (z[0] - x[0], z[1] - x[1], z[2] - x[2])
+    xn: State9 = (
+        x[0] + k0 * y[0], x[1] + k0 * y[1], x[2] + k0 * y[2],
+        x[3] + k1 * y[0], x[4] + k1 * y[1], x[5] + k1 * y[2],
+        x[6] + k2 * y[0], x[7] + k2 * y[1], x[8] + k2 * y[2],
+    )
+    m00, m01, m02 = (1.0 - k0) * pp, (1.0 - k0) * pv, (1.0 - k0) * pb  # rows of (I - k e1') P
+    m10, m11, m12 = pv - k1 * pp, vv - k1 * pv, vb - k1 * pb
+    m20, m22 = pb - k2 * pp, bb - k2 * pb
+    Pn: Cov3 = (
+        m00 * (1.0 - k0) + r * k0 * k0,
+        m01 - k1 * m00 + r * k0 * k1,
+        m02 - k2 * m00 + r * k0 * k2,
+        m11 - k1 * m10 + r * k1 * k1,
+        m12 - k2 * m10 + r * k1 * k2,
+        m22 - k2 * m20 + r * k2 * k2,
+    )
+    return xn, Pn
+
+
+def _full_cov(P: Cov3) -> np.ndarray:
+    pp, pv, pb, vv, vb, bb = P
+    return np.kron(np.array([[pp, pv, pb], [pv, vv, vb], [pb, vb, bb]]), np.eye(3))
 
 
 class ImuKalmanEstimator:
@@ -113,14 +166,11 @@ class ImuKalmanEstimator:
     def __init__(self, spec: ImuKalmanSpec | None = None) -> None:
         self.spec = spec or ImuKalmanSpec()
         s = self.spec
-        kf = KalmanFilter(dim_x=9, dim_z=3, dim_u=3)
-        kf.H = np.hstack([np.eye(3), np.zeros((3, 6))])
-        kf.R = np.eye(3) * s.pos_sigma_m**2
-        self.kf = kf
-        self._mats: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._pat: tuple[np.ndarray, ...] | None = None
+        self._r = s.pos_sigma_m**2
+        self._qa = s.accel_sigma_m_s2**2
+        self._qb = s.bias_walk_m_s2_sqrt_s**2
         # history entries: (t, x, P, a used to reach t from the previous entry)
-        self._hist: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque()
+        self._hist: deque[tuple[float, State9, Cov3, Vec3]] = deque()
         self._t_fix = -math.inf
         self._rejects = 0
         self._stats = EstimatorStats()
@@ -131,12 +181,10 @@ class ImuKalmanEstimator:
 
     def reset(self, t: float, p_L: Vec3, v_L: Vec3 = ZERO3) -> None:
         s = self.spec
-        self.kf.x = np.array([*p_L, *v_L, 0.0, 0.0, 0.0], dtype=float).reshape(9, 1)
-        self.kf.P = np.diag(
-            [s.pos_sigma0_m**2] * 3 + [s.vel_sigma0_m_s**2] * 3 + [s.bias_sigma0_m_s2**2] * 3
-        )
+        x: State9 = (*_floats(p_L), *_floats(v_L), 0.0, 0.0, 0.0)
+        P: Cov3 = (s.pos_sigma0_m**2, 0.0, 0.0, s.vel_sigma0_m_s**2, 0.0, s.bias_sigma0_m_s2**2)
         self._hist.clear()
-        self._hist.append((t, self.kf.x.copy(), self.kf.P.copy(), np.zeros((3, 1))))
+        self._hist.append((t, x, P, ZERO3))
         self._t_fix = t
         self._rejects = 0
         self._stats = EstimatorStats()
@@ -145,13 +193,13 @@ class ImuKalmanEstimator:
     def predict_imu(self, t: float, accel_L: Vec3) -> None:
         if not self._ready:
             raise RuntimeError("ImuKalmanEstimator: reset() before predict_imu()")
-        t_last = self._hist[-1][0]
+        t_last, x, P, a_last = self._hist[-1]
         if not (t >= t_last) or not math.isfinite(t):
             return  # out of order or NaN time: ignore, never crash the loop
-        a = np.asarray(accel_L, dtype=float).reshape(3, 1)
-        if not np.all(np.isfinite(a)):
-            a = self._hist[-1][3]  # hold the last good sample
-        x, P = self._propagate(self._hist[-1][1], self._hist[-1][2], t - t_last, a)
+        a = _floats(accel_L)
+        if not (math.isfinite(a[0]) and math.isfinite(a[1]) and math.isfinite(a[2])):
+            a = a_last  # hold the last good sample
+        x, P = self._propagate(x, P, t - t_last, a)
         self._hist.append((t, x, P, a))
         self._trim()
 
@@ -160,11 +208,10 @@ class ImuKalmanEstimator:
             raise RuntimeError("ImuKalmanEstimator: reset() before update_position()")
         if not _finite3(p_L) or not math.isfinite(t_capture):
             return False
-        z = np.asarray(p_L, dtype=float).reshape(3, 1)
+        z = _floats(p_L)
         hist = self._hist
         if t_capture > hist[-1][0]:
-            a = hist[-1][3].ravel()
-            self.predict_imu(t_capture, (float(a[0]), float(a[1]), float(a[2])))
+            self.predict_imu(t_capture, hist[-1][3])
         if t_capture < hist[0][0]:
             self._stats = _bump(self._stats, too_old=1)
             return False
@@ -201,15 +248,12 @@ class ImuKalmanEstimator:
         tn, x, _, a = self._hist[-1]
         dt = t - tn if math.isfinite(t) else 0.0
         dt = min(max(dt, 0.0), 1.0)
-        acc = a.ravel() - x[6:9].ravel()
-        p = x[0:3].ravel() + dt * x[3:6].ravel() + 0.5 * dt * dt * acc
-        v = x[3:6].ravel() + dt * acc
+        h = 0.5 * dt * dt
+        u = (a[0] - x[6], a[1] - x[7], a[2] - x[8])
+        p = (x[0] + dt * x[3] + h * u[0], x[1] + dt * x[4] + h * u[1], x[2] + dt * x[5] + h * u[2])
+        v = (x[3] + dt * u[0], x[4] + dt * u[1], x[5] + dt * u[2])
         stale = (t - self._t_fix) > self.spec.stale_after_s
-        return (
-            (float(p[0]), float(p[1]), float(p[2])),
-            (float(v[0]), float(v[1]), float(v[2])),
-            bool(stale),
-        )
+        return p, v, bool(stale)
 
     # --- extras -----------------------------------------------------------------------------
 
@@ -219,10 +263,10 @@ class ImuKalmanEstimator:
 
     def covariance(self) -> np.ndarray:
         """Covariance (9x9) of the newest state [p, v, b]."""
-        return self._hist[-1][2].copy()
+        return _full_cov(self._hist[-1][2])
 
     def state_vector(self) -> np.ndarray:
-        return self._hist[-1][1].ravel().copy()
+        return np.array(self._hist[-1][1], dtype=float)
 
     def age_s(self, t: float) -> float:
         """Time since the last fused camera fix."""
@@ -230,43 +274,21 @@ class ImuKalmanEstimator:
 
     # --- internals --------------------------------------------------------------------------
 
-    def _matrices(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """F, B, Q for a step of dt: sums of constant 9x9 patterns times powers of dt (the
-        fixes' and the IMU's receive times jitter, so a cache keyed by dt would always miss)."""
-        m = self._mats.get(dt)
-        if m is not None:
-            return m
-        if self._pat is None:
-            self._pat = _patterns(self.spec)
-        I9, F1, F2, B1, B2, Q4, Q3, Q2, Q1 = self._pat
-        h = 0.5 * dt * dt
-        F = I9 + dt * F1 - h * F2
-        B = h * B2 + dt * B1
-        Q = (0.25 * dt**4) * Q4 + (0.5 * dt**3) * Q3 + (dt * dt) * Q2 + dt * Q1
-        if len(self._mats) > 64:
-            self._mats.clear()
-        self._mats[dt] = (F, B, Q)
-        return F, B, Q
-
-    def _propagate(
-        self, x: np.ndarray, P: np.ndarray, dt: float, a: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def _propagate(self, x: State9, P: Cov3, dt: float, a: Vec3) -> tuple[State9, Cov3]:
         remaining = dt
+        max_dt, qa, qb = self.spec.max_dt_s, self._qa, self._qb
         while remaining > 1e-12:
-            step = min(remaining, self.spec.max_dt_s)
-            F, B, Q = self._matrices(step)
-            x = F @ x + B @ a  # the Kalman prediction: x = F x + B u;  P = F P F' + Q
-            P = (F @ P) @ F.T + Q
+            step = min(remaining, max_dt)
+            x, P = _predict(x, P, step, a, qa, qb)
             remaining -= step
-        return x.copy(), P.copy()
+        return x, P
 
     def _fuse(
-        self, x: np.ndarray, P: np.ndarray, z: np.ndarray, t: float
-    ) -> tuple[bool, np.ndarray, np.ndarray]:
-        kf, s = self.kf, self.spec
-        y = z - kf.H @ x  # innovation
-        S = kf.H @ P @ kf.H.T + kf.R  # its covariance
-        d2 = _mahalanobis2(y, S)
+        self, x: State9, P: Cov3, z: Vec3, t: float
+    ) -> tuple[bool, State9, Cov3]:
+        s, r = self.spec, self._r
+        sv = P[0] + r  # the innovation covariance is sv * I3
+        d2 = ((z[0] - x[0]) ** 2 + (z[1] - x[1]) ** 2 + (z[2] - x[2]) ** 2) / sv
         self.last_nis = d2
         if d2 > s.gate_chi2:
             self._rejects += 1
@@ -274,29 +296,27 @@ class ImuKalmanEstimator:
             if self._rejects < s.reacquire_after:
                 return False, x, P
             # lost track: restart the position on the camera, keep velocity and bias but loose
-            x = x.copy()
-            x[0:3] = z
-            P = P.copy()
-            P[0:3, :] = 0.0
-            P[:, 0:3] = 0.0
-            P[0:3, 0:3] = kf.R.copy()
-            P[3:6, 3:6] += np.eye(3) * s.vel_sigma0_m_s**2
+            x = (z[0], z[1], z[2], *x[3:])
+            P = (r, 0.0, 0.0, P[3] + s.vel_sigma0_m_s**2, P[4], P[5])
             self._rejects = 0
             self._t_fix = max(self._t_fix, t)
             self._stats = _bump(self._stats, reacquired=1)
             return True, x, P
-        kf.x, kf.P = x, P
-        kf.update(z)  # K = P H' S^-1;  x += K y;  P = (I - K H) P (I - K H)' + K R K'
+        x, P = _fuse3(x, P, z, r)
         self._rejects = 0
         self._t_fix = max(self._t_fix, t)
         self._stats = _bump(self._stats, fused=1)
-        return True, kf.x.copy(), kf.P.copy()
+        return True, x, P
 
     def _trim(self) -> None:
         h = self._hist
         t_new = h[-1][0]
         while len(h) > 2 and h[1][0] < t_new - self.spec.history_s:
             h.popleft()
+
+
+def _floats(v: Vec3) -> Vec3:
+    return (float(v[0]), float(v[1]), float(v[2]))
 
 
 class ConstantVelocityEstimator:
