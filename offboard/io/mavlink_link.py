@@ -41,7 +41,7 @@ from offboard.config.links import LinkError, LinkUrl, parse_url
 from offboard.core.types import Vec3, Vec4
 from offboard.io.mavlink_rx import FrameSplitter, RxMessage
 from offboard.io.mavlink_streams import StreamState
-from offboard.io.mavlink_transport import Serial, UdpProtocol
+from offboard.io.mavlink_transport import Serial, Udp
 from offboard.io.mavlink_types import (
     MAV_RESULT_NAMES,
     Attitude,
@@ -99,7 +99,7 @@ class MavlinkLink(StreamState):
         self.target_component = target_component
         self.mav = mav.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
         self._rx = FrameSplitter(mav.MAVLink(None))
-        self._udp: UdpProtocol | None = None
+        self._udp: Udp | None = None
         self._serial: Serial | None = None
         StreamState.__init__(self, target_system)
         self.setpoints_sent = 0
@@ -119,28 +119,20 @@ class MavlinkLink(StreamState):
     # --- open / close ---------------------------------------------------------------------------
 
     async def open(self) -> None:
-        loop = asyncio.get_running_loop()
         u = self.url
         try:
             if u.kind == "udpin":
-                _, proto = await loop.create_datagram_endpoint(
-                    lambda: UdpProtocol(self._on_data, None), local_addr=(u.host, u.port)
-                )
+                self._udp = Udp((u.host, u.port), self._on_data, None)
             elif u.kind == "udpout":
-                _, proto = await loop.create_datagram_endpoint(
-                    lambda: UdpProtocol(self._on_data, (u.host, u.port)),
-                    local_addr=("0.0.0.0", 0),
-                )
+                self._udp = Udp(("0.0.0.0", 0), self._on_data, (u.host, u.port))
             else:
                 self._serial = Serial(u.device, u.baud, self._on_data, self._on_lost)
-                return
         except OSError as exc:
             raise LinkError(f"link url {self.url_text!r}: cannot open: {exc.strerror}") from exc
-        self._udp = proto
 
     def close(self) -> None:
-        if self._udp is not None and self._udp.transport is not None:
-            self._udp.transport.close()
+        if self._udp is not None:
+            self._udp.close()
         self._udp = None
         if self._serial is not None:
             self._serial.close()

@@ -1,41 +1,79 @@
-"""The transports under :class:`offboard.io.mavlink_link.MavlinkLink`: a UDP datagram endpoint
-and a raw serial tty, both on the asyncio event loop; each hands received bytes to ``on_data``
+"""The transports under :class:`offboard.io.mavlink_link.MavlinkLink`: a UDP socket and a raw
+serial tty, both on the asyncio event loop; each hands received bytes to ``on_data``
 and sends whole frames without blocking."""
 
 from __future__ import annotations
 
 import asyncio
 import os
+import socket
 from collections.abc import Callable
 
 from offboard.config.links import BAUDS, LinkError
 
 
-class UdpProtocol(asyncio.DatagramProtocol):
+class Udp:
+    """A UDP socket on the event loop (``add_reader``). One wake-up reads every datagram waiting
+    (PX4 sends its streams in bursts: one pass of the loop, not one per message). ``peer`` is
+    the fixed address (udpout) or whoever spoke last (udpin). Sends never block: a datagram the
+    socket cannot take now is dropped (a newer setpoint follows), as are ICMP errors."""
+
+    MAX_BATCH = 64  # datagrams per wake-up: a flood never holds the loop for long
+
     def __init__(
-        self, on_data: Callable[[bytes], None], fixed_peer: tuple[str, int] | None
+        self,
+        local: tuple[str, int],
+        on_data: Callable[[bytes], None],
+        fixed_peer: tuple[str, int] | None,
     ) -> None:
         self.on_data = on_data
-        self.peer = fixed_peer
+        self.peer = _resolve(fixed_peer) if fixed_peer is not None else None
         self.fixed = fixed_peer is not None
-        self.transport: asyncio.DatagramTransport | None = None
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.setblocking(False)
+            self.sock.bind(local)
+        except OSError:
+            self.sock.close()
+            raise
+        self.send_errors = 0
+        self.loop = asyncio.get_running_loop()
+        self.loop.add_reader(self.sock.fileno(), self._readable)
 
-    def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        self.transport = transport  # type: ignore[assignment]
-
-    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
-        if not self.fixed:
-            self.peer = addr
-        self.on_data(data)
-
-    def error_received(self, exc: Exception) -> None:  # ICMP port unreachable etc.: keep going
-        pass
+    def _readable(self) -> None:
+        recv = self.sock.recvfrom
+        for _ in range(self.MAX_BATCH):
+            try:
+                data, addr = recv(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # ICMP port unreachable etc. (reported on a later read): keep going
+                continue
+            if not self.fixed:
+                self.peer = addr
+            self.on_data(data)
 
     def send(self, data: bytes) -> bool:
-        if self.transport is None or self.peer is None:
+        if self.peer is None or self.sock.fileno() < 0:
             return False
-        self.transport.sendto(data, self.peer)
+        try:
+            self.sock.sendto(data, self.peer)
+        except OSError:  # buffer full, nobody listening: a radio drops too
+            self.send_errors += 1
+            return False
         return True
+
+    def close(self) -> None:
+        if self.sock.fileno() >= 0:
+            self.loop.remove_reader(self.sock.fileno())
+            self.sock.close()
+
+
+def _resolve(addr: tuple[str, int]) -> tuple[str, int]:
+    """A host name resolved once (a send never waits on name resolution)."""
+    info = socket.getaddrinfo(addr[0], addr[1], socket.AF_INET, socket.SOCK_DGRAM)
+    host, port = info[0][4][:2]
+    return str(host), int(port)
 
 
 class Serial:
