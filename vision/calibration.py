@@ -168,7 +168,8 @@ def render_board(
     q = board.square_m
 
     def lab(x: float, y: float) -> np.ndarray:
-        return o + ((x - 2 * s) / s) * q * ex + ((y - 2 * s) / s) * q * ey
+        p: np.ndarray = o + ((x - 2 * s) / s) * q * ex + ((y - 2 * s) / s) * q * ey
+        return p
 
     h, w = tex.shape
     src = np.array([[0, 0], [w, 0], [w, h], [0, h]], np.float32) - 0.5

@@ -160,7 +160,33 @@ def _full_cov(P: Cov3) -> np.ndarray:
     return np.kron(np.array([[pp, pv, pb], [pv, vv, vb], [pb, vb, bb]]), np.eye(3))
 
 
-class ImuKalmanEstimator:
+class _FixBook:
+    """What both filters keep besides their state: the time of the last fused fix, the fixes
+    gated in a row, the counters."""
+
+    def __init__(self) -> None:
+        self._t_fix = -math.inf
+        self._rejects = 0
+        self._stats = EstimatorStats()
+        self._ready = False
+        self.last_nis = float("nan")
+
+    def _restart(self, t: float) -> None:
+        self._t_fix = t
+        self._rejects = 0
+        self._stats = EstimatorStats()
+        self._ready = True
+
+    @property
+    def stats(self) -> EstimatorStats:
+        return self._stats
+
+    def age_s(self, t: float) -> float:
+        """Time since the last fused camera fix."""
+        return t - self._t_fix
+
+
+class ImuKalmanEstimator(_FixBook):
     """IMU-aided, latency-compensated Kalman filter (see the module docstring)."""
 
     def __init__(self, spec: ImuKalmanSpec | None = None) -> None:
@@ -171,11 +197,7 @@ class ImuKalmanEstimator:
         self._qb = s.bias_walk_m_s2_sqrt_s**2
         # history entries: (t, x, P, a used to reach t from the previous entry)
         self._hist: deque[tuple[float, State9, Cov3, Vec3]] = deque()
-        self._t_fix = -math.inf
-        self._rejects = 0
-        self._stats = EstimatorStats()
-        self._ready = False
-        self.last_nis = float("nan")
+        _FixBook.__init__(self)
 
     # --- protocol ---------------------------------------------------------------------------
 
@@ -185,10 +207,7 @@ class ImuKalmanEstimator:
         P: Cov3 = (s.pos_sigma0_m**2, 0.0, 0.0, s.vel_sigma0_m_s**2, 0.0, s.bias_sigma0_m_s2**2)
         self._hist.clear()
         self._hist.append((t, x, P, ZERO3))
-        self._t_fix = t
-        self._rejects = 0
-        self._stats = EstimatorStats()
-        self._ready = True
+        self._restart(t)
 
     def predict_imu(self, t: float, accel_L: Vec3) -> None:
         if not self._ready:
@@ -257,9 +276,6 @@ class ImuKalmanEstimator:
 
     # --- extras -----------------------------------------------------------------------------
 
-    @property
-    def stats(self) -> EstimatorStats:
-        return self._stats
 
     def covariance(self) -> np.ndarray:
         """Covariance (9x9) of the newest state [p, v, b]."""
@@ -268,9 +284,6 @@ class ImuKalmanEstimator:
     def state_vector(self) -> np.ndarray:
         return np.array(self._hist[-1][1], dtype=float)
 
-    def age_s(self, t: float) -> float:
-        """Time since the last fused camera fix."""
-        return t - self._t_fix
 
     # --- internals --------------------------------------------------------------------------
 
@@ -319,7 +332,7 @@ def _floats(v: Vec3) -> Vec3:
     return (float(v[0]), float(v[1]), float(v[2]))
 
 
-class ConstantVelocityEstimator:
+class ConstantVelocityEstimator(_FixBook):
     """Position-only constant-velocity Kalman filter (the baseline; ignores the IMU)."""
 
     def __init__(self, spec: CvKalmanSpec | None = None) -> None:
@@ -329,21 +342,14 @@ class ConstantVelocityEstimator:
         kf.R = np.eye(3) * self.spec.pos_sigma_m**2
         self.kf = kf
         self._t = 0.0  # time of kf.x
-        self._t_fix = -math.inf
-        self._rejects = 0
-        self._stats = EstimatorStats()
-        self._ready = False
-        self.last_nis = float("nan")
+        _FixBook.__init__(self)
 
     def reset(self, t: float, p_L: Vec3, v_L: Vec3 = ZERO3) -> None:
         s = self.spec
         self.kf.x = np.array([*p_L, *v_L], dtype=float).reshape(6, 1)
         self.kf.P = np.diag([s.pos_sigma0_m**2] * 3 + [s.vel_sigma0_m_s**2] * 3)
         self._t = t
-        self._t_fix = t
-        self._rejects = 0
-        self._stats = EstimatorStats()
-        self._ready = True
+        self._restart(t)
 
     def predict_imu(self, t: float, accel_L: Vec3) -> None:
         """Position-only: the IMU is ignored (the state is predicted lazily)."""
@@ -406,9 +412,6 @@ class ConstantVelocityEstimator:
             bool((t - self._t_fix) > self.spec.stale_after_s),
         )
 
-    @property
-    def stats(self) -> EstimatorStats:
-        return self._stats
 
     def covariance(self, t: float | None = None) -> np.ndarray:
         if t is None or t <= self._t:
@@ -416,8 +419,6 @@ class ConstantVelocityEstimator:
         F, Q = self._FQ(t - self._t)
         return np.asarray(F @ self.kf.P @ F.T + Q)
 
-    def age_s(self, t: float) -> float:
-        return t - self._t_fix
 
 
 def _bump(s: EstimatorStats, fused: int = 0, gated: int = 0, too_old: int = 0,

@@ -17,13 +17,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vision.frames import Frame, FrameError
+from vision.frames import Closing, Frame, FrameError
 
 INDEX = "index.csv"
 FIELDS = ["seq", "t_s", "colour", "depth", "registered"]
 
 
-class FrameRecorder:
+class FrameRecorder(Closing):
     """Writes frames to ``folder`` in the recorded format (creates it)."""
 
     def __init__(self, folder: str | Path) -> None:
@@ -53,12 +53,6 @@ class FrameRecorder:
 
     def close(self) -> None:
         self._index.close()
-
-    def __enter__(self) -> FrameRecorder:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 class RecordedFrames:

@@ -34,7 +34,7 @@ from multiprocessing import resource_tracker, shared_memory
 
 import numpy as np
 
-from vision.frames import Frame
+from vision.frames import Closing, Frame
 
 HEADER = struct.Struct("<qdii")  # seq, t, registered, valid
 NOTE = struct.Struct("<4sIq")  # b"FRM1", slot, seq
@@ -51,7 +51,7 @@ def _slot_size(colour_shape: tuple[int, int, int], depth_shape: tuple[int, int])
     return HEADER.size + int(np.prod(colour_shape)) + 2 * int(np.prod(depth_shape))
 
 
-class FrameServer:
+class FrameServer(Closing):
     """Publishes frames of fixed shapes to any number of loopback clients."""
 
     def __init__(
@@ -154,14 +154,8 @@ class FrameServer:
         with contextlib.suppress(Exception):
             self._shm.unlink()
 
-    def __enter__(self) -> FrameServer:
-        return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-
-class FrameClient:
+class FrameClient(Closing):
     """Receives frames from a :class:`FrameServer` on the same machine (a frame source)."""
 
     def __init__(self, port: int, connect_timeout_s: float = 2.0) -> None:
@@ -273,9 +267,3 @@ class FrameClient:
             self._sock.close()
         with contextlib.suppress(Exception):
             self._shm.close()
-
-    def __enter__(self) -> FrameClient:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()

@@ -348,48 +348,43 @@ class MavlinkLink(StreamState):
     async def get_param(self, name: str, timeout_s: float = 0.5, retries: int = 3) -> float:
         """PARAM_REQUEST_READ by name; the value (PX4's INT32 decoded bytewise). Raises
         CommandError (command 0) when PX4 never answers."""
-        loop = asyncio.get_running_loop()
-        for _attempt in range(retries):
-            fut = self._param_waits.get(name)
-            if fut is None or fut.done():
-                fut = loop.create_future()
-                self._param_waits[name] = fut
-            self._send(
-                self.mav.param_request_read_encode(
-                    self.target_system, self.target_component, name.encode(), -1
-                )
-            )
-            try:
-                return await asyncio.wait_for(asyncio.shield(fut), timeout_s)
-            except TimeoutError:
-                continue
-        self._param_waits.pop(name, None)
-        raise CommandError(0, None, f"parameter {name}: no PARAM_VALUE after {retries} tries")
+        msg = self.mav.param_request_read_encode(
+            self.target_system, self.target_component, name.encode(), -1
+        )
+        return await self._param_exchange(name, msg, False, timeout_s, retries, "no PARAM_VALUE")
 
     async def set_param(
         self, name: str, value: float, is_int: bool, timeout_s: float = 0.5, retries: int = 3
     ) -> float:
         """PARAM_SET (INT32 encoded bytewise, as PX4 wants); the value PX4 reports back."""
-        loop = asyncio.get_running_loop()
         if is_int:
             raw = struct.unpack("<f", struct.pack("<i", int(value)))[0]
             ptype = mav.MAV_PARAM_TYPE_INT32
         else:
             raw, ptype = float(value), mav.MAV_PARAM_TYPE_REAL32
+        msg = self.mav.param_set_encode(
+            self.target_system, self.target_component, name.encode(), raw, ptype
+        )
+        return await self._param_exchange(name, msg, True, timeout_s, retries, "set not confirmed")
+
+    async def _param_exchange(
+        self, name: str, msg: Any, fresh: bool, timeout_s: float, retries: int, fail: str
+    ) -> float:
+        """Send ``msg`` until the PARAM_VALUE of ``name`` comes back (a read shares the wait of
+        one already pending; a set (``fresh``) always waits for the answer to itself)."""
+        loop = asyncio.get_running_loop()
         for _attempt in range(retries):
-            fut: asyncio.Future[float] = loop.create_future()
-            self._param_waits[name] = fut
-            self._send(
-                self.mav.param_set_encode(
-                    self.target_system, self.target_component, name.encode(), raw, ptype
-                )
-            )
+            fut = self._param_waits.get(name)
+            if fresh or fut is None or fut.done():
+                fut = loop.create_future()
+                self._param_waits[name] = fut
+            self._send(msg)
             try:
                 return await asyncio.wait_for(asyncio.shield(fut), timeout_s)
             except TimeoutError:
                 continue
         self._param_waits.pop(name, None)
-        raise CommandError(0, None, f"parameter {name}: set not confirmed after {retries} tries")
+        raise CommandError(0, None, f"parameter {name}: {fail} after {retries} tries")
 
     # --- receiving ------------------------------------------------------------------------------
 
