@@ -22,12 +22,12 @@ for the streams the service configures (``protected_streams``) that request is a
 with an ACCEPTED and never reaches PX4, so the control loop's rates stay as it asked.
 
 Never blocking the loop: the loop thread only appends to a bounded drop-oldest queue (the
-feeder thread calls into MAVSDK, at most every :data:`FEED_PERIOD_S`) and parses MAVSDK's few
-outgoing frames. Every MAVSDK call runs on this client's own daemon worker threads and is
-awaited with a timeout: a hung MAVSDK costs a worker, never the loop, and never holds the
-process at exit. The feeder and the workers take the GIL, so with a real-time loop they run
-SCHED_FIFO just below it (``rt_priority``, as the vision bridge does): a busy machine cannot
-preempt them while they hold the GIL the loop waits for.
+feeder thread of ``offboard.io.mavsdk_threads`` calls into MAVSDK every 10 ms at most) and
+parses MAVSDK's few outgoing frames. Every MAVSDK call runs on this client's own daemon
+worker threads and is awaited with a timeout: a hung MAVSDK costs a worker, never the loop,
+and never holds the process at exit. The feeder and the workers take the GIL, so with a
+real-time loop they run SCHED_FIFO just below it (``rt_priority``, as the vision bridge
+does): a busy machine cannot preempt them while they hold the GIL the loop waits for.
 
 Errors come back as :class:`MavsdkRefused` (the vehicle said no: the same answer pymavlink
 would get) or :class:`MavsdkFailed` (MAVSDK could not do it: timeout, no system, connection;
@@ -37,18 +37,16 @@ the caller falls back to pymavlink).
 from __future__ import annotations
 
 import asyncio
-import collections
 import contextlib
 import logging
-import os
-import queue
 import threading
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
+
+from offboard.io.mavsdk_threads import Feeder, Workers
 
 log = logging.getLogger("offboard.mavsdk")
 
@@ -93,7 +91,6 @@ ACTION_REFUSALS = frozenset(
     }
 )
 ACTIONS = ("arm", "disarm", "kill", "land", "hold")
-FEED_PERIOD_S = 0.01  # the feeder hands MAVSDK what arrived in the last 10 ms in one call
 
 
 class MavsdkUnavailable(RuntimeError):
@@ -136,123 +133,6 @@ class Px4Status:
     armable: bool
 
 
-class _Workers:
-    """A few daemon threads running blocking MAVSDK calls; results land on the asyncio loop.
-
-    A call still queued when its caller gave up (timeout) is dropped, never run late: with the
-    workers stuck in a hung MAVSDK, an ``arm`` must not go out seconds after the service fell
-    back to pymavlink and moved on."""
-
-    def __init__(self, n: int, rt_priority: int = 0) -> None:
-        self.rt_priority = rt_priority
-        self.expired = 0  # calls dropped unrun: their caller had given up
-        self._q: queue.Queue[Any] = queue.Queue()
-        self.threads = [
-            threading.Thread(target=self._run, name=f"mavsdk-call-{i}", daemon=True)
-            for i in range(n)
-        ]
-        for t in self.threads:
-            t.start()
-
-    def _run(self) -> None:
-        _thread_scheduling(self.rt_priority)
-        while True:
-            item = self._q.get()
-            if item is None:
-                return
-            fn, args, loop, fut, deadline = item
-            if time.monotonic() > deadline:
-                self.expired += 1
-                continue
-            try:
-                res = fn(*args)
-            except BaseException as exc:  # handed to the awaiting task
-                _settle(loop, fut, None, exc)
-            else:
-                _settle(loop, fut, res, None)
-
-    async def call(self, timeout_s: float, fn: Callable[..., Any], *args: Any) -> Any:
-        loop = asyncio.get_running_loop()
-        fut: asyncio.Future[Any] = loop.create_future()
-        self._q.put((fn, args, loop, fut, time.monotonic() + timeout_s))
-        return await asyncio.wait_for(fut, timeout_s)
-
-    def stop(self) -> None:
-        for _ in self.threads:
-            self._q.put(None)
-
-
-def _settle(loop: asyncio.AbstractEventLoop, fut: asyncio.Future[Any], res: Any, exc: Any) -> None:
-    def done() -> None:
-        if fut.done():
-            return
-        if exc is not None:
-            fut.set_exception(exc)
-        else:
-            fut.set_result(res)
-
-    with contextlib.suppress(RuntimeError):  # the loop is closed: nobody waits any more
-        loop.call_soon_threadsafe(done)
-
-
-def _thread_scheduling(rt_priority: int) -> None:
-    """SCHED_FIFO ``rt_priority`` for this thread (below the loop's), or normal scheduling when
-    0 (a thread created by a SCHED_FIFO thread would inherit its policy otherwise)."""
-    try:
-        if rt_priority > 0:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
-        elif os.sched_getscheduler(0) != os.SCHED_OTHER:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    except (OSError, AttributeError):
-        pass
-
-
-class _Feeder:
-    """Hands PX4's frames to MAVSDK on its own thread through a bounded drop-oldest queue."""
-
-    def __init__(
-        self, sink: Callable[[bytes], None], maxlen: int = 512, rt_priority: int = 0
-    ) -> None:
-        self._sink = sink
-        self.rt_priority = rt_priority
-        self._q: collections.deque[bytes] = collections.deque(maxlen=maxlen)
-        self._ev = threading.Event()
-        self._stop = False
-        self.fed = 0
-        self.dropped = 0
-        self.errors = 0
-        self.thread = threading.Thread(target=self._run, name="mavsdk-feed", daemon=True)
-        self.thread.start()
-
-    def put(self, data: bytes) -> None:  # loop thread: never blocks
-        if len(self._q) == self._q.maxlen:
-            self.dropped += 1
-        self._q.append(data)
-        self._ev.set()
-
-    def _run(self) -> None:
-        _thread_scheduling(self.rt_priority)
-        while not self._stop:
-            if not self._ev.wait(0.5):
-                continue
-            time.sleep(FEED_PERIOD_S)  # gather a batch: one GIL round trip per period
-            self._ev.clear()
-            chunks = []
-            while self._q:
-                chunks.append(self._q.popleft())
-            if not chunks or self._stop:
-                continue
-            try:
-                self._sink(b"".join(chunks))
-                self.fed += len(chunks)
-            except Exception:
-                self.errors += 1
-
-    def stop(self) -> None:
-        self._stop = True
-        self._ev.set()
-
-
 class MavsdkClient:
     """MAVSDK on a shared :class:`~offboard.io.mavlink_link.MavlinkLink` (see the module doc).
 
@@ -285,8 +165,8 @@ class MavsdkClient:
         self._action: Any = None
         self._param: Any = None
         self._telemetry: Any = None
-        self._workers: _Workers | None = None
-        self._feeder: _Feeder | None = None
+        self._workers: Workers | None = None
+        self._feeder: Feeder | None = None
         self._closer: threading.Thread | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._parser = mav.MAVLink(None)
@@ -316,7 +196,7 @@ class MavsdkClient:
         if why is not None:
             raise MavsdkUnavailable(f"mavsdk does not import ({why})")
         self._loop = asyncio.get_running_loop()
-        self._workers = _Workers(3, self.rt_priority)
+        self._workers = Workers(3, self.rt_priority)
         try:
             await self._workers.call(timeout_s, self._create)
         except TimeoutError:
@@ -325,7 +205,7 @@ class MavsdkClient:
         except Exception as exc:
             self.close()
             raise MavsdkUnavailable(f"MAVSDK did not start: {exc}") from exc
-        self._feeder = _Feeder(self._sdk.pass_received_raw_bytes, rt_priority=self.rt_priority)
+        self._feeder = Feeder(self._sdk.pass_received_raw_bytes, rt_priority=self.rt_priority)
         self.link.add_frame_tap(self._feeder.put, NOT_FORWARDED)
 
     def _create(self) -> None:  # worker thread
