@@ -94,3 +94,19 @@ def test_the_field_reader_reads_what_pymavlink_decodes() -> None:
     )
     with pytest.raises(ValueError, match="array"):
         field_reader(mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, ("repr_offset_q",))
+
+
+@pytest.mark.parametrize("thrust", [0.0, 0.37, 1.0])
+def test_the_setpoint_frame_is_byte_for_byte_pymavlinks(thrust: float) -> None:
+    from offboard.io.mavlink_link import ATT_IGNORE_BODY_RATES, MavlinkLink
+
+    link = MavlinkLink("udpout://127.0.0.1:9", clock=lambda: 12.3456)
+    sent: list[bytes] = []
+    link.send_raw = lambda data: sent.append(data) or True  # type: ignore[method-assign]
+    q = (0.9, 0.1, -0.3, 0.2)
+    assert link.send_attitude_target(q, thrust)
+    ref = mav.MAVLink(None, srcSystem=1, srcComponent=191)
+    want = ref.set_attitude_target_encode(
+        link.time_boot_ms(), 1, 1, ATT_IGNORE_BODY_RATES, list(q), 0.0, 0.0, 0.0, thrust
+    ).pack(ref)
+    assert sent == [bytes(want)]

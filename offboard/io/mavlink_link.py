@@ -39,7 +39,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from offboard.config.links import LinkError, LinkUrl, parse_url
 from offboard.core.types import Vec3, Vec4
-from offboard.io.mavlink_rx import FrameSplitter, RxMessage
+from offboard.io.mavlink_rx import FrameSplitter, RxMessage, frame_v2
 from offboard.io.mavlink_streams import StreamState
 from offboard.io.mavlink_transport import Serial, Udp
 from offboard.io.mavlink_types import (
@@ -73,6 +73,10 @@ __all__ = [
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
 # SET_ATTITUDE_TARGET type_mask: ignore the three body rates, use attitude + thrust.
 ATT_IGNORE_BODY_RATES = 0b0000_0111
+# the setpoint's fields in wire order: time_boot_ms, q[4], body rates[3], thrust, target
+# system, component, type_mask (pymavlink's own struct for the message)
+_PACK_SET_ATTITUDE_TARGET = mav.MAVLink_set_attitude_target_message.unpacker.pack
+_ID_SET_ATTITUDE_TARGET = mav.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET
 
 
 # --- the link ------------------------------------------------------------------------------------
@@ -204,19 +208,19 @@ class MavlinkLink(StreamState):
         """One SET_ATTITUDE_TARGET: attitude quaternion (NED <- FRD, w first) and normalised
         thrust 0..1 (``offboard.core.model.thrust_norm_from_force``). Called once per control
         tick and from nowhere else."""
-        ok = self._send(
-            self.mav.set_attitude_target_encode(
-                self.time_boot_ms(),
-                self.target_system,
-                self.target_component,
-                ATT_IGNORE_BODY_RATES,
-                list(q_ned_frd),
-                0.0,
-                0.0,
-                0.0,
-                min(max(thrust_norm, 0.0), 1.0),
+        thrust = min(max(thrust_norm, 0.0), 1.0)
+        if self.mav.signing.sign_outgoing:  # pymavlink signs; the fast framing does not
+            msg = self.mav.set_attitude_target_encode(
+                self.time_boot_ms(), self.target_system, self.target_component,
+                ATT_IGNORE_BODY_RATES, list(q_ned_frd), 0.0, 0.0, 0.0, thrust,
             )
-        )
+            ok = self._send(msg)
+        else:
+            payload = _PACK_SET_ATTITUDE_TARGET(
+                self.time_boot_ms(), *q_ned_frd, 0.0, 0.0, 0.0, thrust,
+                self.target_system, self.target_component, ATT_IGNORE_BODY_RATES,
+            )
+            ok = self.send_raw(frame_v2(self.mav, _ID_SET_ATTITUDE_TARGET, payload))
         if ok:
             self.setpoints_sent += 1
             self.last_setpoint_t = self.clock()

@@ -7,7 +7,8 @@ a few slices, each frame's checksum is checked in C (``fastcrc``, as pymavlink i
 and a message is decoded only when something reads one of its fields: :class:`RxMessage`
 answers ``get_type``, ``get_msgId``, ``get_srcSystem`` and ``get_msgbuf`` from the header and
 hands any other attribute to pymavlink's own decoding of the frame, done once. The hot streams
-are read without building a pymavlink message at all (:func:`field_reader`).
+are read without building a pymavlink message at all (:func:`field_reader`), and the setpoint
+stream is framed the same way (:func:`frame_v2`, byte for byte what pymavlink's ``pack`` makes).
 
 Framing follows pymavlink's robust parsing: bytes before a start marker are one error, a frame
 with a bad checksum or unknown incompatibility flags is one error and is skipped whole, a frame
@@ -18,12 +19,13 @@ counted but never handed on (pymavlink gives it no id or sender).
 from __future__ import annotations
 
 import operator
+import struct
 from collections.abc import Callable
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
 
-__all__ = ["FrameSplitter", "RxMessage", "field_reader"]
+__all__ = ["FrameSplitter", "RxMessage", "field_reader", "frame_v2"]
 
 _V2, _V1 = 0xFD, 0xFE
 _IFLAG_SIGNED = 0x01
@@ -31,6 +33,8 @@ _SIGNATURE_LEN = 13
 _CRC_EXTRA: dict[int, int] = {i: cls.crc_extra for i, cls in mav.mavlink_map.items()}
 _NAMES: dict[int, str] = {i: cls.msgname for i, cls in mav.mavlink_map.items()}
 _mcrf4xx: Callable[[bytes, int], int] | None = getattr(mav, "mcrf4xx", None)
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
 
 
 def _crc(data: bytes, extra: int) -> int:
@@ -175,3 +179,17 @@ def field_reader(msg_id: int, names: tuple[str, ...]) -> Callable[[bytes], tuple
         return v if isinstance(v, tuple) else (v,)
 
     return read
+
+
+def frame_v2(mav_: Any, msg_id: int, payload: bytes) -> bytes:
+    """One unsigned MAVLink 2 frame of ``payload`` (the message's packed fields) from the
+    system/component/sequence of the pymavlink object ``mav_``, trailing zeros cut as
+    pymavlink cuts them."""
+    n = len(payload)
+    while n > 1 and payload[n - 1] == 0:
+        n -= 1
+    head = _HEADER_V2.pack(
+        _V2, n, 0, 0, mav_.seq, mav_.srcSystem, mav_.srcComponent, msg_id & 0xFFFF, msg_id >> 16
+    )
+    body = head[1:] + payload[:n]
+    return bytes((_V2,)) + body + _CRC.pack(_crc(body, _CRC_EXTRA[msg_id]))
