@@ -157,33 +157,34 @@ def sample_from_dict(stream: str, d: Mapping[str, Any], where: str = "telemetry"
     def w(k: str) -> str:
         return f"{where}.{k}"
 
-    t = _unf(g("t"), w("t"))
+    def num(k: str) -> float:
+        return _unf(g(k), w(k))
+
+    def vec(k: str) -> Vec3:
+        return _unv(g(k), w(k))
+
+    def flag(k: str) -> bool:
+        return _bool(g(k), w(k))
+
+    def text(k: str) -> str:
+        return _str(g(k), w(k))
+
+    def count(k: str) -> int:
+        return _int(g(k), w(k))
+
+    t = num("t")
     if stream == "state":
-        st = State(
-            _unv(g("p_L"), w("p_L")),
-            _unv(g("v_L"), w("v_L")),
-            _unv(g("euler"), w("euler")),
-            _unv(g("euler_rate"), w("euler_rate")),
-        )
-        return StateSample(t, st, _bool(g("armed"), w("armed")), _str(g("mode"), w("mode")))
+        st = State(vec("p_L"), vec("v_L"), vec("euler"), vec("euler_rate"))
+        return StateSample(t, st, flag("armed"), text("mode"))
     if stream == "setpoint":
         ref = TrajectoryPoint(
-            _unv(g("ref_p"), w("ref_p")),
-            _unv(g("ref_v"), w("ref_v")),
-            _unv(g("ref_a"), w("ref_a")),
-            _unf(g("ref_yaw"), w("ref_yaw")),
-            _unf(g("ref_yaw_rate"), w("ref_yaw_rate")),
-            _unf(g("ref_yaw_acc"), w("ref_yaw_acc")),
+            vec("ref_p"), vec("ref_v"), vec("ref_a"),
+            num("ref_yaw"), num("ref_yaw_rate"), num("ref_yaw_acc"),
         )
-        cmd = AttitudeCommand(
-            _unv(g("euler_r"), w("euler_r")),
-            _unf(g("thrust_n"), w("thrust_n")),
-            _unf(g("u_zd"), w("u_zd")),
-            _bool(g("feasible"), w("feasible")),
-        )
-        return SetpointSample(t, ref, cmd, _unf(g("thrust_norm"), w("thrust_norm")))
+        cmd = AttitudeCommand(vec("euler_r"), num("thrust_n"), num("u_zd"), flag("feasible"))
+        return SetpointSample(t, ref, cmd, num("thrust_norm"))
     if stream == "observer":
-        est = DisturbanceEstimate(_unv(g("d_p"), w("d_p")), _unv(g("d_euler"), w("d_euler")))
+        est = DisturbanceEstimate(vec("d_p"), vec("d_euler"))
         tp = _unv(d.get("d_p_true", [None] * 3), w("d_p_true"))
         te = _unv(d.get("d_euler_true", [None] * 3), w("d_euler_true"))
         known = not all(math.isnan(x) for x in (*tp, *te))
@@ -194,21 +195,21 @@ def sample_from_dict(stream: str, d: Mapping[str, Any], where: str = "telemetry"
             raise TelemetryDecodeError(f"{w('extra')}: expected an object")
         return HealthSample(
             t,
-            _unf(g("loop_rate_hz"), w("loop_rate_hz")),
-            _unf(g("jitter_p99_s"), w("jitter_p99_s")),
-            _unf(g("jitter_max_s"), w("jitter_max_s")),
-            _int(g("overruns"), w("overruns")),
-            _unf(g("link_age_s"), w("link_age_s")),
-            _unf(g("vision_age_s"), w("vision_age_s")),
-            _bool(g("armed"), w("armed")),
-            _str(g("mode"), w("mode")),
-            _bool(g("estimate_ok"), w("estimate_ok")),
-            _int(g("telemetry_dropped"), w("telemetry_dropped")),
+            num("loop_rate_hz"),
+            num("jitter_p99_s"),
+            num("jitter_max_s"),
+            count("overruns"),
+            num("link_age_s"),
+            num("vision_age_s"),
+            flag("armed"),
+            text("mode"),
+            flag("estimate_ok"),
+            count("telemetry_dropped"),
             dict(extra),
         )
     if stream == "events":
-        level = _str(g("level"), w("level"))
+        level = text("level")
         if level not in ("debug", "info", "warning", "error"):
             raise TelemetryDecodeError(f"{w('level')}: unknown level {level!r}")
-        return Event(t, _str(g("name"), w("name")), _str(g("detail"), w("detail")), level)  # type: ignore[arg-type]
+        return Event(t, text("name"), text("detail"), level)  # type: ignore[arg-type]
     raise TelemetryDecodeError(f"{where}: unknown stream {stream!r}")
