@@ -22,6 +22,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from offboard.app.service.sched import normal_scheduling
+
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 DRIVER = shutil.which("chromedriver")
 REPO = Path(__file__).resolve().parents[1]
@@ -86,14 +88,28 @@ def watched_demo(
     out_dir: Path, hog: bool = True, browser: bool = True, shot_after_s: float = 15.0
 ) -> dict[str, Any]:
     """Fly ``offboard demo`` watched (see the module doc); the demo's figures plus ``page``:
-    ``jitter_cells`` (mode, jitter p99 text) per read of the health row, ``rows`` and
-    ``screenshot`` (taken ``shot_after_s`` into the circle)."""
+    ``jitter_cells`` (mode, jitter p99 text) per read of the health row, ``read_s`` (when each
+    was read, s on the monotonic clock), ``rows`` and
+    ``screenshot`` (taken ``shot_after_s`` into the circle). Every process starts at normal
+    scheduling, as from a user's shell, even when the caller's thread runs real-time (a test
+    session in which an in-process flight raised it)."""
+    with normal_scheduling():
+        return _watched_demo(out_dir, hog, browser, shot_after_s)
+
+
+def _watched_demo(out_dir: Path, hog: bool, browser: bool, shot_after_s: float) -> dict[str, Any]:
     out_dir.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, PYTHONPATH=str(REPO))
     web_port = _free_tcp_port()
     procs: list[subprocess.Popen[Any]] = []
     driver = None
-    page: dict[str, Any] = {"jitter_cells": [], "rows": 0, "screenshot": None}
+    page: dict[str, Any] = {
+        "jitter_cells": [],
+        "read_s": [],
+        "rows": 0,
+        "screenshot": None,
+        "slow": [],  # (what, s) of every browser call over 1 s, and the screenshot's
+    }
     user_dir = tempfile.mkdtemp(prefix="chromium-", dir=out_dir)
     try:
         if hog:  # a CPU-bound job on one core, as a test run beside the demo
@@ -132,19 +148,26 @@ def watched_demo(
             shot = out_dir / "dashboard.png"
             circle = _CircleClock(out_dir / "flight.jsonl")
             while demo.poll() is None:
+                t_read = time.monotonic()
                 try:
                     row = driver.execute_script(_READ_ROW)
-                except Exception:
+                except Exception as exc:
                     row = None
+                    page["slow"].append(("read failed", type(exc).__name__))
+                if time.monotonic() - t_read > 1.0:
+                    page["slow"].append(("read", round(time.monotonic() - t_read, 2)))
                 if row:
                     cells = dict(zip(row["head"], row["cells"], strict=False))
                     page["rows"] += 1
                     jit = cells.get("jitter p99 ms")
                     mode = cells.get("mode", "")
                     page["jitter_cells"].append((mode, jit))
+                    page["read_s"].append(time.monotonic())
                     if page["screenshot"] is None and circle.seconds() >= shot_after_s:
+                        t_shot = time.monotonic()
                         driver.save_screenshot(str(shot))
                         page["screenshot"] = str(shot)
+                        page["slow"].append(("screenshot", round(time.monotonic() - t_shot, 2)))
                 time.sleep(0.5)
         out, _ = demo.communicate(timeout=600)
         res: dict[str, Any] = json.loads(out.strip().splitlines()[-1]) if out.strip() else {}

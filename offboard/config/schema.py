@@ -6,7 +6,8 @@ those of :mod:`offboard.core.spec`: they raise ``SpecError(key, rule)`` with the
 :func:`config_errors` turns those into :class:`ConfigError` naming the file. :func:`read_yaml`
 parses a file strictly (duplicate keys are errors; ``1e-3`` is a number as in YAML 1.2), and
 :func:`read_dataclass` fills any frozen dataclass of typed fields (floats, ints, bools, strs,
-Literals, 3-vectors, nested dataclasses) from a mapping on top of a base value.
+Literals, paths, 3-vectors, nested dataclasses) from a mapping on top of a base value; a field
+declared with :func:`checked` also carries its bounds or choices.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import dataclasses
 import re
 import types
 import typing
-from collections.abc import Collection, Iterator, Mapping
+from collections.abc import Collection, Hashable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeVar
@@ -48,6 +49,7 @@ __all__ = [
     "SpecError",
     "as_mapping",
     "check_keys",
+    "checked",
     "config_errors",
     "get_bool",
     "get_float",
@@ -68,27 +70,65 @@ T = TypeVar("T")
 
 
 class _StrictLoader(yaml.SafeLoader):
-    """SafeLoader that rejects duplicate keys and reads 1e-3 / 1e3 as floats (YAML 1.2)."""
+    """SafeLoader that rejects duplicate keys and reads 1e-3 / 1e3 as floats (YAML 1.2). It
+    keeps the key path of the node being built, so a duplicate is named by its dotted path."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self.key_path: list[str | int] = []
+
+
+class _DuplicateKey(yaml.YAMLError):
+    def __init__(self, where: str, key: object, line: int, first_line: int) -> None:
+        super().__init__(f"{where}: duplicate key {key!r}")
+        self.where, self.key, self.line, self.first_line = where, key, line, first_line
+
+
+def _dotted(parts: list[str | int]) -> str:
+    out = ""
+    for part in parts:
+        out = join(out, part)
+    return out
+
+
+def _construct_child(loader: _StrictLoader, node: yaml.Node, step: str | int) -> object:
+    loader.key_path.append(step)
+    try:
+        return loader.construct_object(node, deep=True)
+    finally:
+        loader.key_path.pop()
 
 
 def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode) -> dict[Any, Any]:
     seen: dict[Any, Any] = {}
+    first: dict[Any, int] = {}
     for key_node, value_node in node.value:
         key = loader.construct_object(key_node, deep=True)
-        if key in seen:
+        if not isinstance(key, Hashable):
             raise yaml.constructor.ConstructorError(
-                "while constructing a mapping",
-                node.start_mark,
-                f"duplicate key {key!r}",
+                "while constructing a mapping", node.start_mark, "found unhashable key",
                 key_node.start_mark,
             )
-        seen[key] = loader.construct_object(value_node, deep=True)
+        line = key_node.start_mark.line + 1
+        if key in seen:
+            where = _dotted([*loader.key_path, str(key)])
+            raise _DuplicateKey(where, key, line, first[key])
+        first[key] = line
+        seen[key] = _construct_child(loader, value_node, str(key))
     return seen
+
+
+def _construct_sequence(loader: _StrictLoader, node: yaml.SequenceNode) -> list[object]:
+    return [_construct_child(loader, child, i) for i, child in enumerate(node.value)]
 
 
 _StrictLoader.add_constructor(
     yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
     _construct_mapping,
+)
+_StrictLoader.add_constructor(
+    yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG,
+    _construct_sequence,
 )
 _StrictLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
@@ -111,6 +151,9 @@ def read_yaml(path: str | Path) -> Mapping[str, object]:
         raise ConfigError(p, f"line {at}", bad, line=at) from None
     try:
         data = yaml.load(text, Loader=_StrictLoader)
+    except _DuplicateKey as exc:
+        rule = f"duplicate key {exc.key!r} at line {exc.line} (first at line {exc.first_line})"
+        raise ConfigError(p, exc.where, rule, line=exc.line) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else None
@@ -145,49 +188,90 @@ def config_errors(file: str | Path, prefix: str = "") -> Iterator[None]:
         raise ConfigError(file, prefix, str(exc)) from None
 
 
+_RULES = "offboard.config.rules"  # the dataclass field metadata key of checked()
+_Rules = Mapping[str, Any]
+_DEFAULT_RULES: _Rules = {"scalar": True}
+
+
+def checked(
+    default: object,
+    *,
+    min: float | None = None,
+    max: float | None = None,
+    gt: float | None = None,
+    choices: Sequence[str] | None = None,
+    scalar: bool = True,
+) -> Any:
+    """A dataclass field whose value :func:`read_dataclass` checks: bounds for a number (or
+    each item of a vector), ``choices`` for a string; ``scalar=False``: a vector needs all
+    its items (no broadcast)."""
+    rules = {"min": min, "max": max, "gt": gt, "choices": choices, "scalar": scalar}
+    return dataclasses.field(default=default, metadata={_RULES: rules})
+
+
 def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
-def _read_value(tp: Any, value: object, where: str, base: object, nonneg: bool) -> object:
+def _read_union(tp: Any, value: object, where: str, base: object, rules: _Rules) -> object:
+    args = typing.get_args(tp)
+    if value is None and type(None) in args:
+        return None
+    inner = [a for a in args if a is not type(None)]
+    if len(inner) == 1:
+        return _read_value(inner[0], value, where, base, rules)
+    raise SpecError(where, f"unsupported field type {tp}")  # pragma: no cover
+
+
+def _read_int(value: object, where: str, rules: _Rules) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise SpecError(where, f"expected an integer, got {describe(value)}")
+    lo, hi = rules.get("min"), rules.get("max")
+    if lo is not None and value < lo:
+        raise SpecError(where, f"must be >= {lo:g}, got {value}")
+    if hi is not None and value > hi:
+        raise SpecError(where, f"must be <= {hi:g}, got {value}")
+    return value
+
+
+def _read_choice(value: object, where: str, choices: Sequence[str]) -> str:
+    if not isinstance(value, str) or value not in choices:
+        raise SpecError(where, f"expected one of: {', '.join(choices)}; got {value!r}")
+    return value
+
+
+def _read_str(value: object, where: str, rules: _Rules) -> str:
+    if not isinstance(value, str):
+        raise SpecError(where, f"expected a string, got {describe(value)}")
+    choices = rules.get("choices")
+    return value if choices is None else _read_choice(value, where, choices)
+
+
+def _read_value(tp: Any, value: object, where: str, base: object, rules: _Rules) -> object:
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
+    bounds = {k: rules.get(k) for k in ("min", "max", "gt")}
     if origin is typing.Literal:
-        choices = [str(a) for a in args]
-        if not isinstance(value, str) or value not in choices:
-            raise SpecError(where, f"expected one of: {', '.join(choices)}; got {value!r}")
-        return value
+        return _read_choice(value, where, [str(a) for a in args])
     if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        inner = [a for a in args if a is not type(None)]
-        if len(inner) == 1:
-            return _read_value(inner[0], value, where, base, nonneg)
-        raise SpecError(where, f"unsupported field type {tp}")  # pragma: no cover
+        return _read_union(tp, value, where, base, rules)
     if origin is tuple:
-        if len(args) == 2 and args[1] is Ellipsis:
+        if not all(a is float for a in args):
             raise SpecError(where, f"unsupported field type {tp}")  # pragma: no cover
-        if all(a is float for a in args):
-            return to_floats(
-                value, where, len(args), min=0.0 if nonneg else None, allow_scalar=True
-            )
-        raise SpecError(where, f"unsupported field type {tp}")  # pragma: no cover
+        scalar = bool(rules.get("scalar", True))
+        return to_floats(value, where, len(args), allow_scalar=scalar, **bounds)
     if tp is bool:
         if not isinstance(value, bool):
             raise SpecError(where, f"expected true or false, got {describe(value)}")
         return value
     if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise SpecError(where, f"expected an integer, got {describe(value)}")
-        if nonneg and value < 0:
-            raise SpecError(where, f"must be >= 0, got {value}")
-        return value
+        return _read_int(value, where, rules)
     if tp is float:
-        return to_float(value, where, min=0.0 if nonneg else None)
+        return to_float(value, where, min=bounds["min"], max=bounds["max"], gt=bounds["gt"])
     if tp is str:
-        if not isinstance(value, str):
-            raise SpecError(where, f"expected a string, got {describe(value)}")
-        return value
+        return _read_str(value, where, rules)
+    if tp is Path:
+        return Path(_read_str(value, where, rules))
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return read_dataclass(tp, as_mapping(value, where), where, base=base)
     raise SpecError(where, f"unsupported field type {tp}")  # pragma: no cover
@@ -214,6 +298,7 @@ def read_dataclass(
     names = [f.name for f in fields if f.name not in skip]
     check_keys(m, names, path, required=required)
     hints = _hints(cls)
+    field_rules = {f.name: f.metadata.get(_RULES, _DEFAULT_RULES) for f in fields}
     start: Any = cls() if base is None else base
     changes: dict[str, object] = {}
     for name in names:
@@ -233,7 +318,10 @@ def read_dataclass(
                 nonneg=nonneg,
             )
         else:
-            changes[name] = _read_value(tp, m[name], where, sub_base, nonneg and name not in signed)
+            rules = dict(field_rules[name])
+            if nonneg and name not in signed and rules.get("min") is None:
+                rules["min"] = 0.0
+            changes[name] = _read_value(tp, m[name], where, sub_base, rules)
     try:
         return dataclasses.replace(start, **changes)  # type: ignore[no-any-return]
     except ValueError as exc:
