@@ -5,7 +5,7 @@ ours running. Rows: the service process's CPU over the flight as the demo report
 same split by thread (read from ``/proc/<pid>/task`` between the first record of the flight
 log and the end of the flight), the flight's outcome, and the machine's load average before
 and after: the machine is shared, so the figures are for the machine as it was. CPU time, not
-wall time, is what is measured, so load slows the flight but changes the figure little.
+wall time, is what is measured, so load slows the flight more than it moves the figure.
 
 Run inside ``/work/bin/isolated`` or any private network namespace (the demo's Zenoh port is
 fixed)."""
