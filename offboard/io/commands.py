@@ -83,6 +83,12 @@ class CommandError(ValueError):
     """A malformed command (the text says which field and why)."""
 
 
+def _json(schema: str, obj: object, fields: tuple[str, ...]) -> bytes:
+    """The compact JSON payload ``{"schema": schema, field: value, ...}`` in this order."""
+    doc = {"schema": schema, **{f: getattr(obj, f) for f in fields}}
+    return json.dumps(doc, separators=(",", ":")).encode()
+
+
 @dataclass(frozen=True, slots=True)
 class Command:
     """One command. ``sender`` is not in the payload: the vehicle reads it from the key, where
@@ -96,17 +102,7 @@ class Command:
     sender: str = ""
 
     def to_json(self) -> bytes:
-        return json.dumps(
-            {
-                "schema": CMD_SCHEMA,
-                "name": self.name,
-                "arg": self.arg,
-                "vehicle": self.vehicle,
-                "id": self.id,
-                "t_unix": self.t_unix,
-            },
-            separators=(",", ":"),
-        ).encode()
+        return _json(CMD_SCHEMA, self, ("name", "arg", "vehicle", "id", "t_unix"))
 
 
 @dataclass(frozen=True, slots=True)
@@ -125,18 +121,7 @@ class Ack:
     detail: str = ""
 
     def to_json(self) -> bytes:
-        return json.dumps(
-            {
-                "schema": ACK_SCHEMA,
-                "id": self.id,
-                "name": self.name,
-                "ok": self.ok,
-                "reason": self.reason,
-                "detail": self.detail,
-                "t_unix": self.t_unix,
-            },
-            separators=(",", ":"),
-        ).encode()
+        return _json(ACK_SCHEMA, self, ("id", "name", "ok", "reason", "detail", "t_unix"))
 
     @classmethod
     def from_json(cls, payload: bytes) -> Ack:
