@@ -18,6 +18,11 @@ from sitl_tests.harness import REAL_PX4, ROOT
 
 pytestmark = [
     pytest.mark.sitl,
+    # In `make soak`, not `make test`: on a 2-core machine of this kind, three vehicles, three
+    # services at 100 Hz and the ground station at real time overrun the cores, and the
+    # late-tick rule lands the vehicles (3 runs of 3 alone, the same before the service split).
+    # It comes back when the service's CPU fits (docs/results/benchmarks.md).
+    pytest.mark.slow,
     pytest.mark.skipif(REAL_PX4 is not None, reason="three simulated vehicles"),
     pytest.mark.skipif(os.environ.get("OFFBOARD_SKIP_ZENOH") == "1", reason="zenoh disabled"),
 ]
