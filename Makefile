@@ -38,7 +38,7 @@ test: sysdeps venv
 	$(BIN)/mypy
 	$(BIN)/python docs/gen_reference.py --check
 	$(BIN)/mkdocs build --strict --quiet
-	$(BIN)/pytest -q --durations=25
+	$(BIN)/pytest -q -n auto --durations=25
 
 # One tier at a time (tests/conftest.py assigns them): the fast loop while changing code.
 test-unit: venv

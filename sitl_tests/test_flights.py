@@ -182,7 +182,8 @@ def test_one_130_ms_stall_is_flown_through(tmp_path: Path) -> None:
     # the size of the stalls the 2-core machine gives every process now and then
     res, _ = hover_with_slow_ticks(tmp_path, 51, 0.13, once=True)
     assert res.ok and res.mission_completed, res.reason
-    assert res.overruns >= 12 and "safety-land" not in names(res)
+    # 11 or 12 ticks missed, by where the stall falls between two deadlines (tests/test_service)
+    assert res.overruns >= 11 and "safety-land" not in names(res)
 
 
 @needs_sim

@@ -8,14 +8,20 @@
 
 A module's tier follows from what it imports (a test module that opens a socket or starts a
 process imports the module that does), unless it is marked by hand.
+
+``pytest -n auto`` (``make test``) runs the tests in pytest-xdist workers, each on a private
+loopback of its own (tests/support/netns.py), where this machine lets a process enter one.
 """
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
 import pytest
+
+from tests.support import netns
 
 _IO = re.compile(
     r"^\s*(?:from|import)\s+(?:socket|subprocess|asyncio|zenoh|pymavlink|mavsdk|multiprocessing|"
@@ -44,3 +50,35 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(pytest.mark.integration)
         else:
             item.add_marker(pytest.mark.unit)
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        items[:] = _spread(items)
+
+
+def _spread(items: list[pytest.Item]) -> list[pytest.Item]:
+    """The flights and browser tests spread evenly through the run: xdist hands each worker
+    runs of neighbouring tests, and a run of flights on one worker while another has only
+    CPU-bound tests leaves real time unused on one and a core short on the other."""
+    long = [i for i in items if i.get_closest_marker("sitl") or i.get_closest_marker("browser")]
+    if not long:
+        return items
+    is_long = set(long)
+    short = [i for i in items if i not in is_long]
+    out: list[pytest.Item] = []
+    every = len(short) / len(long)
+    for k, item in enumerate(long):  # a flight, then its share of the short tests
+        out.append(item)
+        out += short[round(k * every) : round((k + 1) * every)]
+    return out
+
+
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
+    """``-n auto``: workers only where each can have a loopback of its own, and never against a
+    real PX4 (it listens on the host's network)."""
+    if os.environ.get("OFFBOARD_PX4_SITL_URL") or not netns.available():
+        return 0
+    return netns.WORKERS
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        netns.enter_private_loopback()  # before collection: no socket or thread exists yet

@@ -73,6 +73,42 @@ def test_ticker_keeps_absolute_deadlines_and_skips_overruns_without_a_burst() ->
     assert st.jitter_max_s == pytest.approx(0.005, abs=1e-3)  # the late tick 15
 
 
+def test_a_130_ms_stall_misses_11_or_12_ticks_by_its_phase() -> None:
+    # 130 ms covers 13 deadlines. A stall that starts while the ticker sleeps towards
+    # deadline k lets tick k run late (it was already waited for) and tick k + 12 run within a
+    # period of its deadline: 11 missed. One that starts in a tick misses k+1 to k+12.
+    def run(during_the_wait: bool) -> int:
+        clock = FakeClock()
+        ticker = Ticker(100.0, clock=clock)
+
+        async def go() -> None:
+            stall_at: list[float] = []
+            armed = asyncio.Event()
+
+            async def stall() -> None:  # runs while the ticker sleeps towards its deadline
+                await armed.wait()
+                if during_the_wait:
+                    clock.t = stall_at[0] + 0.13
+
+            task = asyncio.ensure_future(stall())
+            for i in range(20):
+                _k, due = await ticker.wait_next()
+                clock.t += 0.001
+                if i == 5 and during_the_wait:
+                    stall_at.append(due + ticker.period - 0.003)  # 3 ms before the next one
+                elif i == 5:
+                    clock.t += 0.13  # in tick 5
+                if i == 5:
+                    armed.set()
+            await task
+
+        asyncio.run(go())
+        return ticker.overruns
+
+    assert run(during_the_wait=True) == 11
+    assert run(during_the_wait=False) == 12
+
+
 def test_a_late_tick_still_yields_to_the_event_loop() -> None:
     # every tick takes 25 ms at 100 Hz, so every tick starts late (no sleep is due): the
     # other tasks on the loop (the MAVLink reader, the guard) must still run between ticks

@@ -46,7 +46,9 @@ def test_two_instances_fly_side_by_side_and_exit_cleanly_on_sigterm() -> None:
             return all(p.mode == "AUTO.LOITER" and "LOCAL_POSITION_NED" in p.latest
                        and p.armed for p in pilots)
 
-        assert pilots[0].wait(both_loiter, 10.0, dt=0.02)
+        assert pilots[0].wait(both_loiter, 10.0, dt=0.02), [
+            (p.mode, p.armed, p.latest.get("LOCAL_POSITION_NED")) for p in pilots
+        ]
         pilots[0].wait(lambda: False, 1.0, dt=0.02)
         for p in pilots:
             p.pump()
