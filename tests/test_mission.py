@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from pathlib import Path
@@ -126,6 +127,46 @@ def test_a_vehicle_lagging_its_climbing_reference_is_no_divergence() -> None:
         if s.abort:
             break
     assert s.abort is not None and "diverging" in s.abort
+
+
+def _to_the_landing(runner: MissionRunner) -> None:
+    """Fly ``runner`` on its reference until its landing phase begins."""
+    while runner.phase.kind != "landing":
+        ref = runner.phase.trajectory.at(min(runner.t_phase + 0.01, runner.phase.duration_s))
+        runner.step(0.01, ref.p, v_L=(0.0, 0.0, 0.0))
+
+
+def test_the_land_detector_ends_a_landing_that_a_drifting_estimate_never_reaches() -> None:
+    # PX4's height estimate drifts up while the vehicle stands on the ground (SIH's EKF2 read
+    # up to 1 m high): from touchdown the estimate stops at 0.45 m and climbs 0.3 m/s while
+    # the reference goes on down to the ground
+    mission = dataclasses.replace(simple(), landing_s=6.0)
+
+    def land(detector_after_s: float) -> MissionStep:
+        runner = MissionRunner(plan(mission, (0.0, 0.0, 0.0)))
+        _to_the_landing(runner)
+        t_touch = math.nan
+        while True:
+            ref = runner.phase.trajectory.at(min(runner.t_phase + 0.01, 6.0)).p
+            if math.isnan(t_touch) and ref[2] < 0.45:
+                t_touch = runner.t_phase
+            since = runner.t_phase - t_touch if not math.isnan(t_touch) else -1.0
+            z = max(ref[2], 0.45) + 0.3 * max(since, 0.0)
+            s = runner.step(0.01, (ref[0], ref[1], z), v_L=(0.0, 0.0, 0.0),
+                            on_ground=since >= detector_after_s)
+            if s.done or s.abort:
+                return s
+
+    drifting = land(math.inf)  # no land detector: the error grows, the landing aborts
+    assert drifting.abort is not None and "landing: tracking error diverging" in drifting.abort
+    s = land(0.5)  # the land detector fires 0.5 s after touchdown
+    assert s.done and s.abort is None and s.event == "landing flown: on the ground"
+
+
+def test_the_land_detector_does_not_end_a_phase_before_the_landing() -> None:
+    runner = MissionRunner(plan(simple(), (0.0, 0.0, 0.0)))
+    s = runner.step(0.01, (0.0, 0.0, 0.0), on_ground=True)  # the take-off starts on the ground
+    assert not s.done and s.phase == "takeoff"
 
 
 def test_a_steady_error_above_the_tolerance_is_no_divergence() -> None:

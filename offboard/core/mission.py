@@ -345,10 +345,17 @@ class MissionRunner:
         return self.phases[min(self.index, len(self.phases) - 1)]
 
     def step(
-        self, dt: float, p_L: Vec3, hold: bool = False, v_L: Vec3 | None = None
+        self,
+        dt: float,
+        p_L: Vec3,
+        hold: bool = False,
+        v_L: Vec3 | None = None,
+        on_ground: bool = False,
     ) -> MissionStep:
         """Advance by ``dt`` (not while holding) and judge the tolerances at ``p_L``, moving at
-        ``v_L`` (None: unknown, the error's growth alone judges divergence)."""
+        ``v_L`` (None: unknown, the error's growth alone judges divergence). ``on_ground``:
+        the autopilot's land detector says the vehicle stands on the ground; in the landing
+        phase that ends the landing, wherever a drifting estimate puts the vehicle."""
         ph = self.phase
         event = None
         if not self._started:
@@ -364,6 +371,11 @@ class MissionRunner:
             self._t_run += dt
         t = min(self.t_phase, ph.duration_s)
         ref = ph.trajectory.at(t)
+        if ph.kind == "landing" and on_ground and not hold:
+            self.finished = True
+            return MissionStep(
+                ref, ph.name, self.index, t, True, "landing flown: on the ground", None, False
+            )
         if hold:
             ref = TrajectoryPoint(p=ref.p, yaw=ref.yaw)
             self._over.clear()  # the safety supervisor's hold: its own rules apply

@@ -17,6 +17,7 @@ from offboard.app.service.control import (
 from offboard.core.flight_phase import Event, Mode
 from offboard.core.safety import Action, landing_reference
 from offboard.core.types import ZERO3, DisturbanceEstimate, State, TrajectoryPoint, Vec3
+from offboard.io.px4 import LandedState
 
 if TYPE_CHECKING:
     from offboard.app.service.service import FlightService
@@ -111,7 +112,10 @@ class ControlLoop:
         if hold is not None:  # the ground's hold: the mission clock stops
             return hold, "operator-hold", False
         assert svc.runner is not None
-        step = svc.runner.step(dt, state.p_L, hold=action == Action.HOLD, v_L=state.v_L)
+        on_ground = svc.link.landed_state.value == LandedState.ON_GROUND
+        step = svc.runner.step(
+            dt, state.p_L, hold=action == Action.HOLD, v_L=state.v_L, on_ground=on_ground
+        )
         if step.event:
             svc.event("mission", step.event)
         if step.abort:
