@@ -19,9 +19,11 @@ MSG_HIGHRES_IMU = 105
 MSG_LOCAL_POSITION_NED = 32
 MSG_EXTENDED_SYS_STATE = 245
 # the streams the service asks PX4 for (message id -> Hz); MAVSDK may not change them
+# HIGHRES_IMU carries one accelerometer sample, not a mean: at 100 Hz the estimator averages
+# 2.5x fewer of PX4's noisy samples (px4-sih: 0.12 m own-estimate RMS against 0.07 at 250 Hz)
 STREAM_RATES_HZ = {
     MSG_ATTITUDE_QUATERNION: 100.0,
-    MSG_HIGHRES_IMU: 100.0,
+    MSG_HIGHRES_IMU: 250.0,
     MSG_LOCAL_POSITION_NED: 50.0,
     MSG_EXTENDED_SYS_STATE: 10.0,
 }
