@@ -33,7 +33,6 @@ from sitl_tests.harness import (
 )
 
 pytestmark = pytest.mark.sitl
-FAILSAFE: dict[str, float] = {}  # filled by the control-task test, read by the figure test
 needs_sim = pytest.mark.skipif(REAL_PX4 is not None, reason="needs the simulated vehicle's truth")
 
 
@@ -238,18 +237,10 @@ def test_killing_the_control_task_stops_the_stream_and_px4_fails_over(tmp_path: 
     # the vehicle's side, in simulated time: the last setpoint it took, then OFFBOARD lost
     t_sp = max(s["t_sp"] for s in truth)
     t_lost = min(s["t"] for s in truth if s["t"] > t_sp and s["mode"] != "OFFBOARD")
-    FAILSAFE["delay_s"] = t_lost - t_sp
-    assert loss_t <= t_lost - t_sp <= loss_t + 1.0, t_lost - t_sp  # PX4: "about 1-2 s later"
+    # PX4: "about 1-2 s later"; PX4's failsafe fires within COM_OF_LOSS_T + 0.5 s
+    assert loss_t <= t_lost - t_sp <= loss_t + 0.5, f"failsafe {t_lost - t_sp:.3f} s after"
     assert "px4-mode" in names(res) and res.landed and not res.ok
     assert not truth[-1]["armed"] and abs(truth[-1]["p_L"][2]) < 0.05
-
-
-@needs_sim
-def test_px4_failsafe_fires_within_com_of_loss_t_plus_half_a_second() -> None:
-    delay = FAILSAFE.get("delay_s")
-    if delay is None:
-        pytest.skip("needs test_killing_the_control_task_... to have run")
-    assert delay <= 1.0 + 0.5, f"failsafe {delay:.3f} s after the last setpoint"
 
 
 def test_a_geofence_breach_lands(tmp_path: Path) -> None:
