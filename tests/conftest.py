@@ -76,7 +76,7 @@ def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
     real PX4 (it listens on the host's network)."""
     if os.environ.get("OFFBOARD_PX4_SITL_URL") or not netns.available():
         return 0
-    return netns.WORKERS
+    return int(os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS", netns.WORKERS))
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -21,8 +21,8 @@ SIOCGIFFLAGS = 0x8913
 SIOCSIFFLAGS = 0x8914
 IFF_UP = 0x1
 # Flights (about half a core each, their loops at real-time priority) and CPU-bound tests
-# share the workers: three keep two cores busy without overrunning a flight's loop.
-WORKERS = 3
+# share the workers: four keep two cores busy without overrunning a flight's loop.
+WORKERS = 4
 
 
 def available() -> bool:
