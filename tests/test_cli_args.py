@@ -361,3 +361,14 @@ def test_every_edge_value_runs_without_a_traceback(
     if state == "exit" and code == 2:
         lines = err.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith(f"offboard {cmd}"), err
+
+
+def test_tune_takes_as_many_variants_as_there_are_and_refuses_more() -> None:
+    # found by the test above: --variants=1000 passed the parser and raised in the tuner
+    from offboard.tune.evaluate import VARIANTS
+
+    base = _base("tune", cli.subcommand_parser("tune"))
+    rc, _err, ns = _parse("tune", [*base, f"--variants={len(VARIANTS)}"])
+    assert rc is None and ns is not None and ns.variants == len(VARIANTS)
+    rc, err, _ = _parse("tune", [*base, f"--variants={len(VARIANTS) + 1}"])
+    assert rc == 2 and "offboard tune: --variants: must be" in err, err

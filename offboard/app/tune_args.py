@@ -58,7 +58,7 @@ def _add_search(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--variants",
-        type=checks.count(1, 1000),
+        type=checks.count(1, len(VARIANTS)),
         default=1,
         help=f"disturbance variants per trial, 1..{len(VARIANTS)} (default 1)",
     )
