@@ -17,11 +17,16 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 
-from tests.support import netns
+from tests.support import netns, workers
+
+if TYPE_CHECKING:
+    from tests.support.lockstep import Sitl
 
 _IO = re.compile(
     r"^\s*(?:from|import)\s+(?:socket|subprocess|asyncio|zenoh|pymavlink|mavsdk|multiprocessing|"
@@ -76,9 +81,37 @@ def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
     real PX4 (it listens on the host's network)."""
     if os.environ.get("OFFBOARD_PX4_SITL_URL") or not netns.available():
         return 0
-    return int(os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS", netns.WORKERS))
+    return int(os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS", workers.WORKERS))
 
 
 def pytest_configure(config: pytest.Config) -> None:
     if os.environ.get("PYTEST_XDIST_WORKER"):
         netns.enter_private_loopback()  # before collection: no socket or thread exists yet
+
+
+@pytest.fixture(autouse=True)
+def _flight_slot(request: pytest.FixtureRequest) -> Iterator[None]:
+    """In a worker, a flight waits for one of the flight slots (tests/support/workers.py)."""
+    if not os.environ.get("PYTEST_XDIST_WORKER") or not request.node.get_closest_marker("sitl"):
+        yield
+        return
+    with workers.flight_slot():
+        yield
+
+
+@pytest.fixture
+def sitl(request: pytest.FixtureRequest) -> Iterator[Sitl]:
+    """A lockstep simulated vehicle and its pilot (tests/support/lockstep.py) on instance 20,
+    or on the instance the ``indirect`` parameter names."""
+    from tests.support.lockstep import Sitl
+
+    s = Sitl(getattr(request, "param", 20))
+    try:
+        yield s
+    finally:
+        s.close()
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    if not os.environ.get("PYTEST_XDIST_WORKER"):  # the controller: its workers' lock files
+        workers.remove_slots(str(os.getpid()))

@@ -20,9 +20,6 @@ CLONE_NEWNET = 0x40000000
 SIOCGIFFLAGS = 0x8913
 SIOCSIFFLAGS = 0x8914
 IFF_UP = 0x1
-# Flights (about half a core each, their loops at real-time priority) and CPU-bound tests
-# share the workers: four keep two cores busy without overrunning a flight's loop.
-WORKERS = 4
 
 
 def available() -> bool:
