@@ -280,6 +280,9 @@ def test_a_signal_on_the_ground_exits_without_flying(
     assert after < EXIT_WITHIN_S, f"exited {after:.1f} s after {signal.Signals(sig).name}"
     assert not event_seen(log, "flying")()
     assert not h.final()["armed"]
+    # no mode was asked of PX4 after the signal (the idle stream's 1 s wait used to end in
+    # MAV_CMD_DO_SET_MODE OFFBOARD, then the refusal)
+    assert not [r for r in h.requests() if r["req"] == "command" and r["what"] == 176]
 
 
 def test_a_second_signal_while_px4_lands_exits_and_px4_lands(tmp_path: Path) -> None:

@@ -146,11 +146,19 @@ def _still_on(svc: FlightService) -> None:
         raise PreflightError("pre-flight: stopped before arming")
 
 
+async def _pause(svc: FlightService, seconds: float) -> None:
+    """Wait ``seconds`` unless the flight ends first (a signal, a kill): then refuse at once,
+    before one more command reaches PX4."""
+    with contextlib.suppress(TimeoutError):
+        await asyncio.wait_for(svc.done.wait(), seconds)
+    _still_on(svc)
+
+
 async def enter_offboard_and_arm(svc: FlightService) -> None:
     """The idle stream, OFFBOARD (PX4 wants the stream first), arming."""
     _still_on(svc)
     svc.fire(Event.ARM)
-    await asyncio.sleep(1.0)  # PX4 wants the stream before OFFBOARD
+    await _pause(svc, 1.0)  # PX4 wants the stream before OFFBOARD
     for attempt in range(5):
         try:
             await svc.link.set_mode(Px4Mode.OFFBOARD.main, Px4Mode.OFFBOARD.sub)
@@ -158,7 +166,7 @@ async def enter_offboard_and_arm(svc: FlightService) -> None:
         except CommandError as exc:
             if attempt == 4:
                 raise PreflightError(f"OFFBOARD refused: {exc}") from None
-            await asyncio.sleep(0.3)
+            await _pause(svc, 0.3)
     via = ""
     for attempt in range(5):
         _still_on(svc)
@@ -174,6 +182,6 @@ async def enter_offboard_and_arm(svc: FlightService) -> None:
         except CommandError as exc:
             if attempt == 4:
                 raise PreflightError(f"arming refused: {exc}") from None
-            await asyncio.sleep(0.3)
+            await _pause(svc, 0.3)
     await svc.wait.until(svc.armed, 3.0, "PX4 does not report armed")
     svc.event("armed", f"mode {svc.px4_mode()} (armed through {via})")
