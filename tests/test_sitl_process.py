@@ -1,6 +1,8 @@
 """``offboard sitl`` as a process: two instances side by side (ports and system ids offset like
 PX4 SITL), both flying, and a clean exit on SIGTERM / SIGINT with the ports released.
-Instances 32-34, at --speed 4 so the test stays short."""
+Instances 32-34. The two flying instances run at real time: at --speed 4 each needs four times
+the CPU and gives the pilot four times the messages, and beside the other test workers an ack
+missed the pilot's 2 s wait."""
 
 from __future__ import annotations
 
@@ -29,8 +31,8 @@ def _start(instance: int, *extra: str) -> subprocess.Popen[str]:
 
 @pytest.mark.sitl
 def test_two_instances_fly_side_by_side_and_exit_cleanly_on_sigterm() -> None:
-    procs = [_start(32, "--speed", "4", "--param", "MIS_TAKEOFF_ALT=1.0"),
-             _start(33, "--speed", "4", "--param", "MIS_TAKEOFF_ALT=1.5")]
+    procs = [_start(32, "--param", "MIS_TAKEOFF_ALT=1.0"),
+             _start(33, "--param", "MIS_TAKEOFF_ALT=1.5")]
     pilots = [PymavlinkPilot(14572), PymavlinkPilot(14573)]
     try:
         for p in pilots:
