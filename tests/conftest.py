@@ -105,11 +105,8 @@ def sitl(request: pytest.FixtureRequest) -> Iterator[Sitl]:
     or on the instance the ``indirect`` parameter names."""
     from tests.support.lockstep import Sitl
 
-    s = Sitl(getattr(request, "param", 20))
-    try:
+    with Sitl(getattr(request, "param", 20)) as s:
         yield s
-    finally:
-        s.close()
 
 
 def pytest_sessionfinish(session: pytest.Session) -> None:

@@ -92,8 +92,7 @@ def test_offboard_accepted_after_a_second_of_stream(sitl: Sitl) -> None:
 def test_stream_stop_triggers_the_failsafe_within_loss_time_plus_one_second(
     action: int, expected: str
 ) -> None:
-    s = Sitl(24 + action // 4)
-    try:
+    with Sitl(24 + action // 4) as s:
         s.v.params.set("COM_OBL_RC_ACT", action, persist=False)
         s.fly_to_loiter()
         s.stream(1.0)
@@ -109,8 +108,6 @@ def test_stream_stop_triggers_the_failsafe_within_loss_time_plus_one_second(
         assert p.mode == expected
         p.wait(lambda: False, 1.0)
         assert p.armed and p.landed_state in (LandedState.IN_AIR, LandedState.LANDING)
-    finally:
-        s.close()
 
 
 @pytest.mark.parametrize("sitl", [26], indirect=True)
@@ -150,8 +147,7 @@ def test_disarm_in_air_is_refused_unless_forced(sitl: Sitl) -> None:
 
 
 def test_vision_only_arming_needs_a_position_then_offboard_or_a_gps_origin() -> None:
-    s = Sitl(29)
-    try:
+    with Sitl(29) as s:
         p = s.pilot
         v = s.v
         assert p.set_param("EKF2_EV_CTRL", 15, is_int=True) == 15
@@ -182,13 +178,10 @@ def test_vision_only_arming_needs_a_position_then_offboard_or_a_gps_origin() -> 
         p.conn.mav.set_gps_global_origin_send(p.target_system, 473977420, 85455940, 488000)
         vision(0.2)
         assert p.arm() == MavResult.ACCEPTED
-    finally:
-        s.close()
 
 
 def test_vision_is_fused_into_the_reported_position_when_ekf2_ev_ctrl_asks() -> None:
-    s = Sitl(20)
-    try:
+    with Sitl(20) as s:
         p, v = s.pilot, s.v
         v.params.set("EKF2_EV_CTRL", 15, persist=False)
         offset_ned = (0.5, -0.3, 0.0)  # the vision frame differs from the truth: EKF follows it
@@ -204,8 +197,6 @@ def test_vision_is_fused_into_the_reported_position_when_ekf2_ev_ctrl_asks() -> 
         p.wait(lambda: False, 0.2)
         lp = p.latest["LOCAL_POSITION_NED"]
         assert abs(lp.x) < 0.02 and abs(lp.y) < 0.02  # ground truth with noise again
-    finally:
-        s.close()
 
 
 @pytest.mark.parametrize("sitl", [21], indirect=True)
@@ -240,8 +231,7 @@ def test_message_interval_and_request_message(sitl: Sitl) -> None:
 
 def test_parameters_are_typed_and_persisted_per_instance(tmp_path: Path) -> None:
     cfg = VehicleConfig(param_file=tmp_path / "25" / "params.json")
-    s = Sitl(25, cfg)
-    try:
+    with Sitl(25, cfg) as s:
         p = s.pilot
         assert p.get_param("COM_OF_LOSS_T") == pytest.approx(1.0)
         assert p.get_param("COM_OBL_RC_ACT") == 0
@@ -254,11 +244,6 @@ def test_parameters_are_typed_and_persisted_per_instance(tmp_path: Path) -> None
         p.conn.mav.param_request_list_send(p.target_system, 1)
         p.wait(lambda: False, 0.1)
         assert p.counts["PARAM_VALUE"] >= len(s.v.params)
-    finally:
-        s.close()
-    s = Sitl(25, cfg)  # the same instance boots with its stored parameters
-    try:
+    with Sitl(25, cfg) as s:  # the same instance boots with its stored parameters
         assert s.pilot.get_param("COM_OBL_RC_ACT") == 4
         assert s.pilot.get_param("EKF2_EV_DELAY") == pytest.approx(35.0)
-    finally:
-        s.close()

@@ -117,8 +117,7 @@ def test_command_int_works_like_command_long(sitl: Sitl) -> None:
 
 def test_motor_efficiency_fault_is_flown_through_and_link_delay_delays_acks() -> None:
     cfg = VehicleConfig(faults=Faults(motor_efficiency=(0.8, 1.0, 1.0, 1.0), link_delay_s=0.05))
-    s = Sitl(27, cfg)
-    try:
+    with Sitl(27, cfg) as s:
         p = s.pilot
         t0 = s.v.t
         assert p.command(MavCmd.REQUEST_MESSAGE, 148) == MavResult.ACCEPTED
@@ -127,30 +126,22 @@ def test_motor_efficiency_fault_is_flown_through_and_link_delay_delays_acks() ->
         p.wait(lambda: False, 3.0, dt=0.02)
         pos = s.v.true_state.p_L
         assert math.dist(pos, (0.0, 0.0, 1.0)) < 0.1
-    finally:
-        s.close()
 
 
 def test_link_loss_keeps_the_vehicle_alive_and_is_counted() -> None:
-    s = Sitl(28, VehicleConfig(faults=Faults(link_loss=0.3)))
-    try:
+    with Sitl(28, VehicleConfig(faults=Faults(link_loss=0.3))) as s:
         p = s.pilot
         p.wait(lambda: False, 5.0, dt=0.05)
         n_hb = len(p.heartbeats)
         assert 1 <= n_hb <= 5
         assert sum(link.dropped for link in s.handle.runner.endpoint.links) > 0
-    finally:
-        s.close()
 
 
 def test_smc_inner_loop_takes_off_and_holds() -> None:
-    s = Sitl(29, VehicleConfig(inner="smc"))
-    try:
+    with Sitl(29, VehicleConfig(inner="smc")) as s:
         s.fly_to_loiter()
         s.pilot.wait(lambda: False, 2.0, dt=0.02)
         assert math.dist(s.v.true_state.p_L, (0.0, 0.0, 1.0)) < 0.1
-    finally:
-        s.close()
 
 
 def test_scenario_disturbance_is_applied() -> None:
@@ -159,8 +150,7 @@ def test_scenario_disturbance_is_applied() -> None:
     sc = load_scenario("ch3-circle-gust")
     dist = sc.build_disturbance(0)
     cfg = replace(VehicleConfig(), disturbance=dist)
-    s = Sitl(20, cfg)
-    try:
+    with Sitl(20, cfg) as s:
         s.fly_to_loiter()
         s.pilot.wait(lambda: False, 3.0, dt=0.02)
         # the gust pushes the vehicle off its hold point (undisturbed: < 1 cm); PX4's position
@@ -168,8 +158,6 @@ def test_scenario_disturbance_is_applied() -> None:
         err = math.dist(s.v.true_state.p_L, (0.0, 0.0, 1.0))
         assert 0.05 < err < 1.0
         assert s.pilot.armed and s.pilot.landed_state == LandedState.IN_AIR
-    finally:
-        s.close()
 
 
 @pytest.mark.parametrize("sitl", [20], indirect=True)
@@ -249,8 +237,7 @@ def test_the_ground_station_link_streams_and_takes_commands_too() -> None:
 
 
 def test_vision_loss_in_offboard_position_control_makes_px4_descend() -> None:
-    s = Sitl(23)
-    try:
+    with Sitl(23) as s:
         p, v = s.pilot, s.v
         v.params.set("EKF2_EV_CTRL", 15, persist=False)
         target = (0.0, 0.0, -1.0)
@@ -282,5 +269,3 @@ def test_vision_loss_in_offboard_position_control_makes_px4_descend() -> None:
         assert p.wait(lambda: p.mode == "AUTO.LAND", 1.1)  # HEARTBEAT at 1 Hz
         assert p.wait(lambda: p.landed_state == LandedState.ON_GROUND, 10.0, dt=0.05)
         assert math.hypot(*v.true_state.p_L[:2]) < 0.5  # it came down near where it was
-    finally:
-        s.close()

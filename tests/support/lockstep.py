@@ -32,6 +32,12 @@ class Sitl:
         self.pilot.close()
         self.handle.stop()
 
+    def __enter__(self) -> Sitl:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
     def fly_to_loiter(self, alt_m: float = 1.0) -> None:
         p = self.pilot
         self.v.params.set("MIS_TAKEOFF_ALT", alt_m, persist=False)

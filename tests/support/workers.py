@@ -21,15 +21,18 @@ WORKERS = 4
 FLIGHT_SLOTS = 3
 
 
+def _slot_file(group: str, k: int | str) -> Path:
+    return Path(tempfile.gettempdir()) / f"offboard-flight-{group}-{k}.lock"
+
+
 @contextlib.contextmanager
 def flight_slot(slots: int = FLIGHT_SLOTS, group: str | None = None) -> Iterator[int]:
     """Hold one of ``slots`` lock files shared by the workers of this session (``group``:
     the session's id, by default the workers' common parent); yield its index."""
     group = group or str(os.getppid())
-    base = Path(tempfile.gettempdir())
     while True:
         for k in range(slots):
-            f = open(base / f"offboard-flight-{group}-{k}.lock", "w")  # noqa: SIM115
+            f = open(_slot_file(group, k), "w")  # noqa: SIM115
             try:
                 fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
@@ -45,5 +48,6 @@ def flight_slot(slots: int = FLIGHT_SLOTS, group: str | None = None) -> Iterator
 
 def remove_slots(group: str) -> None:
     """Delete the lock files of the session ``group`` (after its workers ended)."""
-    for f in Path(tempfile.gettempdir()).glob(f"offboard-flight-{group}-*.lock"):
+    pattern = _slot_file(group, "*")
+    for f in pattern.parent.glob(pattern.name):
         f.unlink(missing_ok=True)
